@@ -1,0 +1,1 @@
+"""Build scripts: turn fmu_src/ into .fmu files."""

@@ -1,0 +1,1 @@
+"""The pythonfmu slave scripts, one FMU each (see build_scripts/build_fmus.py)."""

@@ -1,0 +1,212 @@
+"""FMI plumbing shared by the rover-cosim FMUs, so that each FMU class stays thin.
+
+An FMU class lists its variables once, as a table of :class:`Var` (parameters,
+then inputs, then outputs: value references follow that order), and implements
+``initialize()`` and ``step(t, h)``.  :class:`TableSlave` does the rest:
+
+* registers the variables with pythonfmu, with units and descriptions;
+* writes a complete ``ModelStructure`` (pythonfmu 0.7.0 leaves out
+  ``InitialUnknowns``), declaring which outputs depend directly on which inputs,
+  plus ``UnitDefinitions`` and no build timestamp;
+* checks every parameter at initialization, and every input and the
+  communication point at each step.  On a bad value it logs a message naming
+  the variable, the value and the allowed range *before* failing: pythonfmu
+  turns an exception into fmi2Fatal and drops its text.
+
+Bundled into each FMU under a build-specific name (see build_scripts/).
+"""
+import math
+from xml.etree.ElementTree import Element, SubElement
+
+from pythonfmu import Fmi2Causality, Fmi2Slave, Fmi2Variability, Integer, Real
+from pythonfmu.enums import Fmi2Status
+
+PARAMETER = "parameter"
+INPUT = "input"
+OUTPUT = "output"
+
+#: SI base-unit exponents of every unit the FMUs use (FMI 2.0 UnitDefinitions).
+UNITS = {
+    "m": {"m": 1},
+    "m/s": {"m": 1, "s": -1},
+    "m/s2": {"m": 1, "s": -2},
+    "rad": {"rad": 1},
+    "rad/s": {"rad": 1, "s": -1},
+    "1/s": {"s": -1},
+    "s": {"s": 1},
+}
+
+
+class Var:
+    """One FMU variable.
+
+    Parameters
+    ----------
+    name, causality, start, unit, description
+        As in the model description.  Outputs have no start: they are calculated.
+    integer : bool
+        An Integer (enumeration-like parameters) instead of a Real.
+    minimum, maximum : float, optional
+        Allowed range, checked at initialization for parameters.
+    exclusive : bool
+        ``minimum`` is exclusive (value must be > minimum).
+    depends : tuple of str
+        Outputs only: the inputs this output depends on *directly* (algebraically).
+        Empty means it depends on the FMU's states only: no direct feed-through.
+    initial_depends : tuple of str, optional
+        Outputs only: what its initial value depends on.  Defaults to the
+        parameters named in ``depends`` plus ``depends`` itself.
+    """
+
+    __slots__ = ("name", "causality", "start", "unit", "description", "integer",
+                 "minimum", "maximum", "exclusive", "depends", "initial_depends")
+
+    def __init__(self, name, causality, start=None, unit=None, description="", *,
+                 integer=False, minimum=None, maximum=None, exclusive=False,
+                 depends=(), initial_depends=None):
+        self.name = name
+        self.causality = causality
+        self.start = start
+        self.unit = unit
+        self.description = description
+        self.integer = integer
+        self.minimum = minimum
+        self.maximum = maximum
+        self.exclusive = exclusive
+        self.depends = tuple(depends)
+        self.initial_depends = tuple(depends if initial_depends is None else initial_depends)
+
+    def allowed_range(self):
+        """Human-readable allowed range, e.g. 'a finite number > 0'."""
+        kind = "an integer" if self.integer else "a finite number"
+        if self.minimum is not None and self.maximum is not None:
+            if self.integer:
+                return f"{kind} in {self.minimum}..{self.maximum}"
+            return f"{kind} in [{self.minimum}, {self.maximum}]"
+        if self.minimum is not None:
+            return f"{kind} {'>' if self.exclusive else '>='} {self.minimum}"
+        if self.maximum is not None:
+            return f"{kind} <= {self.maximum}"
+        return kind
+
+    def check(self, value):
+        """Return None if ``value`` is allowed, else a message naming it and the range."""
+        ok = isinstance(value, (int, float)) and math.isfinite(value)
+        if ok and self.minimum is not None:
+            ok = value > self.minimum if self.exclusive else value >= self.minimum
+        if ok and self.maximum is not None:
+            ok = value <= self.maximum
+        if ok:
+            return None
+        return f"parameter {self.name} = {value!r} is out of range: must be {self.allowed_range()}"
+
+
+class TableSlave(Fmi2Slave):
+    """Fmi2Slave driven by a class-level table ``VARIABLES`` of :class:`Var`.
+
+    Subclasses implement ``initialize()`` (called at exit of initialization mode,
+    after the parameters were checked) and ``step(t, h)``.  Outputs are plain
+    attributes, or properties of the subclass when they are computed on demand.
+    """
+
+    VARIABLES = ()
+
+    def __init__(self, **kwargs):
+        super().__init__(**kwargs)
+        cls = type(self)
+        for var in self.VARIABLES:
+            computed = isinstance(getattr(cls, var.name, None), property)
+            if not computed:
+                setattr(self, var.name, var.start if var.start is not None else 0.0)
+            kind = Integer if var.integer else Real
+            if var.causality == PARAMETER:
+                sv = kind(var.name, causality=Fmi2Causality.parameter,
+                          variability=Fmi2Variability.fixed, description=var.description)
+            elif var.causality == INPUT:
+                sv = kind(var.name, causality=Fmi2Causality.input,
+                          variability=Fmi2Variability.continuous, description=var.description)
+            else:
+                sv = kind(var.name, causality=Fmi2Causality.output,
+                          variability=Fmi2Variability.continuous, description=var.description)
+            self.register_variable(sv)
+        self._parameters = tuple(v for v in self.VARIABLES if v.causality == PARAMETER)
+        self._inputs = tuple(v.name for v in self.VARIABLES if v.causality == INPUT)
+        self._time = 0.0
+        self._failed = False
+
+    # -- FMI life cycle -------------------------------------------------------
+
+    def setup_experiment(self, start_time, stop_time=None, tolerance=None):
+        self._time = start_time
+
+    def exit_initialization_mode(self):
+        problems = [msg for msg in (v.check(getattr(self, v.name)) for v in self._parameters) if msg]
+        if problems:
+            for msg in problems:
+                self.log(f"{self.instance_name}: {msg}", Fmi2Status.error)
+            raise ValueError("; ".join(problems))
+        self.initialize()
+
+    def do_step(self, current_time, step_size):
+        if self._failed:
+            return False
+        if not step_size > 0.0:
+            return self._fail(f"communication step size must be > 0, got {step_size!r} at t = {current_time!r}")
+        if abs(current_time - self._time) > 1e-9 * max(1.0, abs(self._time)):
+            return self._fail(f"communication point t = {current_time!r} does not continue the "
+                              f"previous step, which ended at t = {self._time!r}")
+        for name in self._inputs:
+            value = getattr(self, name)
+            if not math.isfinite(value):
+                return self._fail(f"input {name} = {value!r} is not finite at t = {current_time!r}")
+        self.step(current_time, step_size)
+        self._time = current_time + step_size
+        return True
+
+    def _fail(self, message):
+        self._failed = True
+        self.log(f"{self.instance_name}: {message}", Fmi2Status.error)
+        return False
+
+    def initialize(self):
+        """Set the states from the (checked) parameters."""
+
+    def step(self, t, h):  # pragma: no cover - abstract
+        raise NotImplementedError
+
+    # -- model description ----------------------------------------------------
+
+    def to_xml(self, model_options=dict()):  # noqa: B006 - signature of the base class
+        root = super().to_xml(model_options)
+        root.attrib.pop("generationDateAndTime", None)  # reproducible builds
+        by_name = {v.name: v for v in self.VARIABLES}
+        index = {}
+        model_variables = root.find("ModelVariables")
+        for i, sv in enumerate(model_variables, start=1):
+            index[sv.get("name")] = i
+            var = by_name[sv.get("name")]
+            if var.unit:
+                sv[0].set("unit", var.unit)
+
+        used = sorted({v.unit for v in self.VARIABLES if v.unit})
+        if used:
+            unit_defs = Element("UnitDefinitions")
+            for name in used:
+                unit = SubElement(unit_defs, "Unit", name=name)
+                SubElement(unit, "BaseUnit", {k: str(e) for k, e in UNITS[name].items()})
+            root.insert(list(root).index(root.find("CoSimulation")) + 1, unit_defs)
+
+        root.remove(root.find("ModelStructure"))
+        structure = SubElement(root, "ModelStructure")
+        outputs = [v for v in self.VARIABLES if v.causality == OUTPUT]
+        if outputs:
+            node = SubElement(structure, "Outputs")
+            for v in outputs:
+                SubElement(node, "Unknown", index=str(index[v.name]),
+                           dependencies=" ".join(str(index[d]) for d in v.depends))
+            node = SubElement(structure, "InitialUnknowns")
+            for v in outputs:
+                SubElement(node, "Unknown", index=str(index[v.name]),
+                           dependencies=" ".join(str(index[d]) for d in sorted(
+                               v.initial_depends, key=index.__getitem__)))
+        return root

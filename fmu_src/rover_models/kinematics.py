@@ -1,0 +1,76 @@
+"""Rover 5 differential-drive kinematics, eq. (3) and (6)-(8) of the paper.
+
+Pose (x, y, theta), theta counter-clockwise from the x axis::
+
+    v     = (v_R + v_L) / 2            m/s
+    omega = (v_R - v_L) / b            rad/s,  eq. (3)/(8)
+    xdot  = v cos(theta)               eq. (6), sign corrected (see below)
+    ydot  = v sin(theta)               eq. (7)
+    thetadot = omega
+
+The paper prints ``xdot = -v cos(theta)``.  With theta measured counter-clockwise
+from the x axis (the paper's own eq. (1)) that mirrors x; Kanayama et al. (the
+paper's ref. [2]) use ``+cos``.  We use ``+cos``.
+
+Plain floats and the ``math`` module only: this file is bundled into every FMU.
+"""
+import math
+
+#: Rover 5 wheel base, m (paper, Rover 5 datasheet).
+WHEEL_BASE = 0.277
+#: Rover 5 top wheel speed, m/s (1 km/h).
+V_MAX = 0.27778
+
+# Below this |omega*h| the arc is evaluated by its Taylor series; the truncation
+# error of the series there is below 1e-27 relative.
+_SMALL_ANGLE = 1e-4
+
+
+def saturate(u, limit):
+    """Clamp ``u`` to [-limit, +limit]: the wheel actuator."""
+    if u > limit:
+        return limit
+    if u < -limit:
+        return -limit
+    return u
+
+
+def body_velocity(v_L, v_R, b):
+    """Return (v, omega) from the wheel speeds: v = (v_R+v_L)/2, omega = (v_R-v_L)/b."""
+    return 0.5 * (v_R + v_L), (v_R - v_L) / b
+
+
+def wheel_speeds(v, omega, b):
+    """Inverse of :func:`body_velocity`: return (v_L, v_R) = (v - b*omega/2, v + b*omega/2)."""
+    half = 0.5 * b * omega
+    return v - half, v + half
+
+
+def arc_step(x, y, theta, v, omega, h):
+    """Advance the pose exactly over ``h`` seconds at constant (v, omega).
+
+    With constant body velocities the robot moves on a circular arc (a straight
+    line when omega = 0).  Writing dtheta = omega*h, the exact solution is::
+
+        x' = x + v h sinc(dtheta/2) cos(theta + dtheta/2)
+        y' = y + v h sinc(dtheta/2) sin(theta + dtheta/2)
+        theta' = theta + dtheta
+
+    with sinc(a) = sin(a)/a.  This form is exact for every dtheta and has no
+    cancellation as dtheta -> 0 (no division by omega).
+
+    Returns
+    -------
+    (x', y', theta') : tuple of float
+        theta is not wrapped: it is the continuous heading.
+    """
+    dtheta = omega * h
+    half = 0.5 * dtheta
+    if abs(half) < _SMALL_ANGLE:
+        sq = half * half
+        sinc = 1.0 - sq / 6.0 + sq * sq / 120.0
+    else:
+        sinc = math.sin(half) / half
+    chord = v * h * sinc
+    mid = theta + half
+    return x + chord * math.cos(mid), y + chord * math.sin(mid), theta + dtheta

@@ -1,0 +1,66 @@
+"""RoverPlant: Rover 5 differential-drive kinematics as an FMI 2.0 co-simulation FMU.
+
+Inputs are the commanded wheel speeds; each is saturated to +/- v_max (the
+actuator).  The inputs are constant over a communication step, so the pose is
+advanced *exactly* along a circular arc: the plant adds no integration error at
+any step size.  Maths: ``rover_models.kinematics``.
+"""
+from pythonfmu import DefaultExperiment
+
+from rover_fmi import INPUT, OUTPUT, PARAMETER, TableSlave, Var
+from rover_models import kinematics
+
+
+class RoverPlant(TableSlave):
+    author = "rover-cosim"
+    description = "Rover 5 differential-drive kinematics (Sharaf, Raheem, Majeed, eq. 6-8, +cos sign), exact arc integration"
+    default_experiment = DefaultExperiment(start_time=0.0, stop_time=10.0, step_size=0.001)
+
+    VARIABLES = (
+        Var("b", PARAMETER, kinematics.WHEEL_BASE, "m", "wheel base", minimum=0.0, exclusive=True),
+        Var("v_max", PARAMETER, kinematics.V_MAX, "m/s", "wheel speed limit (Rover 5: 1 km/h)",
+            minimum=0.0, exclusive=True),
+        Var("x0", PARAMETER, 0.0, "m", "initial x"),
+        Var("y0", PARAMETER, 0.0, "m", "initial y"),
+        Var("theta0", PARAMETER, 0.0, "rad", "initial heading, counter-clockwise from the x axis"),
+        Var("v_L_cmd", INPUT, 0.0, "m/s", "commanded left wheel speed"),
+        Var("v_R_cmd", INPUT, 0.0, "m/s", "commanded right wheel speed"),
+        Var("x", OUTPUT, unit="m", description="position x", initial_depends=("x0",)),
+        Var("y", OUTPUT, unit="m", description="position y", initial_depends=("y0",)),
+        Var("theta", OUTPUT, unit="rad", description="heading, continuous (not wrapped)",
+            initial_depends=("theta0",)),
+        Var("v_L", OUTPUT, unit="m/s", description="applied left wheel speed, after saturation",
+            depends=("v_L_cmd",), initial_depends=("v_max", "v_L_cmd")),
+        Var("v_R", OUTPUT, unit="m/s", description="applied right wheel speed, after saturation",
+            depends=("v_R_cmd",), initial_depends=("v_max", "v_R_cmd")),
+        Var("v", OUTPUT, unit="m/s", description="forward speed (v_R + v_L)/2",
+            depends=("v_L_cmd", "v_R_cmd"), initial_depends=("v_max", "v_L_cmd", "v_R_cmd")),
+        Var("omega", OUTPUT, unit="rad/s", description="turn rate (v_R - v_L)/b",
+            depends=("v_L_cmd", "v_R_cmd"), initial_depends=("b", "v_max", "v_L_cmd", "v_R_cmd")),
+    )
+
+    # Applied wheel speeds are the saturated commands: direct feed-through.
+    @property
+    def v_L(self):
+        return kinematics.saturate(self.v_L_cmd, self.v_max)
+
+    @property
+    def v_R(self):
+        return kinematics.saturate(self.v_R_cmd, self.v_max)
+
+    @property
+    def v(self):
+        return 0.5 * (self.v_L + self.v_R)
+
+    @property
+    def omega(self):
+        return (self.v_R - self.v_L) / self.b
+
+    def initialize(self):
+        self.x, self.y, self.theta = self.x0, self.y0, self.theta0
+
+    def step(self, t, h):
+        v_max = self.v_max
+        v, omega = kinematics.body_velocity(kinematics.saturate(self.v_L_cmd, v_max),
+                                            kinematics.saturate(self.v_R_cmd, v_max), self.b)
+        self.x, self.y, self.theta = kinematics.arc_step(self.x, self.y, self.theta, v, omega, h)
