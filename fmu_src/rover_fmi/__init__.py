@@ -143,7 +143,7 @@ class TableSlave(Fmi2Slave):
         problems = [msg for msg in (v.check(getattr(self, v.name)) for v in self._parameters) if msg]
         if problems:
             for msg in problems:
-                self.log(f"{self.instance_name}: {msg}", Fmi2Status.error)
+                self.log(msg, Fmi2Status.error)
             raise ValueError("; ".join(problems))
         self.initialize()
 
@@ -165,7 +165,7 @@ class TableSlave(Fmi2Slave):
 
     def _fail(self, message):
         self._failed = True
-        self.log(f"{self.instance_name}: {message}", Fmi2Status.error)
+        self.log(message, Fmi2Status.error)
         return False
 
     def initialize(self):

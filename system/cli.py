@@ -1,0 +1,212 @@
+"""rover-cosim command line: argument parsing and messages only.
+
+Every user error is one line on stderr and a non-zero exit: 2 for usage errors
+(bad options, bad files, bad parameters), 1 for a simulation that failed.
+"""
+import argparse
+import logging
+import math
+import sys
+from pathlib import Path
+
+from . import __version__
+
+EXIT_OK, EXIT_FAILED, EXIT_USAGE = 0, 1, 2
+
+
+class UsageError(Exception):
+    pass
+
+
+class _Parser(argparse.ArgumentParser):
+    def error(self, message):
+        raise UsageError(f"{self.prog}: {message}")
+
+
+def _float(text):
+    try:
+        return float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} is not a number") from None
+
+
+def _time_scale(text):
+    if text == "auto":
+        return "auto"
+    try:
+        return float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} is neither a number nor 'auto'") from None
+
+
+def _add_run_options(p):
+    from rover_models.trajectories import PATHS
+
+    g = p.add_argument_group("case")
+    g.add_argument("--path", default="I", choices=list(PATHS), help="desired trajectory, eq. (22)-(24) (default: I)")
+    g.add_argument("--time-scale", default="auto", type=_time_scale, metavar="S|auto",
+                   help="p_d(t) = P(t/S); 1 is the paper as printed; 'auto' (default) picks the smallest S "
+                        "keeping both wheels within 90%% of v_max")
+    g.add_argument("--guidance", default="tracking", choices=["paper", "tracking"],
+                   help="paper: eq. (25) as printed; tracking (default): velocity field with feed-forward")
+    g.add_argument("--start", default="reference", choices=["reference", "rest"],
+                   help="reference (default): on the path, heading along it, wheels at the path's own "
+                        "speeds; rest: same pose, wheels at 0")
+    g.add_argument("--set", action="append", default=[], metavar="INSTANCE.PARAM=VALUE",
+                   help="set an FMU parameter (instances: plant, controller); repeatable; applied after --start")
+    g = p.add_argument_group("simulation")
+    g.add_argument("--stop-time", type=_float, metavar="T", help="stop time, s (default: one period of the scaled path)")
+    g.add_argument("--step", type=_float, default=0.001, metavar="H", help="communication step, s (default: 0.001)")
+    g.add_argument("--output-interval", type=_float, metavar="DT",
+                   help="recording interval, s; a whole multiple of --step (default: about 2000 rows)")
+    g.add_argument("--algorithm", default="gauss-seidel", choices=["gauss-seidel", "jacobi"],
+                   help="master algorithm (default: gauss-seidel)")
+    g = p.add_argument_group("FMUs")
+    g.add_argument("--plant", type=Path, metavar="FMU", help="plant FMU (default: build/fmus/RoverPlant.fmu, built if missing)")
+    g.add_argument("--controller", type=Path, metavar="FMU",
+                   help="controller FMU with the IntegralController ports (default: build/fmus/IntegralController.fmu)")
+
+
+def build_parser():
+    parser = _Parser(prog="rover-cosim",
+                     description="Co-simulate the Sharaf-Raheem-Majeed integral controller and the Rover 5 "
+                                 "kinematics as FMI 2.0 co-simulation FMUs (the paper's Figure 3).")
+    parser.add_argument("--version", action="version", version=f"rover-cosim {__version__}")
+    parser.add_argument("-v", "--verbose", action="store_true", help="show FMU log messages")
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND", parser_class=_Parser)
+
+    p = sub.add_parser("build", help="build RoverPlant.fmu and IntegralController.fmu",
+                       description="Build the FMUs with pythonfmu (byte-reproducible).")
+    p.add_argument("--out", type=Path, default=Path("build/fmus"), metavar="DIR", help="output folder (default: build/fmus)")
+
+    p = sub.add_parser("run", help="run one co-simulation of Figure 3",
+                       description="Run trajectory source -> controller FMU -> plant FMU -> controller, "
+                                   "print a summary and optionally write a CSV with a JSON sidecar.")
+    _add_run_options(p)
+    p.add_argument("--out", type=Path, metavar="FILE.csv", help="write the results here (and FILE.json beside it)")
+    return parser
+
+
+def _cmd_build(args):
+    from rover_cosim_build import build_fmus
+
+    for path in build_fmus.build(args.out):
+        print(path)
+    return EXIT_OK
+
+
+def _config_from(args):
+    from .scenario import RunConfig, parse_set
+
+    sets = {}
+    for text in args.set:
+        inst, param, value = parse_set(text)
+        sets[f"{inst}.{param}"] = value
+    return RunConfig(path=args.path, time_scale=args.time_scale, stop_time=args.stop_time, step=args.step,
+                     output_interval=args.output_interval, guidance=args.guidance, algorithm=args.algorithm,
+                     start=args.start, sets=sets, plant=args.plant, controller=args.controller)
+
+
+class _Progress:
+    def __init__(self, stop_time):
+        self.stop_time = stop_time
+        self.enabled = sys.stderr.isatty()
+
+    def __call__(self, k, n):
+        if self.enabled:
+            sys.stderr.write(f"\r  {100 * k // n:3d} %  t = {self.stop_time * k / n:.1f} s")
+            sys.stderr.flush()
+
+    def done(self):
+        if self.enabled:
+            sys.stderr.write("\r" + " " * 40 + "\r")
+
+
+def _fmt(x, unit=""):
+    return f"{x:.3e}{unit}" if math.isfinite(x) else "nan"
+
+
+def summary(case, metrics, result):
+    m = metrics
+    lines = [
+        f"path {case.config.path}, guidance {case.config.guidance}, start {case.config.start}, "
+        f"{case.config.algorithm}, h = {case.config.step:g} s, {result.steps} steps to t = {result.end_time:.6g} s",
+        f"time scale        s = {case.time_scale:g}  (auto: {case.auto_time_scale:g})",
+        f"tracking error    max {_fmt(m.max_error, ' m')}   RMS {_fmt(m.rms_error, ' m')}   "
+        f"(max |z1| {_fmt(m.max_abs_z1, ' m')}, max |z2| {_fmt(m.max_abs_z2, ' m')})",
+        f"wheel speed       max |v| {m.max_wheel:.5f} m/s  (limit {m.v_max:g} m/s), "
+        f"saturated {100 * m.saturated_fraction:.1f} % of the time",
+        f"wall time         {result.wall_time:.2f} s ({1e6 * result.wall_time / max(result.steps, 1):.1f} us per step)",
+    ]
+    return "\n".join(lines)
+
+
+def _cmd_run(args):
+    from .master import SimulationFailed
+    from .results import write_csv, write_sidecar
+    from .scenario import prepare, run_case
+
+    config = _config_from(args)
+    case = prepare(config, log=lambda msg: print(msg, file=sys.stderr))
+    limit = case.parameters["plant"]["v_max"]
+    if case.peak_wheel_demand > limit:
+        print(f"note: at time scale {case.time_scale:g}, path {config.path} needs wheel speeds up to "
+              f"{case.peak_wheel_demand:.3g} m/s, {case.peak_wheel_demand / limit:.1f} x the limit of {limit:g} m/s; "
+              f"the wheels will saturate (--time-scale auto gives {case.auto_time_scale:g}). Running anyway.",
+              file=sys.stderr)
+    progress = _Progress(case.stop_time)
+    try:
+        result, metrics, meta = run_case(case, progress=progress)
+        code = EXIT_OK
+    except SimulationFailed as exc:
+        result, metrics, meta = exc.result, exc.metrics, exc.metadata
+        code = EXIT_FAILED
+    finally:
+        progress.done()
+    if args.out is not None:
+        write_csv(args.out, result.columns, result.data)
+        write_sidecar(args.out, meta)
+    print(summary(case, metrics, result))
+    if args.out is not None:
+        print(f"results           {args.out} ({len(result.data)} rows), metadata {Path(args.out).with_suffix('.json')}")
+    if code != EXIT_OK:
+        kept = f"; {len(result.data)} rows up to t = {result.data[-1, 0]:.6g} s kept in {args.out}" \
+            if args.out is not None and len(result.data) else ""
+        print(f"rover-cosim: simulation {result.status}: {result.reason}{kept}", file=sys.stderr)
+    return code
+
+
+COMMANDS = {"build": _cmd_build, "run": _cmd_run}
+
+
+def main(argv=None):
+    from .components import FMUError, StepFailed
+    from .scenario import ConfigError
+
+    parser = build_parser()
+    try:
+        args = parser.parse_args(argv)
+        logging.basicConfig(level=logging.DEBUG if args.verbose else logging.WARNING,
+                            format="%(levelname)s %(name)s: %(message)s")
+        if not args.verbose:  # FMU messages reach the user through the one-line error
+            logging.getLogger("rover_cosim.fmu").setLevel(logging.CRITICAL + 1)
+        if args.command is None:
+            parser.print_help()
+            return EXIT_USAGE
+        return COMMANDS[args.command](args)
+    except (UsageError, ConfigError, FMUError) as exc:
+        print(f"rover-cosim: {exc}" if not str(exc).startswith("rover-cosim") else str(exc), file=sys.stderr)
+        return EXIT_USAGE
+    except StepFailed as exc:  # during initialization: the FMU rejected a parameter
+        print(f"rover-cosim: {exc}", file=sys.stderr)
+        return EXIT_USAGE if exc.function == "initialization" else EXIT_FAILED
+    except KeyboardInterrupt:
+        print("rover-cosim: interrupted", file=sys.stderr)
+        return 130
+    except OSError as exc:
+        print(f"rover-cosim: {exc.strerror or exc}: {exc.filename or ''}".rstrip(": "), file=sys.stderr)
+        return EXIT_FAILED
+
+
+if __name__ == "__main__":
+    sys.exit(main())

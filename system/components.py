@@ -1,0 +1,363 @@
+"""Things the master can step: an FMI 2.0 co-simulation FMU (through fmpy) or a Python block.
+
+Every component exposes the same small interface:
+
+* ``inputs``, ``outputs``, ``parameters``: port names (and parameter start values);
+* ``set_parameters(values)`` before ``initialize(start_time, stop_time)``;
+* ``bind(inputs, outputs)``: ctypes arrays the master reads and writes directly;
+  ``push()`` sends the bound input values, ``pull()`` refreshes the bound outputs;
+* ``step(t, h)``: advance from t to t + h;
+* ``read(names)``: current values of any outputs (for recording);
+* ``close()``: free everything, idempotent.
+
+Values live in ctypes ``c_double`` arrays so that the hot loop does no
+allocation and calls the FMI functions without fmpy's per-call wrappers.
+"""
+import ctypes
+import logging
+import math
+import shutil
+import tempfile
+import zipfile
+from collections import deque
+from pathlib import Path
+
+from fmpy import extract, read_model_description
+from fmpy.fmi2 import FMU2Slave, fmi2CallbackFunctions, fmi2CallbackLoggerTYPE, fmi2CallbackAllocateMemoryTYPE, fmi2CallbackFreeMemoryTYPE
+
+log = logging.getLogger("rover_cosim.fmu")
+
+_STATUS = {0: "OK", 1: "Warning", 2: "Discard", 3: "Error", 4: "Fatal", 5: "Pending"}
+_LEVEL = {0: logging.DEBUG, 1: logging.WARNING, 2: logging.WARNING, 3: logging.ERROR, 4: logging.CRITICAL}
+
+
+class FMUError(Exception):
+    """An FMU file that cannot be used: missing, not an FMU, wrong kind, wrong ports."""
+
+
+class StepFailed(Exception):
+    """A component returned a status worse than Warning.
+
+    Attributes
+    ----------
+    instance : str
+    time : float
+        The communication point at which the call failed.
+    status : str
+    messages : list of str
+        The FMU's own log messages around the failure.
+    """
+
+    def __init__(self, instance, function, time, status, messages):
+        self.instance = instance
+        self.function = function
+        self.time = time
+        self.status = status
+        self.messages = [" ".join(m.split()) for m in messages]
+        # pythonfmu adds a generic line for any Python exception; the FMU's own
+        # messages say more.
+        own = [m for m in self.messages if not m.startswith("Fatal py exception")]
+        detail = f": {'; '.join(own or self.messages)}" if self.messages else ""
+        if function == "initialization":
+            super().__init__(f"{instance}: initialization failed ({status}){detail}")
+        else:
+            super().__init__(f"{instance}: {function} failed ({status}) at t = {time:.9g} s{detail}")
+
+
+def _libc_memory():
+    libc = ctypes.CDLL(None)
+    libc.calloc.restype = ctypes.c_void_p
+    libc.calloc.argtypes = [ctypes.c_size_t, ctypes.c_size_t]
+    libc.free.argtypes = [ctypes.c_void_p]
+    return libc.calloc, libc.free
+
+
+_CALLOC, _FREE = _libc_memory()
+
+
+#: instance name -> deque of that instance's recent log messages.
+_SINKS = {}
+
+
+def _logger(env, instance_name, status, category, message):
+    name = instance_name.decode("utf-8", "replace") if instance_name else "?"
+    text = message.decode("utf-8", "replace") if message else ""
+    log.log(_LEVEL.get(status, logging.INFO), "[%s] %s", name, text)
+    sink = _SINKS.get(name)
+    if sink is not None:
+        sink.append(text)
+
+
+def _make_callbacks():
+    """One FMI 2.0 callback structure for every instance.
+
+    fmpy's logger proxy (which formats printf-style messages in C, since
+    variadic arguments cannot reach ctypes) keeps a single Python logger
+    globally, so messages are routed to their instance by instance name.
+    """
+    callbacks = fmi2CallbackFunctions()
+    callbacks.logger = fmi2CallbackLoggerTYPE(_logger)
+    callbacks.allocateMemory = fmi2CallbackAllocateMemoryTYPE(_CALLOC)
+    callbacks.freeMemory = fmi2CallbackFreeMemoryTYPE(_FREE)
+    try:
+        from fmpy.logging import addLoggerProxy
+        addLoggerProxy(ctypes.byref(callbacks))
+    except Exception:  # pragma: no cover - platform without the proxy library
+        pass
+    return callbacks
+
+
+_CALLBACKS = _make_callbacks()
+
+
+def read_fmu(path):
+    """Check that ``path`` is an FMI 2.0 co-simulation FMU; return its model description.
+
+    Raises
+    ------
+    FMUError
+        With one line saying what is wrong.
+    """
+    path = Path(path)
+    if not path.is_file():
+        raise FMUError(f"FMU file {path} does not exist")
+    if not zipfile.is_zipfile(path):
+        raise FMUError(f"{path} is not an FMU: not a zip archive")
+    with zipfile.ZipFile(path) as archive:
+        if "modelDescription.xml" not in archive.namelist():
+            raise FMUError(f"{path} is not an FMU: it has no modelDescription.xml")
+    try:
+        md = read_model_description(str(path), validate=False)
+    except Exception as exc:
+        raise FMUError(f"{path}: cannot read modelDescription.xml: {exc}") from None
+    if md.fmiVersion != "2.0":
+        raise FMUError(f"{path} is an FMI {md.fmiVersion} FMU; rover-cosim runs FMI 2.0 co-simulation FMUs")
+    if md.coSimulation is None:
+        raise FMUError(f"{path} is a Model Exchange-only FMU; rover-cosim needs FMI 2.0 co-simulation")
+    return md
+
+
+class FMUComponent:
+    """An FMI 2.0 co-simulation FMU instance, loaded by path with fmpy."""
+
+    def __init__(self, name, path):
+        self.name = name
+        self.path = Path(path)
+        self.model_description = read_fmu(self.path)
+        md = self.model_description
+        self.guid = md.guid
+        self._vars = {v.name: v for v in md.modelVariables}
+        self.inputs = [v.name for v in md.modelVariables if v.causality == "input"]
+        self.outputs = [v.name for v in md.modelVariables if v.causality == "output"]
+        self.parameters = {v.name: _start(v) for v in md.modelVariables if v.causality == "parameter"}
+        self.messages = deque(maxlen=20)
+        self._fmu = None
+        self._unzip_dir = None
+        self._instantiated = False
+        self._initialized = False
+
+    # -- life cycle -------------------------------------------------------------
+
+    def instantiate(self):
+        self._unzip_dir = tempfile.mkdtemp(prefix=f"rover_cosim_{self.name}_")
+        try:
+            extract(str(self.path), self._unzip_dir)
+        except Exception as exc:
+            self.close()
+            raise FMUError(f"{self.path}: cannot extract: {exc}") from None
+        md = self.model_description
+        _SINKS[self.name] = self.messages
+        try:
+            self._fmu = FMU2Slave(guid=md.guid, unzipDirectory=self._unzip_dir,
+                                  modelIdentifier=md.coSimulation.modelIdentifier,
+                                  instanceName=self.name)
+            self._fmu.instantiate(callbacks=_CALLBACKS, loggingOn=True)
+        except Exception as exc:
+            self.close()
+            raise FMUError(f"{self.path}: cannot instantiate: {exc}") from None
+        self._instantiated = True
+        fns = self._fmu._functions
+        self._c = self._fmu.component
+        self._set_real = fns["fmi2SetReal"]
+        self._get_real = fns["fmi2GetReal"]
+        self._do_step = fns["fmi2DoStep"]
+        return self
+
+    def set_parameters(self, values):
+        """Set parameters by name (before initialization)."""
+        for name, value in values.items():
+            var = self._vars.get(name)
+            if var is None or var.causality != "parameter":
+                raise FMUError(f"{self.name} has no parameter {name!r}; it has: {', '.join(self.parameters)}")
+            if var.type == "Real":
+                status = self._fmu.fmi2SetReal(self._c, (ctypes.c_uint * 1)(var.valueReference), 1,
+                                               (ctypes.c_double * 1)(float(value)))
+            elif var.type in ("Integer", "Enumeration"):
+                if float(value) != int(float(value)):
+                    raise FMUError(f"parameter {self.name}.{name} = {value!r} must be an integer")
+                status = self._fmu.fmi2SetInteger(self._c, (ctypes.c_uint * 1)(var.valueReference), 1,
+                                                  (ctypes.c_int * 1)(int(float(value))))
+            elif var.type == "Boolean":
+                status = self._fmu.fmi2SetBoolean(self._c, (ctypes.c_uint * 1)(var.valueReference), 1,
+                                                  (ctypes.c_int * 1)(1 if value else 0))
+            else:
+                raise FMUError(f"parameter {self.name}.{name} has unsupported type {var.type}")
+            self._check(status, f"fmi2Set{var.type}({name})", 0.0)
+
+    def initialize(self, start_time, stop_time=None):
+        try:
+            self._fmu.setupExperiment(startTime=start_time, stopTime=stop_time)
+            self._fmu.enterInitializationMode()
+            self._fmu.exitInitializationMode()
+        except Exception as exc:
+            status = getattr(exc, "status", None)
+            raise StepFailed(self.name, "initialization", start_time,
+                             _STATUS.get(status, str(exc)), self.messages) from None
+        self._initialized = True
+
+    def close(self):
+        """Terminate and free the instance, unload it and delete its folder. Safe to call twice."""
+        fmu, self._fmu = self._fmu, None
+        if fmu is not None:
+            try:
+                if self._initialized:
+                    fmu.fmi2Terminate(fmu.component)
+            except Exception:  # an FMU in Error/Fatal may refuse; free it anyway
+                pass
+            try:
+                if self._instantiated:
+                    fmu.fmi2FreeInstance(fmu.component)
+            except Exception:
+                pass
+            try:
+                fmu.freeLibrary()
+            except Exception:
+                pass
+        self._instantiated = self._initialized = False
+        if _SINKS.get(self.name) is self.messages:
+            del _SINKS[self.name]
+        if self._unzip_dir is not None:
+            shutil.rmtree(self._unzip_dir, ignore_errors=True)
+            self._unzip_dir = None
+
+    # -- data exchange ----------------------------------------------------------
+
+    def _refs(self, names, causality):
+        missing = [n for n in names if n not in self._vars or self._vars[n].causality != causality]
+        if missing:
+            raise FMUError(f"{self.path.name} ({self.name}) lacks the {causality}s "
+                           f"{', '.join(missing)} that the diagram connects")
+        bad = [n for n in names if self._vars[n].type != "Real"]
+        if bad:
+            raise FMUError(f"{self.name}: ports {', '.join(bad)} are not Real")
+        return [self._vars[n].valueReference for n in names]
+
+    def bind(self, inputs, outputs):
+        """Allocate the arrays for the ports exchanged every step; return (in_values, out_values)."""
+        self._in_vr = (ctypes.c_uint * len(inputs))(*self._refs(inputs, "input"))
+        self._in_val = (ctypes.c_double * len(inputs))()
+        self._n_in = len(inputs)
+        self._out_vr = (ctypes.c_uint * len(outputs))(*self._refs(outputs, "output"))
+        self._out_val = (ctypes.c_double * len(outputs))()
+        self._n_out = len(outputs)
+        return self._in_val, self._out_val
+
+    def push(self, t):
+        if self._n_in:
+            self._check(self._set_real(self._c, self._in_vr, self._n_in, self._in_val), "fmi2SetReal", t)
+
+    def pull(self, t):
+        if self._n_out:
+            self._check(self._get_real(self._c, self._out_vr, self._n_out, self._out_val), "fmi2GetReal", t)
+
+    def step(self, t, h):
+        status = self._do_step(self._c, t, h, 1)
+        if status > 1:
+            self._check(status, "fmi2DoStep", t)
+
+    def reader(self, names):
+        """Return a function giving the current values of output ports ``names``, as a list."""
+        vr = (ctypes.c_uint * len(names))(*self._refs(names, "output"))
+        val = (ctypes.c_double * len(names))()
+        n = len(names)
+
+        def read(t):
+            self._check(self._get_real(self._c, vr, n, val), "fmi2GetReal", t)
+            return val[:]
+        return read
+
+    def _check(self, status, function, t):
+        if status > 1:
+            raise StepFailed(self.name, function, t, _STATUS.get(status, str(status)), self.messages)
+
+
+def _start(var):
+    if var.start is None:
+        return None
+    try:
+        return float(var.start)
+    except (TypeError, ValueError):
+        return var.start
+
+
+class TrajectoryBlock:
+    """The desired trajectory as a Python block: outputs p_d, p_d', p_d'' at its current time.
+
+    Stateless in the FMI sense: after ``step(t, h)`` its outputs are at t + h.
+    """
+
+    outputs = ["x_d", "y_d", "xdot_d", "ydot_d", "xddot_d", "yddot_d"]
+    inputs = []
+
+    def __init__(self, name, trajectory):
+        self.name = name
+        self.trajectory = trajectory
+        self.parameters = {}
+        self.messages = ()
+        self._values = (ctypes.c_double * len(self.outputs))()
+        self._evaluate = trajectory.evaluate
+
+    def instantiate(self):
+        return self
+
+    def set_parameters(self, values):
+        if values:
+            raise FMUError(f"{self.name} has no parameters; got {', '.join(values)}")
+
+    def initialize(self, start_time, stop_time=None):
+        self._values[:] = self._evaluate(start_time)
+        if not all(math.isfinite(v) for v in self._values):
+            raise StepFailed(self.name, "initialization", start_time, "Error", ["non-finite reference"])
+
+    def bind(self, inputs, outputs):
+        if inputs:
+            raise FMUError(f"{self.name} has no inputs")
+        self._index = [self.outputs.index(n) for n in outputs]
+        self._bound = (ctypes.c_double * len(outputs))()
+        self._refresh()
+        return (ctypes.c_double * 0)(), self._bound
+
+    def _refresh(self):
+        values, bound = self._values, self._bound
+        for j, i in enumerate(self._index):
+            bound[j] = values[i]
+
+    def push(self, t):
+        pass
+
+    def pull(self, t):
+        self._refresh()
+
+    def step(self, t, h):
+        self._values[:] = self._evaluate(t + h)
+
+    def reader(self, names):
+        index = [self.outputs.index(n) for n in names]
+        values = self._values
+
+        def read(t):
+            return [values[i] for i in index]
+        return read
+
+    def close(self):
+        pass

@@ -1,0 +1,83 @@
+"""A co-simulation diagram as data: instances, their parameters, and port-to-port connections.
+
+The master steps whatever diagram it is given.  Swapping a controller changes
+the data (the FMU path of the ``controller`` instance), not the code.
+"""
+from dataclasses import dataclass, field
+from pathlib import Path
+
+#: The paper's Simulink Figure 3: trajectory source -> controller -> plant -> controller.
+FIGURE3_CONNECTIONS = (
+    ("trajectory.x_d", "controller.x_d"),
+    ("trajectory.y_d", "controller.y_d"),
+    ("trajectory.xdot_d", "controller.xdot_d"),
+    ("trajectory.ydot_d", "controller.ydot_d"),
+    ("trajectory.xddot_d", "controller.xddot_d"),
+    ("trajectory.yddot_d", "controller.yddot_d"),
+    ("plant.x", "controller.x"),
+    ("plant.y", "controller.y"),
+    ("plant.theta", "controller.theta"),
+    ("controller.v_L_cmd", "plant.v_L_cmd"),
+    ("controller.v_R_cmd", "plant.v_R_cmd"),
+)
+
+#: Gauss-Seidel order.  Each component's outputs hold at its own current time,
+#: and each is fed the newest outputs of the others.  With this order the
+#: controller sees pose and reference at the same instant t_k, the plant then
+#: gets the command just computed, and the (stateless) source moves on to t_k+1.
+FIGURE3_ORDER = ("controller", "plant", "trajectory")
+
+
+@dataclass
+class Instance:
+    """One block of the diagram.
+
+    ``fmu`` is the path of an FMI 2.0 co-simulation FMU; ``block`` a Python
+    object with the component interface of :mod:`rover_cosim.components`.
+    Exactly one of the two is set.
+    """
+
+    name: str
+    fmu: Path = None
+    block: object = None
+    parameters: dict = field(default_factory=dict)
+
+    def __post_init__(self):
+        if (self.fmu is None) == (self.block is None):
+            raise ValueError(f"instance {self.name}: give exactly one of fmu= or block=")
+
+
+@dataclass
+class Diagram:
+    instances: list
+    connections: tuple = FIGURE3_CONNECTIONS
+    order: tuple = FIGURE3_ORDER
+
+    def __post_init__(self):
+        names = [i.name for i in self.instances]
+        if len(set(names)) != len(names):
+            raise ValueError(f"instance names must be unique, got {names}")
+        if sorted(self.order) != sorted(names):
+            raise ValueError(f"order {list(self.order)} must list every instance of {names} once")
+        for src, dst in self.connections:
+            for port in (src, dst):
+                inst, _, name = port.partition(".")
+                if inst not in names or not name:
+                    raise ValueError(f"connection {src} -> {dst}: {port!r} is not INSTANCE.PORT "
+                                     f"with an instance in {names}")
+        targets = [dst for _, dst in self.connections]
+        doubled = sorted({d for d in targets if targets.count(d) > 1})
+        if doubled:
+            raise ValueError(f"inputs connected more than once: {', '.join(doubled)}")
+
+    def instance(self, name):
+        for inst in self.instances:
+            if inst.name == name:
+                return inst
+        raise KeyError(name)
+
+
+def split_port(port):
+    """'plant.x' -> ('plant', 'x')."""
+    inst, _, name = port.partition(".")
+    return inst, name

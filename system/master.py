@@ -1,0 +1,276 @@
+"""Fixed-step co-simulation master: Gauss-Seidel or Jacobi over any :class:`Diagram`.
+
+Time is an integer count, t_k = t0 + k h.  Each component's outputs hold at its
+own current time.
+
+* **Jacobi**: every component gets the others' outputs at t_k, then all step.
+* **Gauss-Seidel**: components step in ``diagram.order``; each gets the newest
+  outputs of the others (for Figure 3: controller with pose and reference at
+  t_k, then plant with the command just computed, then the source).
+
+At every output point the master first gives every component its inputs from
+the current outputs (so that outputs with direct feed-through are consistent),
+then records one row of all outputs at t_k.
+
+The master knows no robot: the ports it exchanges come from the connections,
+and per-step statistics are left to a ``monitor``.
+"""
+import math
+import time as _time
+
+import numpy as np
+
+from .components import FMUComponent, StepFailed, FMUError
+from .diagram import split_port
+
+ALGORITHMS = ("gauss-seidel", "jacobi")
+
+
+class RunResult:
+    """Recorded samples and how the run ended.
+
+    Attributes
+    ----------
+    columns : list of str
+        ``time`` first, then every output, named by port (``instance.port``
+        where a port name is not unique).
+    data : numpy.ndarray, shape (rows, len(columns))
+    status : {"complete", "failed", "interrupted"}
+    reason : str or None
+    steps : int
+        Communication steps completed.
+    end_time : float
+        Time reached, t0 + steps*h.
+    wall_time : float
+        Seconds spent stepping (initialization excluded).
+    """
+
+    def __init__(self, columns, data, status, reason, steps, end_time, wall_time, sources):
+        self.columns = columns
+        self.data = data
+        self.status = status
+        self.reason = reason
+        self.steps = steps
+        self.end_time = end_time
+        self.wall_time = wall_time
+        #: column name -> "instance.port"
+        self.sources = sources
+
+    def __getitem__(self, name):
+        return self.data[:, self.columns.index(name)]
+
+    @property
+    def complete(self):
+        return self.status == "complete"
+
+
+class SimulationFailed(Exception):
+    """The run stopped early.  ``result`` holds every row recorded up to then."""
+
+    def __init__(self, message, result):
+        super().__init__(message)
+        self.result = result
+
+
+def steps_between(start, stop, h):
+    """Number of steps of size h from start to stop; stop must be a whole number of steps (1e-9 slack)."""
+    n = round((stop - start) / h)
+    if n < 1 or abs(start + n * h - stop) > 1e-9 * max(1.0, abs(stop)):
+        raise ValueError(f"stop time {stop!r} is not a whole number of steps of {h!r} from {start!r}")
+    return n
+
+
+def interval_steps(output_interval, h):
+    """The output interval as a whole number of steps."""
+    m = round(output_interval / h)
+    if m < 1 or abs(m * h - output_interval) > 1e-9 * max(output_interval, h):
+        raise ValueError(f"output interval {output_interval!r} is not a whole multiple of the step {h!r}")
+    return m
+
+
+class Master:
+    """Step a diagram.
+
+    Parameters
+    ----------
+    diagram : Diagram
+    """
+
+    def __init__(self, diagram):
+        self.diagram = diagram
+
+    def _create(self):
+        comps = {}
+        try:
+            for inst in self.diagram.instances:
+                comp = FMUComponent(inst.name, inst.fmu) if inst.fmu is not None else inst.block
+                comps[inst.name] = comp
+                comp.instantiate()
+                comp.set_parameters(inst.parameters)
+        except BaseException:
+            for comp in reversed(list(comps.values())):
+                comp.close()
+            raise
+        return comps
+
+    def run(self, stop_time, step, start_time=0.0, output_interval=None, algorithm="gauss-seidel",
+            monitor=None, progress=None):
+        """Run from ``start_time`` to ``stop_time`` with communication step ``step``.
+
+        Parameters
+        ----------
+        output_interval : float, optional
+            A whole multiple of ``step`` (default: ``step``).  The last step is
+            always recorded.
+        monitor : object, optional
+            ``monitor.attach(ports)`` gets ``{"inst.port": (array, index)}`` for
+            every port in ``monitor.ports``; ``monitor.update()`` is called at
+            t0 and after every step.
+        progress : callable, optional
+            ``progress(k, n)`` about a hundred times per run.
+
+        Returns
+        -------
+        RunResult
+
+        Raises
+        ------
+        SimulationFailed
+            A component failed, or the run was interrupted (Ctrl-C); ``.result``
+            holds the rows recorded so far, complete rows only.
+        """
+        if algorithm not in ALGORITHMS:
+            raise ValueError(f"algorithm must be one of {', '.join(ALGORITHMS)}, got {algorithm!r}")
+        if not (step > 0 and math.isfinite(step)):
+            raise ValueError(f"step must be a finite number > 0, got {step!r}")
+        n = steps_between(start_time, stop_time, step)
+        m = interval_steps(output_interval if output_interval is not None else step, step)
+        comps = self._create()
+        try:
+            return self._run(comps, n, m, start_time, stop_time, step, algorithm, monitor, progress)
+        finally:
+            for comp in reversed(list(comps.values())):
+                comp.close()
+
+    def _run(self, comps, n, m, t0, stop_time, h, algorithm, monitor, progress):
+        diagram = self.diagram
+        for comp in comps.values():
+            comp.initialize(t0, stop_time)
+
+        # Ports exchanged each step: connected ones plus what the monitor watches.
+        bound_in = {name: [] for name in comps}
+        bound_out = {name: [] for name in comps}
+        for src, dst in diagram.connections:
+            si, sp = split_port(src)
+            di, dp = split_port(dst)
+            for inst, port, table in ((si, sp, bound_out), (di, dp, bound_in)):
+                if inst not in comps:
+                    raise FMUError(f"connection {src} -> {dst} names unknown instance {inst}")
+                if port not in table[inst]:
+                    table[inst].append(port)
+        watched = list(getattr(monitor, "ports", ())) if monitor is not None else []
+        for port in watched:
+            inst, name = split_port(port)
+            if name not in bound_out[inst]:
+                bound_out[inst].append(name)
+        arrays = {name: comps[name].bind(bound_in[name], bound_out[name]) for name in comps}
+
+        # moves[dst_instance] = [(dst_index, src_array, src_index), ...]
+        moves = {name: [] for name in comps}
+        for src, dst in diagram.connections:
+            si, sp = split_port(src)
+            di, dp = split_port(dst)
+            moves[di].append((bound_in[di].index(dp), arrays[si][1], bound_out[si].index(sp)))
+
+        # Recording: every output of every component.
+        columns, sources, readers = ["time"], {}, []
+        all_ports = [(name, p) for name in comps for p in comps[name].outputs]
+        counts = {}
+        for _, p in all_ports:
+            counts[p] = counts.get(p, 0) + 1
+        for name in comps:
+            outs = list(comps[name].outputs)
+            readers.append(comps[name].reader(outs) if outs else (lambda t: []))
+            for p in outs:
+                col = p if counts[p] == 1 else f"{name}.{p}"
+                columns.append(col)
+                sources[col] = f"{name}.{p}"
+        rows = n // m + 2
+        data = np.empty((rows, len(columns)))
+        row = 0
+
+        order = [comps[name] for name in diagram.order]
+        plan = [(comps[name], arrays[name][0], moves[name]) for name in diagram.order]
+
+        def transfer_all(t):
+            for comp, inputs, mv in plan:
+                for di, sa, si in mv:
+                    inputs[di] = sa[si]
+                comp.push(t)
+
+        def record(t):
+            nonlocal row
+            transfer_all(t)
+            values = [t]
+            for read in readers:
+                values.extend(read(t))
+            data[row] = values
+            row += 1
+
+        for comp in order:
+            comp.pull(t0)
+        if monitor is not None:
+            monitor.attach({port: (arrays[split_port(port)[0]][1],
+                                   bound_out[split_port(port)[0]].index(split_port(port)[1]))
+                            for port in watched})
+            update = monitor.update
+            update()
+        record(t0)
+
+        tick = max(1, n // 100)
+        k = 0
+        status, reason = "complete", None
+        started = _time.perf_counter()
+        try:
+            if algorithm == "gauss-seidel":
+                for k in range(n):
+                    t = t0 + k * h
+                    for comp, inputs, mv in plan:
+                        for di, sa, si in mv:
+                            inputs[di] = sa[si]
+                        comp.push(t)
+                        comp.step(t, h)
+                        comp.pull(t)
+                    if monitor is not None:
+                        update()
+                    if (k + 1) % m == 0 or k + 1 == n:
+                        record(t0 + (k + 1) * h)
+                    if progress is not None and (k + 1) % tick == 0:
+                        progress(k + 1, n)
+            else:
+                for k in range(n):
+                    t = t0 + k * h
+                    for comp, inputs, mv in plan:
+                        for di, sa, si in mv:
+                            inputs[di] = sa[si]
+                        comp.push(t)
+                    for comp in order:
+                        comp.step(t, h)
+                    for comp in order:
+                        comp.pull(t)
+                    if monitor is not None:
+                        update()
+                    if (k + 1) % m == 0 or k + 1 == n:
+                        record(t0 + (k + 1) * h)
+                    if progress is not None and (k + 1) % tick == 0:
+                        progress(k + 1, n)
+            k = n
+        except StepFailed as exc:
+            status, reason = "failed", str(exc)
+        except KeyboardInterrupt:
+            status, reason = "interrupted", f"interrupted (Ctrl-C) at t = {t0 + k * h:.9g} s"
+        wall = _time.perf_counter() - started
+        result = RunResult(columns, data[:row], status, reason, k, t0 + k * h, wall, sources)
+        if status != "complete":
+            raise SimulationFailed(reason, result)
+        return result

@@ -1,0 +1,131 @@
+"""Results: tracking metrics computed every step, CSV files and their JSON sidecars.
+
+CSV format (fmi-cross-check style): a header of quoted names, ``time`` first,
+no units row, values with 17 significant digits.  Every CSV has a sidecar
+``<name>.json`` saying how it was made and whether the run completed.
+"""
+import csv
+import hashlib
+import json
+import math
+import os
+from pathlib import Path
+
+import numpy as np
+
+#: A wheel counts as saturated when |v| >= v_max * (1 - SATURATION_TOL).
+SATURATION_TOL = 1e-9
+
+
+class TrackingMetrics:
+    """Per-step tracking error and wheel effort of a Figure 3 run.
+
+    Watches ``plant.x``, ``plant.y``, ``plant.v_L``, ``plant.v_R`` and the
+    trajectory's ``x_d``, ``y_d``, at t0 and after every communication step.
+    The error is e = |p - p_d| (Euclidean, m).
+    """
+
+    ports = ("plant.x", "plant.y", "trajectory.x_d", "trajectory.y_d", "plant.v_L", "plant.v_R")
+
+    def __init__(self, v_max):
+        self.v_max = v_max
+        self._limit = v_max * (1.0 - SATURATION_TOL)
+        self.samples = 0
+        self.max_error = 0.0
+        self.max_abs_z1 = 0.0
+        self.max_abs_z2 = 0.0
+        self._sum_e2 = 0.0
+        self.max_wheel = 0.0
+        self.saturated = 0
+
+    def attach(self, refs):
+        self._refs = [refs[p] for p in self.ports]
+
+    def update(self):
+        (ax, ix), (ay, iy), (axd, ixd), (ayd, iyd), (al, il), (ar, ir) = self._refs
+        z1 = ax[ix] - axd[ixd]
+        z2 = ay[iy] - ayd[iyd]
+        z1 = -z1 if z1 < 0.0 else z1
+        z2 = -z2 if z2 < 0.0 else z2
+        if z1 > self.max_abs_z1:
+            self.max_abs_z1 = z1
+        if z2 > self.max_abs_z2:
+            self.max_abs_z2 = z2
+        e2 = z1 * z1 + z2 * z2
+        self._sum_e2 += e2
+        if e2 > self.max_error * self.max_error:
+            self.max_error = math.sqrt(e2)
+        wheel = max(abs(al[il]), abs(ar[ir]))
+        if wheel > self.max_wheel:
+            self.max_wheel = wheel
+        if wheel >= self._limit:
+            self.saturated += 1
+        self.samples += 1
+
+    @property
+    def rms_error(self):
+        return math.sqrt(self._sum_e2 / self.samples) if self.samples else float("nan")
+
+    @property
+    def saturated_fraction(self):
+        return self.saturated / self.samples if self.samples else float("nan")
+
+    def as_dict(self):
+        return {
+            "max_error_m": self.max_error,
+            "rms_error_m": self.rms_error,
+            "max_abs_z1_m": self.max_abs_z1,
+            "max_abs_z2_m": self.max_abs_z2,
+            "max_wheel_speed_m_s": self.max_wheel,
+            "v_max_m_s": self.v_max,
+            "saturated_fraction": self.saturated_fraction,
+            "samples": self.samples,
+        }
+
+
+def write_csv(path, columns, data):
+    """Write a results CSV atomically: quoted header, ``time`` first, %.17g values.
+
+    The file appears complete or not at all (written to a temporary name, then renamed).
+    """
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_name(path.name + ".part")
+    with open(tmp, "w", newline="") as f:
+        writer = csv.writer(f, quoting=csv.QUOTE_NONNUMERIC, lineterminator="\n")
+        writer.writerow(columns)
+        if len(data):
+            np.savetxt(f, np.asarray(data), delimiter=",", fmt="%.17g")
+    os.replace(tmp, path)
+    return path
+
+
+def read_csv(path):
+    """Read a results CSV; return (columns, data)."""
+    with open(path, newline="") as f:
+        columns = next(csv.reader(f))
+        data = np.loadtxt(f, delimiter=",", ndmin=2)
+    if data.size == 0:
+        data = np.empty((0, len(columns)))
+    return columns, data
+
+
+def sha256(path):
+    digest = hashlib.sha256()
+    with open(path, "rb") as f:
+        for chunk in iter(lambda: f.read(1 << 20), b""):
+            digest.update(chunk)
+    return digest.hexdigest()
+
+
+def sidecar_path(csv_path):
+    return Path(csv_path).with_suffix(".json")
+
+
+def write_sidecar(csv_path, metadata):
+    """Write ``<csv>.json`` next to the CSV (sorted keys, so identical runs give identical bytes)."""
+    path = sidecar_path(csv_path)
+    tmp = path.with_name(path.name + ".part")
+    tmp.write_text(json.dumps(metadata, indent=2, sort_keys=True, allow_nan=True) + "\n")
+    os.replace(tmp, path)
+    return path

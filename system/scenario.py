@@ -1,0 +1,268 @@
+"""The paper's Figure 3 as a runnable case: trajectory source, controller FMU, plant FMU.
+
+:class:`RunConfig` holds every choice of a run; :func:`run_case` builds the
+diagram, runs the master and returns results, metrics and metadata.  The CLI
+is a thin layer over this module, and so are the report and the sweeps.
+"""
+import math
+import zipfile
+from dataclasses import dataclass, field, asdict
+from pathlib import Path
+
+from rover_models import control_law
+from rover_models.trajectories import PATHS, Trajectory, auto_time_scale, reference_start, peak_wheel_demand
+
+from . import __version__
+from .components import read_fmu
+from .diagram import Diagram, Instance
+from .master import Master, SimulationFailed, steps_between, interval_steps
+from .results import TrackingMetrics, sha256
+
+DEFAULT_FMU_DIR = Path("build/fmus")
+GUIDANCE = {"paper": control_law.GUIDANCE_PAPER, "tracking": control_law.GUIDANCE_TRACKING}
+STARTS = ("reference", "rest")
+INSTANCES = ("plant", "controller")
+#: Default number of output intervals per run.
+DEFAULT_ROWS = 2000
+
+
+class ConfigError(ValueError):
+    """A user's choice that cannot be run: one line, naming the thing, the value and the allowed range."""
+
+
+@dataclass
+class RunConfig:
+    """Every choice of one Figure 3 run.  ``None`` means "the default"."""
+
+    path: str = "I"
+    time_scale: object = "auto"          # float > 0, or "auto"
+    stop_time: float = None              # default: one period of the scaled path
+    step: float = 0.001
+    output_interval: float = None        # default: about DEFAULT_ROWS rows
+    guidance: str = "tracking"
+    algorithm: str = "gauss-seidel"
+    start: str = "reference"
+    sets: dict = field(default_factory=dict)   # {"controller.tau": 0.2, ...}
+    plant: Path = None
+    controller: Path = None
+
+
+def _positive(name, value):
+    if not (isinstance(value, (int, float)) and math.isfinite(value) and value > 0):
+        raise ConfigError(f"{name} = {value!r} is out of range: must be a finite number > 0")
+    return float(value)
+
+
+def resolve_time_scale(config, b, v_max):
+    """Return (s, s_auto, peak wheel demand at s)."""
+    s_auto = auto_time_scale(config.path, b, v_max)
+    s = s_auto if config.time_scale == "auto" else _positive("time scale", config.time_scale)
+    peak, _ = peak_wheel_demand(config.path, b, s)
+    return s, s_auto, peak
+
+
+def fmu_build_hash(path):
+    """The build hash an FMU built by rover-cosim carries (from resources/slavemodule.txt), or None."""
+    try:
+        with zipfile.ZipFile(path) as archive:
+            module = archive.read("resources/slavemodule.txt").decode().strip()
+    except (KeyError, OSError, zipfile.BadZipFile):
+        return None
+    return module.rpartition("_")[2] or None
+
+
+def ensure_fmus(out_dir=DEFAULT_FMU_DIR, names=("RoverPlant", "IntegralController"), log=None):
+    """Build the named FMUs into ``out_dir`` if they are missing or built from other sources."""
+    from rover_cosim_build import build_fmus
+
+    out_dir = Path(out_dir)
+    stale = []
+    for name in names:
+        path = out_dir / f"{name}.fmu"
+        script = build_fmus._source_dir() / build_fmus.FMUS[name]
+        if not path.is_file() or fmu_build_hash(path) != build_fmus.build_hash(script):
+            stale.append(name)
+    if stale:
+        if log:
+            log(f"building {', '.join(stale)} into {out_dir}/ ...")
+        build_fmus.build(out_dir, stale)
+    return {name: out_dir / f"{name}.fmu" for name in names}
+
+
+def parameter_defaults(fmu_path):
+    md = read_fmu(fmu_path)
+    out = {}
+    for v in md.modelVariables:
+        if v.causality == "parameter":
+            out[v.name] = int(v.start) if v.type == "Integer" else float(v.start)
+    return out
+
+
+def parse_set(text):
+    """'controller.tau=0.2' -> ('controller', 'tau', 0.2)."""
+    target, eq, value = text.partition("=")
+    if not eq:
+        raise ConfigError(f"--set {text!r}: expected INSTANCE.PARAM=VALUE")
+    inst, dot, param = target.strip().partition(".")
+    if not dot or not param:
+        raise ConfigError(f"--set {text!r}: expected INSTANCE.PARAM=VALUE, with INSTANCE one of {', '.join(INSTANCES)}")
+    if inst not in INSTANCES:
+        raise ConfigError(f"--set {text!r}: unknown instance {inst!r}; instances are {', '.join(INSTANCES)}")
+    try:
+        number = float(value)
+    except ValueError:
+        raise ConfigError(f"--set {text!r}: value {value.strip()!r} is not a number") from None
+    return inst, param, number
+
+
+@dataclass
+class Case:
+    """A resolved, ready-to-run configuration."""
+
+    config: RunConfig
+    trajectory: Trajectory
+    time_scale: float
+    auto_time_scale: float
+    peak_wheel_demand: float
+    stop_time: float
+    output_interval: float
+    fmus: dict
+    parameters: dict          # {"plant": {...all...}, "controller": {...all...}}
+    overrides: dict           # what rover-cosim sets, per instance (the rest are FMU defaults)
+
+
+def prepare(config, log=None):
+    """Resolve defaults, check everything, and return a :class:`Case` (no simulation yet)."""
+    if config.path not in PATHS:
+        raise ConfigError(f"path {config.path!r} is unknown: must be one of {', '.join(PATHS)}")
+    if config.guidance not in GUIDANCE:
+        raise ConfigError(f"guidance {config.guidance!r} is unknown: must be one of {', '.join(GUIDANCE)}")
+    if config.start not in STARTS:
+        raise ConfigError(f"start {config.start!r} is unknown: must be one of {', '.join(STARTS)}")
+    if config.algorithm not in ("gauss-seidel", "jacobi"):
+        raise ConfigError(f"algorithm {config.algorithm!r} is unknown: must be gauss-seidel or jacobi")
+    step = _positive("step", config.step)
+
+    fmus = {}
+    if config.plant is None or config.controller is None:
+        built = ensure_fmus(log=log)
+        fmus = {"plant": built["RoverPlant"], "controller": built["IntegralController"]}
+    if config.plant is not None:
+        fmus["plant"] = Path(config.plant)
+    if config.controller is not None:
+        fmus["controller"] = Path(config.controller)
+    defaults = {inst: parameter_defaults(path) for inst, path in fmus.items()}
+
+    sets = {inst: {} for inst in INSTANCES}
+    for key, value in config.sets.items():
+        inst, _, param = key.partition(".")
+        if inst not in sets:
+            raise ConfigError(f"--set {key}: unknown instance {inst!r}; instances are {', '.join(INSTANCES)}")
+        if param not in defaults[inst]:
+            raise ConfigError(f"--set {key}: {inst} has no parameter {param!r}; "
+                              f"it has: {', '.join(defaults[inst])}")
+        sets[inst][param] = value
+
+    b = sets["plant"].get("b", defaults["plant"].get("b"))
+    v_max = sets["plant"].get("v_max", defaults["plant"].get("v_max"))
+    for name, value in (("plant.b", b), ("plant.v_max", v_max)):
+        if not (isinstance(value, (int, float)) and math.isfinite(value) and value > 0):
+            raise ConfigError(f"parameter {name} = {value!r} is out of range: must be a finite number > 0")
+    s, s_auto, peak = resolve_time_scale(config, b, v_max)
+    trajectory = Trajectory(config.path, s)
+
+    if config.stop_time is None:
+        stop = round(trajectory.period / step) * step
+    else:
+        stop = _positive("stop time", config.stop_time)
+    try:
+        n = steps_between(0.0, stop, step)
+    except ValueError:
+        raise ConfigError(f"stop time {stop!r} is not a whole number of steps of {step!r}") from None
+    if config.output_interval is None:
+        interval = max(1, round(n / DEFAULT_ROWS)) * step
+    else:
+        interval = _positive("output interval", config.output_interval)
+        try:
+            interval_steps(interval, step)
+        except ValueError:
+            m = max(1, round(interval / step))
+            raise ConfigError(f"output interval {interval!r} is not a whole multiple of the step {step!r}; "
+                              f"use e.g. {m * step:.9g}") from None
+
+    # What --start and --guidance mean, applied only where the FMU has the parameter
+    # (a swapped-in controller need not have them); --set comes last and wins.
+    start = reference_start(trajectory, b)
+    if config.start == "rest":
+        start["v_L0"] = start["v_R0"] = 0.0
+    overrides = {
+        "plant": {k: start[k] for k in ("x0", "y0", "theta0") if k in defaults["plant"]},
+        "controller": {k: v for k, v in (("v_L0", start["v_L0"]), ("v_R0", start["v_R0"]),
+                                         ("guidance", GUIDANCE[config.guidance]))
+                       if k in defaults["controller"]},
+    }
+    for inst in INSTANCES:
+        overrides[inst].update(sets[inst])
+    parameters = {inst: {**defaults[inst], **overrides[inst]} for inst in INSTANCES}
+    return Case(config, trajectory, s, s_auto, peak, stop, interval, fmus, parameters, overrides)
+
+
+def diagram_for(case):
+    from .components import TrajectoryBlock
+
+    return Diagram([
+        Instance("trajectory", block=TrajectoryBlock("trajectory", case.trajectory)),
+        Instance("controller", fmu=case.fmus["controller"], parameters=case.overrides["controller"]),
+        Instance("plant", fmu=case.fmus["plant"], parameters=case.overrides["plant"]),
+    ])
+
+
+def metadata_for(case, result, metrics):
+    config = case.config
+    return {
+        "rover_cosim_version": __version__,
+        "status": result.status,
+        "reason": result.reason,
+        "path": config.path,
+        "time_scale": case.time_scale,
+        "auto_time_scale": case.auto_time_scale,
+        "peak_wheel_demand_m_s": case.peak_wheel_demand,
+        "guidance": config.guidance,
+        "start": config.start,
+        "algorithm": config.algorithm,
+        "step": config.step,
+        "output_interval": case.output_interval,
+        "start_time": 0.0,
+        "stop_time": case.stop_time,
+        "end_time": result.end_time,
+        "steps": result.steps,
+        "fmus": {inst: {"path": str(Path(p).resolve()), "guid": read_fmu(p).guid, "sha256": sha256(p)}
+                 for inst, p in case.fmus.items()},
+        "parameters": case.parameters,
+        "sets": dict(config.sets),
+        "metrics": metrics.as_dict(),
+    }
+
+
+def run_case(case, progress=None):
+    """Run a prepared case.
+
+    Returns
+    -------
+    (RunResult, TrackingMetrics, metadata dict)
+
+    Raises
+    ------
+    SimulationFailed
+        With ``.result``, ``.metrics`` and ``.metadata`` of the partial run attached.
+    """
+    metrics = TrackingMetrics(case.parameters["plant"]["v_max"])
+    master = Master(diagram_for(case))
+    try:
+        result = master.run(case.stop_time, case.config.step, output_interval=case.output_interval,
+                            algorithm=case.config.algorithm, monitor=metrics, progress=progress)
+    except SimulationFailed as exc:
+        exc.metrics = metrics
+        exc.metadata = metadata_for(case, exc.result, metrics)
+        raise
+    return result, metrics, metadata_for(case, result, metrics)
