@@ -99,12 +99,26 @@ class Master:
     def __init__(self, diagram):
         self.diagram = diagram
 
+    def check_ports(self, comps):
+        """Raise FMUError naming every connected port an instance lacks (all at once)."""
+        missing = {}
+        for src, dst in self.diagram.connections:
+            for port, kind in ((src, "outputs"), (dst, "inputs")):
+                inst, name = split_port(port)
+                if name not in getattr(comps[inst], kind):
+                    missing.setdefault((inst, kind), []).append(name)
+        if missing:
+            parts = [f"{inst} ({getattr(comps[inst], 'path', type(comps[inst]).__name__)}) lacks the {kind} "
+                     f"{', '.join(names)}" for (inst, kind), names in missing.items()]
+            raise FMUError("; ".join(parts) + " that the diagram connects")
+
     def _create(self):
-        comps = {}
+        comps = {inst.name: FMUComponent(inst.name, inst.fmu) if inst.fmu is not None else inst.block
+                 for inst in self.diagram.instances}
+        self.check_ports(comps)
         try:
             for inst in self.diagram.instances:
-                comp = FMUComponent(inst.name, inst.fmu) if inst.fmu is not None else inst.block
-                comps[inst.name] = comp
+                comp = comps[inst.name]
                 comp.instantiate()
                 comp.set_parameters(inst.parameters)
         except BaseException:

@@ -1,0 +1,21 @@
+"""Shared fixtures: the FMUs are built once per test session, from the sources under test."""
+import pytest
+
+from rover_cosim_build import build_fmus
+
+
+@pytest.fixture(scope="session")
+def fmu_dir(tmp_path_factory):
+    out = tmp_path_factory.mktemp("fmus")
+    build_fmus.build(out)
+    return out
+
+
+@pytest.fixture(scope="session")
+def plant_fmu(fmu_dir):
+    return fmu_dir / "RoverPlant.fmu"
+
+
+@pytest.fixture(scope="session")
+def controller_fmu(fmu_dir):
+    return fmu_dir / "IntegralController.fmu"

@@ -1,0 +1,79 @@
+"""Layer 3a: the built .fmu files, through fmpy."""
+import sys
+import zipfile
+
+import pytest
+from fmpy import read_model_description, simulate_fmu
+from fmpy.validation import validate_fmu
+from numpy.testing import assert_allclose
+
+from rover_cosim_build import build_fmus
+
+
+@pytest.mark.parametrize("name", list(build_fmus.FMUS))
+def test_fmpy_validate_reports_no_problems(fmu_dir, name):
+    assert validate_fmu(str(fmu_dir / f"{name}.fmu")) == []
+
+
+def test_builds_are_byte_identical(fmu_dir, tmp_path):
+    build_fmus.build(tmp_path)
+    for name in build_fmus.FMUS:
+        assert (tmp_path / f"{name}.fmu").read_bytes() == (fmu_dir / f"{name}.fmu").read_bytes(), name
+
+
+def test_model_structure_declares_no_feedthrough_of_commands_and_pose(plant_fmu, controller_fmu):
+    for path, outs in ((plant_fmu, ("x", "y", "theta")), (controller_fmu, ("v_L_cmd", "v_R_cmd"))):
+        md = read_model_description(str(path))
+        deps = {u.variable.name: u.dependencies for u in md.outputs}
+        for name in outs:
+            assert deps[name] == [], f"{path.name}: {name} should not depend directly on inputs"
+        assert {u.variable.name for u in md.initialUnknowns} == {v.name for v in md.modelVariables if v.causality == "output"}
+
+
+def test_variables_have_units_and_descriptions(plant_fmu, controller_fmu):
+    for path in (plant_fmu, controller_fmu):
+        for v in read_model_description(str(path)).modelVariables:
+            assert v.description, f"{path.name}: {v.name} has no description"
+            if v.type == "Real" and v.name != "zeta":
+                assert v.unit, f"{path.name}: {v.name} has no unit"
+
+
+def test_bundled_code_carries_the_build_hash(fmu_dir):
+    for name, script in build_fmus.FMUS.items():
+        with zipfile.ZipFile(fmu_dir / f"{name}.fmu") as z:
+            module = z.read("resources/slavemodule.txt").decode()
+            names = z.namelist()
+        digest = build_fmus.build_hash(build_fmus._source_dir() / script)
+        assert module == f"{script[:-3]}_{digest}"
+        assert f"resources/rover_models_{digest}/kinematics.py" in names
+
+
+def test_fmu_runs_its_own_bundled_maths_not_the_hosts(plant_fmu):
+    """The master imports rover_models; the FMU must not pick that copy up."""
+    import rover_models.kinematics  # noqa: F401  (the host's copy is loaded first)
+    simulate_fmu(str(plant_fmu), stop_time=0.01, output_interval=0.001)
+    digest = build_fmus.build_hash(build_fmus._source_dir() / "rover_plant.py")
+    bundled = sys.modules[f"rover_models_{digest}.kinematics"]
+    assert bundled is not sys.modules["rover_models.kinematics"]
+    assert bundled.__file__ != sys.modules["rover_models.kinematics"].__file__
+    assert f"rover_models_{digest}" in bundled.__file__
+
+
+def test_plant_fmu_drives_a_circle_in_plain_fmpy(plant_fmu):
+    # the README's "plain fmpy" usage: constant wheel commands give a circle of radius v/omega
+    import numpy as np
+    res = simulate_fmu(str(plant_fmu), stop_time=2.0, output_interval=0.01,
+                       start_values={"v_L_cmd": 0.1, "v_R_cmd": 0.2}, output=["x", "y", "theta", "v", "omega"])
+    v, omega = 0.15, 0.1 / 0.277
+    t = res["time"]
+    assert_allclose(res["x"], v / omega * np.sin(omega * t), atol=1e-12)
+    assert_allclose(res["theta"], omega * t, atol=1e-12)
+
+
+def test_controller_fmu_in_plain_fmpy(controller_fmu):
+    # robot at rest at the origin, target ahead on the x axis: both wheels speed up together
+    res = simulate_fmu(str(controller_fmu), stop_time=0.1, output_interval=0.001,
+                       start_values={"x_d": 1.0, "xdot_d": 0.0}, output=["v_L_cmd", "v_R_cmd", "z1", "theta_des"])
+    assert_allclose(res["z1"], -1.0)
+    assert_allclose(res["theta_des"], 0.0, atol=1e-12)
+    assert res["v_L_cmd"][-1] > 0.1 and abs(res["v_L_cmd"][-1] - res["v_R_cmd"][-1]) < 1e-12
