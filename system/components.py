@@ -252,13 +252,17 @@ class FMUComponent:
             raise FMUError(f"{self.name}: ports {', '.join(bad)} are not Real")
         return [self._vars[n].valueReference for n in names]
 
-    def bind(self, inputs, outputs):
-        """Allocate the arrays for the ports exchanged every step; return (in_values, out_values)."""
+    def bind(self, inputs, outputs, in_array=None, out_array=None):
+        """Set up the ports exchanged every step; return (in_values, out_values).
+
+        The arrays are allocated here unless given (views into shared memory,
+        see :mod:`rover_cosim.exchange`).
+        """
         self._in_vr = (ctypes.c_uint * len(inputs))(*self._refs(inputs, "input"))
-        self._in_val = (ctypes.c_double * len(inputs))()
+        self._in_val = in_array if in_array is not None else (ctypes.c_double * len(inputs))()
         self._n_in = len(inputs)
         self._out_vr = (ctypes.c_uint * len(outputs))(*self._refs(outputs, "output"))
-        self._out_val = (ctypes.c_double * len(outputs))()
+        self._out_val = out_array if out_array is not None else (ctypes.c_double * len(outputs))()
         self._n_out = len(outputs)
         return self._in_val, self._out_val
 
@@ -274,6 +278,27 @@ class FMUComponent:
         status = self._do_step(self._c, t, h, 1)
         if status > 1:
             self._check(status, "fmi2DoStep", t)
+
+    def advancer(self):
+        """Return advance(t, h): push, step and pull in one call (the Gauss-Seidel hot path)."""
+        c, set_real, do_step, get_real = self._c, self._set_real, self._do_step, self._get_real
+        in_vr, in_val, n_in = self._in_vr, self._in_val, self._n_in
+        out_vr, out_val, n_out = self._out_vr, self._out_val, self._n_out
+        check = self._check
+
+        def advance(t, h):
+            if n_in:
+                status = set_real(c, in_vr, n_in, in_val)
+                if status > 1:
+                    check(status, "fmi2SetReal", t)
+            status = do_step(c, t, h, 1)
+            if status > 1:
+                check(status, "fmi2DoStep", t)
+            if n_out:
+                status = get_real(c, out_vr, n_out, out_val)
+                if status > 1:
+                    check(status, "fmi2GetReal", t)
+        return advance
 
     def reader(self, names):
         """Return a function giving the current values of output ports ``names``, as a list."""
@@ -329,18 +354,26 @@ class TrajectoryBlock:
         if not all(math.isfinite(v) for v in self._values):
             raise StepFailed(self.name, "initialization", start_time, "Error", ["non-finite reference"])
 
-    def bind(self, inputs, outputs):
+    def bind(self, inputs, outputs, in_array=None, out_array=None):
         if inputs:
             raise FMUError(f"{self.name} has no inputs")
         self._index = [self.outputs.index(n) for n in outputs]
-        self._bound = (ctypes.c_double * len(outputs))()
+        if self._index == list(range(len(self.outputs))):
+            # Every output exchanged, in order: evaluate straight into the bound array.
+            if out_array is not None:
+                out_array[:] = self._values[:]
+                self._values = out_array
+            self._bound = self._values
+        else:
+            self._bound = out_array if out_array is not None else (ctypes.c_double * len(outputs))()
         self._refresh()
         return (ctypes.c_double * 0)(), self._bound
 
     def _refresh(self):
         values, bound = self._values, self._bound
-        for j, i in enumerate(self._index):
-            bound[j] = values[i]
+        if bound is not values:
+            for j, i in enumerate(self._index):
+                bound[j] = values[i]
 
     def push(self, t):
         pass
@@ -351,11 +384,22 @@ class TrajectoryBlock:
     def step(self, t, h):
         self._values[:] = self._evaluate(t + h)
 
+    def advancer(self):
+        values, evaluate, refresh = self._values, self._evaluate, self._refresh
+        if self._bound is values:
+            def advance(t, h):
+                values[:] = evaluate(t + h)
+        else:
+            def advance(t, h):
+                values[:] = evaluate(t + h)
+                refresh()
+        return advance
+
     def reader(self, names):
         index = [self.outputs.index(n) for n in names]
-        values = self._values
 
         def read(t):
+            values = self._values
             return [values[i] for i in index]
         return read
 

@@ -20,6 +20,7 @@ import time as _time
 
 import numpy as np
 
+from . import exchange
 from .components import FMUComponent, StepFailed, FMUError
 from .diagram import split_port
 
@@ -172,29 +173,9 @@ class Master:
             comp.initialize(t0, stop_time)
 
         # Ports exchanged each step: connected ones plus what the monitor watches.
-        bound_in = {name: [] for name in comps}
-        bound_out = {name: [] for name in comps}
-        for src, dst in diagram.connections:
-            si, sp = split_port(src)
-            di, dp = split_port(dst)
-            for inst, port, table in ((si, sp, bound_out), (di, dp, bound_in)):
-                if inst not in comps:
-                    raise FMUError(f"connection {src} -> {dst} names unknown instance {inst}")
-                if port not in table[inst]:
-                    table[inst].append(port)
         watched = list(getattr(monitor, "ports", ())) if monitor is not None else []
-        for port in watched:
-            inst, name = split_port(port)
-            if name not in bound_out[inst]:
-                bound_out[inst].append(name)
-        arrays = {name: comps[name].bind(bound_in[name], bound_out[name]) for name in comps}
-
-        # moves[dst_instance] = [(dst_index, src_array, src_index), ...]
-        moves = {name: [] for name in comps}
-        for src, dst in diagram.connections:
-            si, sp = split_port(src)
-            di, dp = split_port(dst)
-            moves[di].append((bound_in[di].index(dp), arrays[si][1], bound_out[si].index(sp)))
+        ex = exchange.plan(comps, diagram.connections, watched)
+        arrays, moves = ex.arrays, ex.moves
 
         # Recording: every output of every component.
         columns, sources, readers = ["time"], {}, []
@@ -234,51 +215,56 @@ class Master:
         for comp in order:
             comp.pull(t0)
         if monitor is not None:
-            monitor.attach({port: (arrays[split_port(port)[0]][1],
-                                   bound_out[split_port(port)[0]].index(split_port(port)[1]))
-                            for port in watched})
+            monitor.attach({port: ex.index(port) for port in watched})
             update = monitor.update
             update()
         record(t0)
 
-        tick = max(1, n // 100)
+        # The loop runs in chunks between output points (and progress ticks), so
+        # that the per-step body holds nothing but the exchange and the steps.
+        tick = max(1, n // 100) if progress is not None else n
+
+        def chunk_ends():
+            j = 0
+            while j < n:
+                j = min(n, (j // m + 1) * m, (j // tick + 1) * tick)
+                yield j
+        steppers = [(comp.advancer(), inputs, mv) for comp, inputs, mv in plan]
+        pushes = [(comp.push, inputs, mv) for comp, inputs, mv in plan]
+        steps_ = [comp.step for comp in order]
+        pulls = [comp.pull for comp in order]
         k = 0
         status, reason = "complete", None
         started = _time.perf_counter()
         try:
-            if algorithm == "gauss-seidel":
-                for k in range(n):
-                    t = t0 + k * h
-                    for comp, inputs, mv in plan:
-                        for di, sa, si in mv:
-                            inputs[di] = sa[si]
-                        comp.push(t)
-                        comp.step(t, h)
-                        comp.pull(t)
-                    if monitor is not None:
-                        update()
-                    if (k + 1) % m == 0 or k + 1 == n:
-                        record(t0 + (k + 1) * h)
-                    if progress is not None and (k + 1) % tick == 0:
-                        progress(k + 1, n)
-            else:
-                for k in range(n):
-                    t = t0 + k * h
-                    for comp, inputs, mv in plan:
-                        for di, sa, si in mv:
-                            inputs[di] = sa[si]
-                        comp.push(t)
-                    for comp in order:
-                        comp.step(t, h)
-                    for comp in order:
-                        comp.pull(t)
-                    if monitor is not None:
-                        update()
-                    if (k + 1) % m == 0 or k + 1 == n:
-                        record(t0 + (k + 1) * h)
-                    if progress is not None and (k + 1) % tick == 0:
-                        progress(k + 1, n)
-            k = n
+            for stop in chunk_ends():
+                if algorithm == "gauss-seidel":
+                    for k in range(k, stop):
+                        t = t0 + k * h
+                        for advance, inputs, mv in steppers:
+                            for di, sa, si in mv:
+                                inputs[di] = sa[si]
+                            advance(t, h)
+                        if monitor is not None:
+                            update()
+                else:
+                    for k in range(k, stop):
+                        t = t0 + k * h
+                        for push, inputs, mv in pushes:
+                            for di, sa, si in mv:
+                                inputs[di] = sa[si]
+                            push(t)
+                        for step_ in steps_:
+                            step_(t, h)
+                        for pull in pulls:
+                            pull(t)
+                        if monitor is not None:
+                            update()
+                k = stop
+                if stop % m == 0 or stop == n:
+                    record(t0 + stop * h)
+                if progress is not None:
+                    progress(stop, n)
         except StepFailed as exc:
             status, reason = "failed", str(exc)
         except KeyboardInterrupt:

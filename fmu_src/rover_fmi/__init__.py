@@ -131,8 +131,33 @@ class TableSlave(Fmi2Slave):
             self.register_variable(sv)
         self._parameters = tuple(v for v in self.VARIABLES if v.causality == PARAMETER)
         self._inputs = tuple(v.name for v in self.VARIABLES if v.causality == INPUT)
+        # value reference -> name, for the fast get/set below (vr = registration order)
+        self._real_names = {i: v.name for i, v in enumerate(self.VARIABLES) if not v.integer}
+        self._real_settable = {i: v.name for i, v in enumerate(self.VARIABLES)
+                               if not v.integer and v.causality != OUTPUT}
         self._time = 0.0
         self._failed = False
+
+    # -- fast value access ----------------------------------------------------
+    # pythonfmu's get_real/set_real call a getter/setter closure per value after
+    # an isinstance check; these go straight to the attributes (a third of the
+    # cost of one FMI call in a co-simulation step).
+
+    def get_real(self, vrs):
+        names = self._real_names
+        try:
+            return [getattr(self, names[vr]) for vr in vrs]
+        except KeyError:
+            bad = [vr for vr in vrs if vr not in names]
+            raise TypeError(f"value references {bad} are not Real variables") from None
+
+    def set_real(self, vrs, values):
+        names = self._real_settable
+        try:
+            self.__dict__.update(zip([names[vr] for vr in vrs], values))
+        except KeyError:
+            bad = [vr for vr in vrs if vr not in names]
+            raise TypeError(f"value references {bad} are not settable Real variables") from None
 
     # -- FMI life cycle -------------------------------------------------------
 
@@ -155,10 +180,12 @@ class TableSlave(Fmi2Slave):
         if abs(current_time - self._time) > 1e-9 * max(1.0, abs(self._time)):
             return self._fail(f"communication point t = {current_time!r} does not continue the "
                               f"previous step, which ended at t = {self._time!r}")
-        for name in self._inputs:
-            value = getattr(self, name)
-            if not math.isfinite(value):
-                return self._fail(f"input {name} = {value!r} is not finite at t = {current_time!r}")
+        values = self.__dict__
+        if not math.isfinite(sum([values[name] for name in self._inputs])):
+            # NaN and inf propagate through the sum; find the culprit (or a harmless overflow).
+            for name in self._inputs:
+                if not math.isfinite(values[name]):
+                    return self._fail(f"input {name} = {values[name]!r} is not finite at t = {current_time!r}")
         self.step(current_time, step_size)
         self._time = current_time + step_size
         return True

@@ -1,0 +1,250 @@
+"""Cost per communication step of the Figure 3 loop, and memory of long runs.
+
+Prints one table.  Every loop runs the same built FMUs (path I, tracking
+guidance, reference start, h = 1 ms) and reports the median over interleaved
+repetitions, so that drift on a shared machine hits all loops alike.  Quote
+ratios from one run, not absolute times.
+
+    python benchmarks/bench_step.py [--steps N] [--repeat R] [--memory-steps M]
+
+Rows:
+  floor       the bare FMI calls one closed-loop step needs, from a tight loop with
+              precomputed ctypes arrays: controller set 9, doStep, get 2;
+              plant set 2, doStep, get 3 (no trajectory, no recording)
+  bodies      the slave classes' do_step, in-process, without FMI
+  master      a whole rover-cosim run (trajectory, metrics, recording every 100
+              steps), start-up excluded
+  libcosim    libcosimpy (OSP's C++ Jacobi master) stepping the same system:
+              the OSP export with TrajectorySource.fmu when this checkout has it,
+              otherwise plant + controller with a constant reference
+  fmpy.ssp    fmpy.ssp.simulate_ssp on the SSP export, when this checkout has it
+"""
+import argparse
+import json
+import os
+import platform
+import statistics
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+from rover_cosim.scenario import RunConfig, ensure_fmus, prepare, run_case
+
+H = 1e-3
+
+
+def _case(fmus, steps, output_every=100):
+    return prepare(RunConfig(path="I", stop_time=steps * H, step=H, output_interval=output_every * H,
+                             plant=fmus["RoverPlant"], controller=fmus["IntegralController"]))
+
+
+def bench_master(fmus, steps):
+    result, _, _ = run_case(_case(fmus, steps))
+    return result.wall_time / result.steps
+
+
+def bench_floor(fmus, steps):
+    """Bare FMI calls, with the controller fed a realistic constant state."""
+    from rover_cosim.components import FMUComponent
+
+    case = _case(fmus, steps)
+    plant = FMUComponent("plant", fmus["RoverPlant"]).instantiate()
+    ctrl = FMUComponent("controller", fmus["IntegralController"]).instantiate()
+    try:
+        plant.set_parameters(case.overrides["plant"])
+        ctrl.set_parameters(case.overrides["controller"])
+        plant.initialize(0.0)
+        ctrl.initialize(0.0)
+        c_in, c_out = ctrl.bind(ctrl.inputs, ["v_L_cmd", "v_R_cmd"])
+        p_in, p_out = plant.bind(["v_L_cmd", "v_R_cmd"], ["x", "y", "theta"])
+        c_in[:] = list(case.trajectory.evaluate(0.0)) + list(case.trajectory.pose(0.0))
+        cs, cd, cg, cc = ctrl._set_real, ctrl._do_step, ctrl._get_real, ctrl._c
+        ps, pd, pg, pc = plant._set_real, plant._do_step, plant._get_real, plant._c
+        civr, covr, pivr, povr = ctrl._in_vr, ctrl._out_vr, plant._in_vr, plant._out_vr
+        status = 0
+        started = time.perf_counter()
+        for k in range(steps):
+            t = k * H
+            status |= cs(cc, civr, 9, c_in)
+            status |= cd(cc, t, H, 1)
+            status |= cg(cc, covr, 2, c_out)
+            status |= ps(pc, pivr, 2, p_in)
+            status |= pd(pc, t, H, 1)
+            status |= pg(pc, povr, 3, p_out)
+        elapsed = time.perf_counter() - started
+        if status > 1:
+            raise RuntimeError(f"floor loop: an FMI call failed (status bits {status})")
+        return elapsed / steps
+    finally:
+        ctrl.close()
+        plant.close()
+
+
+def bench_bodies(fmus, steps):
+    from rover_fmu_src.integral_controller import IntegralController
+    from rover_fmu_src.rover_plant import RoverPlant
+
+    case = _case(fmus, steps)
+    plant, ctrl = RoverPlant(instance_name="plant"), IntegralController(instance_name="controller")
+    for slave, inst in ((plant, "plant"), (ctrl, "controller")):
+        for k, v in case.overrides[inst].items():
+            setattr(slave, k, v)
+        slave.setup_experiment(0.0)
+        slave.enter_initialization_mode()
+        slave.exit_initialization_mode()
+    (ctrl.x_d, ctrl.y_d, ctrl.xdot_d, ctrl.ydot_d, ctrl.xddot_d, ctrl.yddot_d) = case.trajectory.evaluate(0.0)
+    ctrl.x, ctrl.y, ctrl.theta = case.trajectory.pose(0.0)
+    started = time.perf_counter()
+    for k in range(steps):
+        t = k * H
+        ctrl.do_step(t, H)
+        plant.do_step(t, H)
+    return (time.perf_counter() - started) / steps
+
+
+def _osp_export(fmus, steps, out):
+    """The OSP export of the benchmark case, if this checkout has the export; else None."""
+    try:
+        from rover_cosim import export  # noqa: F401  (the interoperability issue)
+    except ImportError:
+        return None
+    proc = subprocess.run([sys.executable, "-m", "rover_cosim.cli", "export", "--format", "osp", "--out", str(out),
+                           "--path", "I", "--stop-time", str(steps * H), "--step", str(H)],
+                          capture_output=True, text=True)
+    if proc.returncode != 0:
+        return None
+    return out / "OspSystemStructure.xml"
+
+
+def bench_libcosim(fmus, steps, workdir):
+    try:
+        from libcosimpy.CosimEnums import CosimVariableType  # noqa: F401
+        from libcosimpy.CosimExecution import CosimExecution
+        from libcosimpy.CosimLogging import CosimLogLevel, log_output_level
+        from libcosimpy.CosimSlave import CosimLocalSlave
+    except ImportError:
+        return None, "libcosimpy not installed"
+    log_output_level(CosimLogLevel.ERROR)
+    h_ns = int(round(H * 1e9))
+    osp = _osp_export(fmus, steps, Path(workdir) / "osp")
+    if osp is not None:
+        execution = CosimExecution.from_osp_config_file(str(osp.parent))
+        what = "OSP export, 3 FMUs"
+    else:
+        case = _case(fmus, steps)
+        execution = CosimExecution.from_step_size(h_ns)
+        idx = {}
+        for inst, name in (("plant", "RoverPlant"), ("controller", "IntegralController")):
+            idx[inst] = execution.add_local_slave(CosimLocalSlave(fmu_path=str(fmus[name]), instance_name=inst))
+        vr = {inst: {v.name.decode(): v.reference for v in execution.slave_variables(i)} for inst, i in idx.items()}
+        for inst in idx:
+            for k, v in case.overrides[inst].items():
+                if isinstance(v, int) and not isinstance(v, bool):
+                    execution.integer_initial_value(idx[inst], vr[inst][k], v)
+                else:
+                    execution.real_initial_value(idx[inst], vr[inst][k], float(v))
+        ref = dict(zip(["x_d", "y_d", "xdot_d", "ydot_d", "xddot_d", "yddot_d"], case.trajectory.evaluate(0.0)))
+        for k, v in ref.items():
+            execution.real_initial_value(idx["controller"], vr["controller"][k], v)
+        for a, b in (("plant.x", "controller.x"), ("plant.y", "controller.y"), ("plant.theta", "controller.theta"),
+                     ("controller.v_L_cmd", "plant.v_L_cmd"), ("controller.v_R_cmd", "plant.v_R_cmd")):
+            (si, sp), (di, dp) = a.split("."), b.split(".")
+            execution.connect_real_variables(idx[si], vr[si][sp], idx[di], vr[di][dp])
+        what = "plant + controller, constant reference"
+    execution.step(1)  # initialization happens on the first step; time the rest
+    started = time.perf_counter()
+    execution.step(steps - 1)
+    elapsed = time.perf_counter() - started
+    del execution
+    return elapsed / (steps - 1), what
+
+
+def bench_fmpy_ssp(fmus, steps, workdir):
+    try:
+        from rover_cosim import export  # noqa: F401
+        from fmpy.ssp.simulation import simulate_ssp
+    except ImportError:
+        return None, "no SSP export in this checkout"
+    ssp = Path(workdir) / "system.ssp"
+    proc = subprocess.run([sys.executable, "-m", "rover_cosim.cli", "export", "--format", "ssp", "--out", str(ssp),
+                           "--path", "I", "--stop-time", str(steps * H), "--step", str(H)],
+                          capture_output=True, text=True)
+    if proc.returncode != 0:
+        return None, f"export failed: {proc.stderr.strip()}"
+    started = time.perf_counter()
+    simulate_ssp(str(ssp), stop_time=steps * H, step_size=H)
+    return (time.perf_counter() - started) / steps, "SSP export, 3 FMUs (includes start-up)"
+
+
+_MEMORY_CHILD = """
+import json, resource, sys
+from rover_cosim.scenario import RunConfig, prepare, run_case
+steps, every, plant, ctrl = int(sys.argv[1]), int(sys.argv[2]), sys.argv[3], sys.argv[4]
+case = prepare(RunConfig(path="I", stop_time=steps * 1e-3, step=1e-3, output_interval=every * 1e-3,
+                         plant=plant, controller=ctrl))
+result, _, _ = run_case(case)
+print(json.dumps({"rss_mib": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024, "rows": len(result.data),
+                  "us_per_step": 1e6 * result.wall_time / result.steps}))
+"""
+
+
+def memory(fmus, steps, every):
+    proc = subprocess.run([sys.executable, "-c", _MEMORY_CHILD, str(steps), str(every),
+                           str(fmus["RoverPlant"]), str(fmus["IntegralController"])],
+                          capture_output=True, text=True, check=True)
+    return json.loads(proc.stdout)
+
+
+def main(argv=None):
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--steps", type=int, default=20000, help="steps per timed loop (default 20000)")
+    parser.add_argument("--repeat", type=int, default=5, help="interleaved repetitions (default 5)")
+    parser.add_argument("--memory-steps", type=int, default=1_000_000,
+                        help="steps of the memory runs (default 1e6; 0 skips them)")
+    args = parser.parse_args(argv)
+
+    with tempfile.TemporaryDirectory() as tmp:
+        fmus = ensure_fmus(Path(tmp) / "fmus")
+        loops = {"floor": bench_floor, "bodies": bench_bodies, "master": bench_master}
+        times = {name: [] for name in loops}
+        times["libcosim"] = []
+        notes = {}
+        for _ in range(args.repeat):
+            for name, fn in loops.items():
+                times[name].append(fn(fmus, args.steps))
+            t, notes["libcosim"] = bench_libcosim(fmus, args.steps, tmp)
+            if t is not None:
+                times["libcosim"].append(t)
+        t, notes["fmpy.ssp"] = bench_fmpy_ssp(fmus, args.steps, tmp)
+        times["fmpy.ssp"] = [t] if t is not None else []
+        med = {k: statistics.median(v) for k, v in times.items() if v}
+
+        print(f"# rover-cosim per-step cost, {time.strftime('%Y-%m-%d %H:%M UTC', time.gmtime())}")
+        print(f"# {platform.node()}: {os.cpu_count()} cores, {platform.processor() or platform.machine()}, "
+              f"Python {platform.python_version()}; {args.steps} steps x {args.repeat} repetitions, medians")
+        print()
+        print("| loop | us per step | x floor | libcosim / this | note |")
+        print("| --- | ---: | ---: | ---: | --- |")
+        floor, lib = med["floor"], med.get("libcosim")
+        for name in ("floor", "bodies", "master", "libcosim", "fmpy.ssp"):
+            if name not in med:
+                print(f"| {name} | n/a | | | {notes.get(name, '')} |")
+                continue
+            ratio_lib = f"{lib / med[name]:.1f}" if lib else ""
+            print(f"| {name} | {1e6 * med[name]:.1f} | {med[name] / floor:.2f} | {ratio_lib} | {notes.get(name, '')} |")
+
+        if args.memory_steps:
+            print()
+            print(f"| run of path I, h = 1 ms | steps | rows | peak RSS (MiB) |")
+            print("| --- | ---: | ---: | ---: |")
+            for steps, every, label in ((args.memory_steps // 10, 1000, "output every 1 s"),
+                                        (args.memory_steps, 1000, "output every 1 s"),
+                                        (args.memory_steps, 1, "output every step")):
+                m = memory(fmus, steps, every)
+                print(f"| {label} | {steps} | {m['rows']} | {m['rss_mib']:.0f} |")
+
+
+if __name__ == "__main__":
+    main()
