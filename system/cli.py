@@ -6,12 +6,13 @@ Every user error is one line on stderr and a non-zero exit: 2 for usage errors
 import argparse
 import logging
 import math
+import os
 import sys
 from pathlib import Path
 
 from . import __version__
 
-EXIT_OK, EXIT_FAILED, EXIT_USAGE = 0, 1, 2
+EXIT_OK, EXIT_FAILED, EXIT_USAGE, EXIT_INTERRUPTED = 0, 1, 2, 130
 
 
 class UsageError(Exception):
@@ -169,6 +170,8 @@ def _cmd_run(args):
     print(summary(case, metrics, result))
     if args.out is not None:
         print(f"results           {args.out} ({len(result.data)} rows), metadata {Path(args.out).with_suffix('.json')}")
+    if result.status == "interrupted":
+        code = EXIT_INTERRUPTED
     if code != EXIT_OK:
         kept = f"; {len(result.data)} rows up to t = {result.data[-1, 0]:.6g} s kept in {args.out}" \
             if args.out is not None and len(result.data) else ""
@@ -202,11 +205,26 @@ def main(argv=None):
         return EXIT_USAGE if exc.function == "initialization" else EXIT_FAILED
     except KeyboardInterrupt:
         print("rover-cosim: interrupted", file=sys.stderr)
-        return 130
+        return EXIT_INTERRUPTED
     except OSError as exc:
         print(f"rover-cosim: {exc.strerror or exc}: {exc.filename or ''}".rstrip(": "), file=sys.stderr)
         return EXIT_FAILED
 
 
+def entry():
+    """Console-script entry point: the exit status is the one main() decided.
+
+    Results and messages are flushed first; then the process ends without the
+    interpreter's teardown, where pythonfmu's embedded modules have been seen to
+    corrupt the heap (a crash there would turn a success into a failure).
+    """
+    code = main()
+    try:
+        sys.stdout.flush()
+        sys.stderr.flush()
+    finally:
+        os._exit(code)
+
+
 if __name__ == "__main__":
-    sys.exit(main())
+    entry()

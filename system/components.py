@@ -123,9 +123,18 @@ def read_fmu(path):
         raise FMUError(f"FMU file {path} does not exist")
     if not zipfile.is_zipfile(path):
         raise FMUError(f"{path} is not an FMU: not a zip archive")
-    with zipfile.ZipFile(path) as archive:
-        if "modelDescription.xml" not in archive.namelist():
+    try:
+        with zipfile.ZipFile(path) as archive:
+            names = archive.namelist()
+    except (zipfile.BadZipFile, OSError) as exc:
+        raise FMUError(f"{path} is not an FMU: {exc}") from None
+    if True:
+        if "modelDescription.xml" not in names:
             raise FMUError(f"{path} is not an FMU: it has no modelDescription.xml")
+        for name in names:
+            parts = name.replace("\\", "/").split("/")
+            if name.startswith(("/", "\\")) or ".." in parts or (parts and ":" in parts[0]):
+                raise FMUError(f"refusing {path}: its entry {name!r} points outside the FMU's folder")
     try:
         md = read_model_description(str(path), validate=False)
     except Exception as exc:
@@ -135,6 +144,59 @@ def read_fmu(path):
     if md.coSimulation is None:
         raise FMUError(f"{path} is a Model Exchange-only FMU; rover-cosim needs FMI 2.0 co-simulation")
     return md
+
+
+def slave_module(path):
+    """The Python module a pythonfmu FMU imports (resources/slavemodule.txt), or None."""
+    try:
+        with zipfile.ZipFile(path) as archive:
+            return archive.read("resources/slavemodule.txt").decode("utf-8").strip() or None
+    except KeyError:
+        return None
+
+
+#: pythonfmu module name -> SHA-256 of the first FMU file that loaded it in this process.
+_LOADED_MODULES = {}
+
+
+def _file_digest(path):
+    import hashlib
+    digest = hashlib.sha256()
+    with open(path, "rb") as f:
+        for chunk in iter(lambda: f.read(1 << 20), b""):
+            digest.update(chunk)
+    return digest.hexdigest()
+
+
+def check_module_names(fmus):
+    """Refuse pythonfmu FMUs that would run each other's code.
+
+    pythonfmu imports an FMU's model by the module name in
+    resources/slavemodule.txt, and Python keeps one module per name per process:
+    a second FMU with the same module name but other content would silently run
+    the first one's code.  ``fmus`` maps instance name -> FMU path.
+    """
+    seen = {}
+    for inst, path in fmus.items():
+        module = slave_module(path)
+        if module is None:
+            continue
+        digest = _file_digest(path)
+        for other, (other_module, other_digest, other_path) in seen.items():
+            if module == other_module and digest != other_digest:
+                raise FMUError(
+                    f"{inst} ({path}) and {other} ({other_path}) are different pythonfmu FMUs with the same "
+                    f"Python module {module!r}; in one process one would run the other's code. Rename the "
+                    f"model script of one of them (e.g. {module}_{inst}.py) and rebuild it")
+        loaded = _LOADED_MODULES.get(module)
+        if loaded is not None and loaded != digest:
+            raise FMUError(
+                f"{inst} ({path}) bundles Python module {module!r}, which this process already loaded from a "
+                f"different FMU; it would run that FMU's code. Rename its model script and rebuild it, "
+                f"or run it in a new process")
+        seen[inst] = (module, digest, path)
+    for module, digest, _ in seen.values():
+        _LOADED_MODULES.setdefault(module, digest)
 
 
 class FMUComponent:

@@ -46,10 +46,11 @@ class Exchange:
         return self.arrays[inst][1], self.outputs[inst].index(name)
 
 
-def plan(comps, connections, watched=()):
+def plan(comps, connections, watched=(), share=True):
     """Bind every component and return the :class:`Exchange` for ``connections``.
 
     ``watched`` output ports are exchanged every step too (for a monitor).
+    ``share=False`` copies every connection (same results, for testing).
     """
     feeds = {}                                 # source instance -> set of destinations
     into = {name: [] for name in comps}        # destination -> [(src inst, src port, dst port)]
@@ -73,7 +74,7 @@ def plan(comps, connections, watched=()):
 
     # Shared layouts first.
     for dst, links in into.items():
-        if not links:
+        if not links or not share:
             continue
         sources = list(dict.fromkeys(si for si, _, _ in links))
         exclusive = all(feeds[si] == {dst} for si in sources) and \

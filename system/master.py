@@ -16,15 +16,38 @@ The master knows no robot: the ports it exchanges come from the connections,
 and per-step statistics are left to a ``monitor``.
 """
 import math
+import signal
+import threading
 import time as _time
 
 import numpy as np
 
 from . import exchange
-from .components import FMUComponent, StepFailed, FMUError
+from .components import FMUComponent, FMUError, StepFailed, check_module_names
 from .diagram import split_port
 
 ALGORITHMS = ("gauss-seidel", "jacobi")
+#: At most this many steps between checks for Ctrl-C.
+CHUNK = 1000
+
+
+def _catch_sigint(flag):
+    """Turn the first Ctrl-C into a flag the loop checks between chunks.
+
+    A KeyboardInterrupt raised inside an FMU's Python code would make pythonfmu
+    return fmi2Fatal and kill the instance; a flag lets the run stop cleanly,
+    with every instance still able to terminate.  A second Ctrl-C interrupts at once.
+    Returns a function restoring the previous handler.  No-op off the main thread.
+    """
+    if threading.current_thread() is not threading.main_thread():
+        return lambda: None
+
+    def on_sigint(signum, frame):
+        flag.append(signum)
+        signal.signal(signal.SIGINT, signal.default_int_handler)
+
+    previous = signal.signal(signal.SIGINT, on_sigint)
+    return lambda: signal.signal(signal.SIGINT, previous)
 
 
 class RunResult:
@@ -97,8 +120,10 @@ class Master:
     diagram : Diagram
     """
 
-    def __init__(self, diagram):
+    def __init__(self, diagram, share_buffers=True):
         self.diagram = diagram
+        #: Let sources write straight into their destinations' inputs (see exchange.py).
+        self.share_buffers = share_buffers
 
     def check_ports(self, comps):
         """Raise FMUError naming every connected port an instance lacks (all at once)."""
@@ -117,6 +142,7 @@ class Master:
         comps = {inst.name: FMUComponent(inst.name, inst.fmu) if inst.fmu is not None else inst.block
                  for inst in self.diagram.instances}
         self.check_ports(comps)
+        check_module_names({inst.name: inst.fmu for inst in self.diagram.instances if inst.fmu is not None})
         try:
             for inst in self.diagram.instances:
                 comp = comps[inst.name]
@@ -174,7 +200,7 @@ class Master:
 
         # Ports exchanged each step: connected ones plus what the monitor watches.
         watched = list(getattr(monitor, "ports", ())) if monitor is not None else []
-        ex = exchange.plan(comps, diagram.connections, watched)
+        ex = exchange.plan(comps, diagram.connections, watched, share=self.share_buffers)
         arrays, moves = ex.arrays, ex.moves
 
         # Recording: every output of every component.
@@ -227,7 +253,7 @@ class Master:
         def chunk_ends():
             j = 0
             while j < n:
-                j = min(n, (j // m + 1) * m, (j // tick + 1) * tick)
+                j = min(n, (j // m + 1) * m, (j // tick + 1) * tick, j + CHUNK)
                 yield j
         steppers = [(comp.advancer(), inputs, mv) for comp, inputs, mv in plan]
         pushes = [(comp.push, inputs, mv) for comp, inputs, mv in plan]
@@ -235,6 +261,8 @@ class Master:
         pulls = [comp.pull for comp in order]
         k = 0
         status, reason = "complete", None
+        interrupted = []
+        restore = _catch_sigint(interrupted)
         started = _time.perf_counter()
         try:
             for stop in chunk_ends():
@@ -261,14 +289,21 @@ class Master:
                         if monitor is not None:
                             update()
                 k = stop
-                if stop % m == 0 or stop == n:
+                recorded = stop % m == 0 or stop == n
+                if recorded:
                     record(t0 + stop * h)
+                if interrupted:
+                    if not recorded:  # every component finished step k: a consistent last row
+                        record(t0 + stop * h)
+                    raise KeyboardInterrupt
                 if progress is not None:
                     progress(stop, n)
         except StepFailed as exc:
             status, reason = "failed", str(exc)
         except KeyboardInterrupt:
             status, reason = "interrupted", f"interrupted (Ctrl-C) at t = {t0 + k * h:.9g} s"
+        finally:
+            restore()
         wall = _time.perf_counter() - started
         result = RunResult(columns, data[:row], status, reason, k, t0 + k * h, wall, sources)
         if status != "complete":

@@ -1,0 +1,159 @@
+"""Failures are clear, bounded, and keep what was computed (issue: reliability)."""
+import csv
+import json
+import os
+import shutil
+import signal
+import subprocess
+import sys
+import time
+import zipfile
+from pathlib import Path
+
+import pytest
+from pythonfmu import FmuBuilder
+
+HERE = Path(__file__).parent
+
+
+def cli(*args, cwd=None, env=None):
+    return subprocess.run([sys.executable, "-m", "rover_cosim.cli", *map(str, args)],
+                          capture_output=True, text=True, cwd=cwd, env=env, timeout=300)
+
+
+@pytest.fixture(scope="session")
+def faulty_fmu(tmp_path_factory):
+    out = tmp_path_factory.mktemp("faulty")
+    return Path(FmuBuilder.build_FMU(HERE / "fmus" / "faulty_controller.py", dest=out))
+
+
+def _rows(path):
+    with open(path, newline="") as f:
+        rows = list(csv.reader(f))
+    return rows[0], [[float(v) for v in r] for r in rows[1:]]
+
+
+@pytest.mark.parametrize("mode, status, fragments", [
+    (0, "Fatal", ["controller: fmi2DoStep failed (Fatal) at t = 1 s", "deliberate exception at t = 1"]),
+    (1, "Discard", ["controller: fmi2DoStep failed (Discard) at t = 1 s", "deliberate discard at t = 1"]),
+    (2, "Discard", ["plant: fmi2DoStep failed (Discard) at t = 1 s", "input v_L_cmd = nan is not finite at t = 1.0"]),
+], ids=["raises", "discards", "nan-output"])
+def test_fault_mid_run_keeps_rows_and_frees_everything(tmp_path, plant_fmu, faulty_fmu, mode, status, fragments):
+    tmpdir = tmp_path / "tmp"
+    tmpdir.mkdir()
+    out = tmp_path / "r.csv"
+    env = {**os.environ, "TMPDIR": str(tmpdir)}
+    p = cli("run", "--plant", plant_fmu, "--controller", faulty_fmu, "--set", f"controller.mode={mode}",
+            "--stop-time", "3", "--output-interval", "0.001", "--out", out, env=env)
+    assert p.returncode == 1, p.stderr
+    message = p.stderr.strip().splitlines()[-1]
+    for fragment in fragments:
+        assert fragment in message, message
+    assert "Traceback" not in p.stderr
+    header, rows = _rows(out)
+    assert header[0] == "time" and all(len(r) == len(header) for r in rows)   # valid CSV, no half line
+    last = rows[-1][0]
+    assert last == pytest.approx(1.0) and len(rows) == 1001                   # every completed step kept
+    meta = json.loads(out.with_suffix(".json").read_text())
+    assert meta["status"] == "failed" and status in meta["reason"]
+    assert list(tmpdir.iterdir()) == []                                       # every extraction folder removed
+
+
+def test_ctrl_c_keeps_partial_results(tmp_path, plant_fmu, controller_fmu):
+    out = tmp_path / "r.csv"
+    proc = subprocess.Popen([sys.executable, "-m", "rover_cosim.cli", "run", "--plant", str(plant_fmu),
+                             "--controller", str(controller_fmu), "--stop-time", "2000", "--out", str(out)],
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    time.sleep(4.0)
+    proc.send_signal(signal.SIGINT)
+    stdout, stderr = proc.communicate(timeout=60)
+    assert proc.returncode == 130, stderr
+    assert "interrupted (Ctrl-C) at t =" in stderr and "Traceback" not in stderr
+    header, rows = _rows(out)
+    assert len(rows) > 1 and all(len(r) == len(header) for r in rows)
+    meta = json.loads(out.with_suffix(".json").read_text())
+    assert meta["status"] == "interrupted"
+    assert meta["end_time"] == pytest.approx(rows[-1][0])
+    assert 0 < meta["end_time"] < 2000
+
+
+def _copy_with_module(src, dst, new_module):
+    """A copy of a pythonfmu FMU whose model module has another name (content otherwise equal)."""
+    with zipfile.ZipFile(src) as zin, zipfile.ZipFile(dst, "w") as zout:
+        old = zin.read("resources/slavemodule.txt").decode().strip()
+        for info in zin.infolist():
+            data = zin.read(info.filename)
+            name = info.filename
+            if name == "resources/slavemodule.txt":
+                data = new_module.encode()
+            elif name == f"resources/{old}.py":
+                name = f"resources/{new_module}.py"
+            zout.writestr(name, data)
+    return dst
+
+
+def test_same_module_name_in_two_different_fmus_is_refused(tmp_path, plant_fmu, faulty_fmu):
+    # rename the faulty controller's module to the plant's module name: different code, same name
+    with zipfile.ZipFile(plant_fmu) as z:
+        module = z.read("resources/slavemodule.txt").decode().strip()
+    clash = _copy_with_module(faulty_fmu, tmp_path / "Clash.fmu", module)
+    p = cli("run", "--plant", plant_fmu, "--controller", clash, "--stop-time", "0.01")
+    assert p.returncode == 2
+    line = p.stderr.strip()
+    assert f"same Python module {module!r}" in line and "Rename the model script" in line, line
+
+
+def _zip(path, entries):
+    with zipfile.ZipFile(path, "w") as z:
+        for name, text in entries.items():
+            z.writestr(name, text)
+    return path
+
+
+MD_ME_ONLY = """<?xml version="1.0" encoding="UTF-8"?>
+<fmiModelDescription fmiVersion="2.0" modelName="m" guid="{1}">
+  <ModelExchange modelIdentifier="m"/>
+  <ModelVariables/>
+  <ModelStructure/>
+</fmiModelDescription>"""
+
+MD_FMI3 = """<?xml version="1.0" encoding="UTF-8"?>
+<fmiModelDescription fmiVersion="3.0" modelName="m" instantiationToken="{1}">
+  <CoSimulation modelIdentifier="m"/>
+  <ModelVariables/>
+  <ModelStructure/>
+</fmiModelDescription>"""
+
+
+@pytest.mark.parametrize("what, entries, fragment", [
+    ("model exchange only", {"modelDescription.xml": MD_ME_ONLY}, "Model Exchange-only FMU"),
+    ("fmi 3.0", {"modelDescription.xml": MD_FMI3}, "is an FMI 3.0 FMU"),
+    ("zip slip", {"modelDescription.xml": MD_ME_ONLY, "../../evil.txt": "x"}, "points outside the FMU's folder"),
+    ("absolute entry", {"modelDescription.xml": MD_ME_ONLY, "/tmp/evil.txt": "x"}, "points outside the FMU's folder"),
+])
+def test_unusable_fmus_are_refused(tmp_path, plant_fmu, what, entries, fragment):
+    bad = _zip(tmp_path / "bad.fmu", entries)
+    work = tmp_path / "work" / "deep"
+    work.mkdir(parents=True)
+    p = cli("run", "--plant", plant_fmu, "--controller", bad, cwd=work)
+    assert p.returncode == 2, what
+    assert fragment in p.stderr and len(p.stderr.strip().splitlines()) == 1, (what, p.stderr)
+    assert not (tmp_path / "evil.txt").exists() and not Path("/tmp/evil.txt").exists()
+
+
+def test_identical_runs_give_identical_files(tmp_path, plant_fmu, controller_fmu):
+    outs = []
+    for i in range(2):
+        out = tmp_path / f"r{i}.csv"
+        p = cli("run", "--path", "II", "--stop-time", "5", "--plant", plant_fmu, "--controller", controller_fmu,
+                "--out", out)
+        assert p.returncode == 0, p.stderr
+        outs.append(out)
+    assert outs[0].read_bytes() == outs[1].read_bytes()
+    assert outs[0].with_suffix(".json").read_bytes() == outs[1].with_suffix(".json").read_bytes()
+
+
+def test_twenty_consecutive_runs_exit_cleanly(tmp_path, plant_fmu, controller_fmu):
+    codes = [cli("run", "--stop-time", "0.05", "--plant", plant_fmu, "--controller", controller_fmu,
+                 "--out", tmp_path / f"r{i}.csv").returncode for i in range(20)]
+    assert codes == [0] * 20
