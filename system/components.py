@@ -199,10 +199,76 @@ def check_module_names(fmus):
         _LOADED_MODULES.setdefault(module, digest)
 
 
-class FMUComponent:
-    """An FMI 2.0 co-simulation FMU instance, loaded by path with fmpy."""
+class LoadedFMU:
+    """An FMU extracted to a temporary folder with its shared library loaded.
 
-    def __init__(self, name, path):
+    One instance at a time lives on it (see :class:`FMUComponent`).  Loading once
+    and instantiating many times is what :class:`FMUCache` offers to sweeps.
+    """
+
+    def __init__(self, path, model_description=None, label="fmu"):
+        self.path = Path(path)
+        self.model_description = model_description or read_fmu(self.path)
+        self.unzip_dir = tempfile.mkdtemp(prefix=f"rover_cosim_{label}_")
+        md = self.model_description
+        try:
+            extract(str(self.path), self.unzip_dir)
+            self.fmu = FMU2Slave(guid=md.guid, unzipDirectory=self.unzip_dir,
+                                 modelIdentifier=md.coSimulation.modelIdentifier, instanceName=label)
+        except Exception as exc:
+            self.fmu = None
+            self.close()
+            raise FMUError(f"{self.path}: cannot load: {exc}") from None
+
+    def close(self):
+        """Unload the library and delete the folder. Safe to call twice."""
+        fmu, self.fmu = self.fmu, None
+        if fmu is not None:
+            try:
+                fmu.freeLibrary()
+            except Exception:
+                pass
+        if self.unzip_dir is not None:
+            shutil.rmtree(self.unzip_dir, ignore_errors=True)
+            self.unzip_dir = None
+
+
+class FMUCache:
+    """Loaded FMUs kept across runs: each later run only instantiates.
+
+    ``Master(diagram, cache=cache)`` takes its FMUs from here; ``close()`` (or
+    leaving a ``with`` block) unloads them all.
+    """
+
+    def __init__(self):
+        self._loaded = {}
+
+    def get(self, instance, path, model_description=None):
+        key = (instance, str(Path(path).resolve()))
+        if key not in self._loaded:
+            self._loaded[key] = LoadedFMU(path, model_description, label=instance)
+        return self._loaded[key]
+
+    def close(self):
+        for loaded in self._loaded.values():
+            loaded.close()
+        self._loaded.clear()
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc):
+        self.close()
+
+
+class FMUComponent:
+    """An FMI 2.0 co-simulation FMU instance, loaded by path with fmpy.
+
+    With a ``cache`` the FMU stays loaded (and extracted) after ``close()``,
+    which then frees only the instance.
+    """
+
+    def __init__(self, name, path, cache=None):
         self.name = name
         self.path = Path(path)
         self.model_description = read_fmu(self.path)
@@ -213,26 +279,23 @@ class FMUComponent:
         self.outputs = [v.name for v in md.modelVariables if v.causality == "output"]
         self.parameters = {v.name: _start(v) for v in md.modelVariables if v.causality == "parameter"}
         self.messages = deque(maxlen=20)
+        self._cache = cache
+        self._loaded = None
         self._fmu = None
-        self._unzip_dir = None
         self._instantiated = False
         self._initialized = False
 
     # -- life cycle -------------------------------------------------------------
 
     def instantiate(self):
-        self._unzip_dir = tempfile.mkdtemp(prefix=f"rover_cosim_{self.name}_")
-        try:
-            extract(str(self.path), self._unzip_dir)
-        except Exception as exc:
-            self.close()
-            raise FMUError(f"{self.path}: cannot extract: {exc}") from None
-        md = self.model_description
+        if self._cache is not None:
+            self._loaded = self._cache.get(self.name, self.path, self.model_description)
+        else:
+            self._loaded = LoadedFMU(self.path, self.model_description, label=self.name)
+        self._fmu = self._loaded.fmu
         _SINKS[self.name] = self.messages
         try:
-            self._fmu = FMU2Slave(guid=md.guid, unzipDirectory=self._unzip_dir,
-                                  modelIdentifier=md.coSimulation.modelIdentifier,
-                                  instanceName=self.name)
+            self._fmu.instanceName = self.name
             self._fmu.instantiate(callbacks=_CALLBACKS, loggingOn=True)
         except Exception as exc:
             self.close()
@@ -278,7 +341,7 @@ class FMUComponent:
         self._initialized = True
 
     def close(self):
-        """Terminate and free the instance, unload it and delete its folder. Safe to call twice."""
+        """Terminate and free the instance; unload and delete the FMU unless cached. Safe to call twice."""
         fmu, self._fmu = self._fmu, None
         if fmu is not None:
             try:
@@ -291,16 +354,12 @@ class FMUComponent:
                     fmu.fmi2FreeInstance(fmu.component)
             except Exception:
                 pass
-            try:
-                fmu.freeLibrary()
-            except Exception:
-                pass
         self._instantiated = self._initialized = False
         if _SINKS.get(self.name) is self.messages:
             del _SINKS[self.name]
-        if self._unzip_dir is not None:
-            shutil.rmtree(self._unzip_dir, ignore_errors=True)
-            self._unzip_dir = None
+        if self._loaded is not None and self._cache is None:
+            self._loaded.close()
+        self._loaded = None
 
     # -- data exchange ----------------------------------------------------------
 

@@ -118,10 +118,16 @@ class Master:
     Parameters
     ----------
     diagram : Diagram
+    share_buffers : bool
+        Let sources write straight into their destinations' inputs (see exchange.py).
+    cache : FMUCache, optional
+        Keep the FMUs loaded after the run, to instantiate them again cheaply.
     """
 
-    def __init__(self, diagram, share_buffers=True):
+    def __init__(self, diagram, share_buffers=True, cache=None):
         self.diagram = diagram
+        #: An FMUCache keeps FMUs loaded across runs (sweeps); None loads and unloads per run.
+        self.cache = cache
         #: Let sources write straight into their destinations' inputs (see exchange.py).
         self.share_buffers = share_buffers
 
@@ -139,7 +145,7 @@ class Master:
             raise FMUError("; ".join(parts) + " that the diagram connects")
 
     def _create(self):
-        comps = {inst.name: FMUComponent(inst.name, inst.fmu) if inst.fmu is not None else inst.block
+        comps = {inst.name: FMUComponent(inst.name, inst.fmu, self.cache) if inst.fmu is not None else inst.block
                  for inst in self.diagram.instances}
         self.check_ports(comps)
         check_module_names({inst.name: inst.fmu for inst in self.diagram.instances if inst.fmu is not None})

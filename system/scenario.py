@@ -244,8 +244,11 @@ def metadata_for(case, result, metrics):
     }
 
 
-def run_case(case, progress=None):
+def run_case(case, progress=None, cache=None):
     """Run a prepared case.
+
+    ``cache`` (a :class:`rover_cosim.components.FMUCache`) keeps the FMUs loaded
+    for the next case: a sweep then pays extraction and loading once.
 
     Returns
     -------
@@ -257,7 +260,7 @@ def run_case(case, progress=None):
         With ``.result``, ``.metrics`` and ``.metadata`` of the partial run attached.
     """
     metrics = TrackingMetrics(case.parameters["plant"]["v_max"])
-    master = Master(diagram_for(case))
+    master = Master(diagram_for(case), cache=cache)
     try:
         result = master.run(case.stop_time, case.config.step, output_interval=case.output_interval,
                             algorithm=case.config.algorithm, monitor=metrics, progress=progress)

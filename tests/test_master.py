@@ -59,3 +59,21 @@ def test_bad_configuration_through_the_python_api(plant_fmu, controller_fmu, cha
     with pytest.raises(ConfigError, match=None) as info:
         prepare(RunConfig(plant=plant_fmu, controller=controller_fmu, **changes))
     assert fragment in str(info.value)
+
+
+def test_cached_fmus_give_the_same_results_and_are_freed(plant_fmu, controller_fmu, tmp_path, monkeypatch):
+    import tempfile
+    from rover_cosim.components import FMUCache
+    from rover_cosim.scenario import run_case
+
+    monkeypatch.setenv("TMPDIR", str(tmp_path))
+    monkeypatch.setattr(tempfile, "tempdir", None)
+    cases = [prepare(RunConfig(path="II", stop_time=2.0, plant=plant_fmu, controller=controller_fmu,
+                               sets={"controller.k_p": k})) for k in (1.0, 2.0, 1.0)]
+    fresh = [run_case(c)[1].as_dict() for c in cases]
+    with FMUCache() as cache:
+        cached = [run_case(c, cache=cache)[1].as_dict() for c in cases]
+        assert len(list(tmp_path.iterdir())) == 2          # plant and controller, extracted once
+    assert cached == fresh
+    assert cached[0] == cached[2] and cached[0] != cached[1]
+    assert list(tmp_path.iterdir()) == []
