@@ -157,3 +157,41 @@ def test_twenty_consecutive_runs_exit_cleanly(tmp_path, plant_fmu, controller_fm
     codes = [cli("run", "--stop-time", "0.05", "--plant", plant_fmu, "--controller", controller_fmu,
                  "--out", tmp_path / f"r{i}.csv").returncode for i in range(20)]
     assert codes == [0] * 20
+
+
+def _error_controller_fmu(out_dir):
+    """ErrorController.fmu: a C FMU with the controller's ports whose fmi2DoStep returns fmi2Error at t = 1 s."""
+    gcc = shutil.which("gcc")
+    if gcc is None:
+        pytest.skip("gcc is needed to build the C FMU that returns fmi2Error")
+    so = out_dir / "ErrorController.so"
+    subprocess.run([gcc, "-shared", "-fPIC", "-O1", "-fvisibility=hidden", "-o", str(so),
+                    str(HERE / "fmus" / "error_controller.c")], check=True)
+    inputs = ["x_d", "y_d", "xdot_d", "ydot_d", "xddot_d", "yddot_d", "x", "y", "theta"]
+    variables = "".join(f'<ScalarVariable name="{n}" valueReference="{i}" causality="input" variability="continuous">'
+                        f'<Real start="0"/></ScalarVariable>' for i, n in enumerate(inputs))
+    variables += "".join(f'<ScalarVariable name="{n}" valueReference="{i}" causality="output" variability="continuous">'
+                         f'<Real/></ScalarVariable>' for i, n in ((9, "v_L_cmd"), (10, "v_R_cmd")))
+    md = (f'<?xml version="1.0" encoding="UTF-8"?><fmiModelDescription fmiVersion="2.0" modelName="ErrorController" '
+          f'guid="{{e1}}"><CoSimulation modelIdentifier="ErrorController"/><ModelVariables>{variables}</ModelVariables>'
+          f'<ModelStructure><Outputs><Unknown index="10" dependencies=""/><Unknown index="11" dependencies=""/>'
+          f'</Outputs><InitialUnknowns><Unknown index="10"/><Unknown index="11"/></InitialUnknowns></ModelStructure>'
+          f'</fmiModelDescription>')
+    path = out_dir / "ErrorController.fmu"
+    with zipfile.ZipFile(path, "w") as z:
+        z.writestr("modelDescription.xml", md)
+        z.write(so, "binaries/linux64/ErrorController.so")
+    return path
+
+
+def test_fmu_returning_error_mid_run(tmp_path, plant_fmu):
+    fmu = _error_controller_fmu(tmp_path)
+    out = tmp_path / "r.csv"
+    p = cli("run", "--plant", plant_fmu, "--controller", fmu, "--stop-time", "3", "--output-interval", "0.01",
+            "--out", out)
+    assert p.returncode == 1, p.stderr
+    line = p.stderr.strip().splitlines()[-1]
+    assert "controller: fmi2DoStep failed (Error) at t = 1 s: deliberate error at t = 1" in line, line
+    header, rows = _rows(out)
+    assert rows[-1][0] == pytest.approx(1.0)
+    assert json.loads(out.with_suffix(".json").read_text())["status"] == "failed"
