@@ -112,6 +112,44 @@ def interval_steps(output_interval, h):
     return m
 
 
+class _Recorder:
+    """Rows of every output of every component, in a preallocated array.
+
+    Columns are named by port, or ``instance.port`` where a port name is not
+    unique.  ``before(t)`` runs first at each sample: it hands every component
+    its inputs, so that outputs with direct feed-through match the time.
+    """
+
+    def __init__(self, comps, rows, before):
+        counts = {}
+        for comp in comps.values():
+            for p in comp.outputs:
+                counts[p] = counts.get(p, 0) + 1
+        self.columns, self.sources, self._readers = ["time"], {}, []
+        for name, comp in comps.items():
+            outs = list(comp.outputs)
+            if outs:
+                self._readers.append(comp.reader(outs))
+            for p in outs:
+                col = p if counts[p] == 1 else f"{name}.{p}"
+                self.columns.append(col)
+                self.sources[col] = f"{name}.{p}"
+        self._data = np.empty((rows, len(self.columns)))
+        self._row = 0
+        self._before = before
+
+    def record(self, t):
+        self._before(t)
+        values = [t]
+        for read in self._readers:
+            values.extend(read(t))
+        self._data[self._row] = values
+        self._row += 1
+
+    def rows(self):
+        return self._data[:self._row]
+
+
 class Master:
     """Step a diagram.
 
@@ -209,23 +247,6 @@ class Master:
         ex = exchange.plan(comps, diagram.connections, watched, share=self.share_buffers)
         arrays, moves = ex.arrays, ex.moves
 
-        # Recording: every output of every component.
-        columns, sources, readers = ["time"], {}, []
-        all_ports = [(name, p) for name in comps for p in comps[name].outputs]
-        counts = {}
-        for _, p in all_ports:
-            counts[p] = counts.get(p, 0) + 1
-        for name in comps:
-            outs = list(comps[name].outputs)
-            readers.append(comps[name].reader(outs) if outs else (lambda t: []))
-            for p in outs:
-                col = p if counts[p] == 1 else f"{name}.{p}"
-                columns.append(col)
-                sources[col] = f"{name}.{p}"
-        rows = n // m + 2
-        data = np.empty((rows, len(columns)))
-        row = 0
-
         order = [comps[name] for name in diagram.order]
         plan = [(comps[name], arrays[name][0], moves[name]) for name in diagram.order]
 
@@ -235,14 +256,8 @@ class Master:
                     inputs[di] = sa[si]
                 comp.push(t)
 
-        def record(t):
-            nonlocal row
-            transfer_all(t)
-            values = [t]
-            for read in readers:
-                values.extend(read(t))
-            data[row] = values
-            row += 1
+        recorder = _Recorder(comps, rows=n // m + 2, before=transfer_all)
+        record = recorder.record
 
         for comp in order:
             comp.pull(t0)
@@ -311,7 +326,8 @@ class Master:
         finally:
             restore()
         wall = _time.perf_counter() - started
-        result = RunResult(columns, data[:row], status, reason, k, t0 + k * h, wall, sources)
+        result = RunResult(recorder.columns, recorder.rows(), status, reason, k, t0 + k * h, wall,
+                           recorder.sources)
         if status != "complete":
             raise SimulationFailed(reason, result)
         return result
