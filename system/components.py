@@ -25,6 +25,8 @@ from pathlib import Path
 from fmpy import extract, read_model_description
 from fmpy.fmi2 import FMU2Slave, fmi2CallbackFunctions, fmi2CallbackLoggerTYPE, fmi2CallbackAllocateMemoryTYPE, fmi2CallbackFreeMemoryTYPE
 
+from .results import sha256
+
 log = logging.getLogger("rover_cosim.fmu")
 
 _STATUS = {0: "OK", 1: "Warning", 2: "Discard", 3: "Error", 4: "Fatal", 5: "Pending"}
@@ -159,15 +161,6 @@ def slave_module(path):
 _LOADED_MODULES = {}
 
 
-def _file_digest(path):
-    import hashlib
-    digest = hashlib.sha256()
-    with open(path, "rb") as f:
-        for chunk in iter(lambda: f.read(1 << 20), b""):
-            digest.update(chunk)
-    return digest.hexdigest()
-
-
 def check_module_names(fmus):
     """Refuse pythonfmu FMUs that would run each other's code.
 
@@ -181,7 +174,7 @@ def check_module_names(fmus):
         module = slave_module(path)
         if module is None:
             continue
-        digest = _file_digest(path)
+        digest = sha256(path)
         for other, (other_module, other_digest, other_path) in seen.items():
             if module == other_module and digest != other_digest:
                 raise FMUError(
