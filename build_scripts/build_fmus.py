@@ -33,6 +33,8 @@ import pythonfmu
 FMUS = {
     "RoverPlant": "rover_plant.py",
     "IntegralController": "integral_controller.py",
+    "KanayamaController": "kanayama_controller.py",
+    "TrajectorySource": "trajectory_source.py",
 }
 
 #: Packages bundled into every FMU, renamed with the build hash.

@@ -75,7 +75,7 @@ def build_parser():
     parser.add_argument("-v", "--verbose", action="store_true", help="show FMU log messages")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND", parser_class=_Parser)
 
-    p = sub.add_parser("build", help="build RoverPlant.fmu and IntegralController.fmu",
+    p = sub.add_parser("build", help="build every FMU (plant, controllers, trajectory source)",
                        description="Build the FMUs with pythonfmu (byte-reproducible).")
     p.add_argument("--out", type=Path, default=Path("build/fmus"), metavar="DIR", help="output folder (default: build/fmus)")
 

@@ -8,6 +8,9 @@ then inputs, then outputs: value references follow that order), and implements
 * writes a complete ``ModelStructure`` (pythonfmu 0.7.0 leaves out
   ``InitialUnknowns``), declaring which outputs depend directly on which inputs,
   plus ``UnitDefinitions`` and no build timestamp;
+* in initialization mode, answers fmi2GetReal with initial outputs computed
+  from the parameters set so far (FMI 2.0: InitialUnknowns are computable
+  there); masters such as libcosim read and transfer them before the first step;
 * checks every parameter at initialization, and every input and the
   communication point at each step.  On a bad value it logs a message naming
   the variable, the value and the allowed range *before* failing: pythonfmu
@@ -33,6 +36,8 @@ UNITS = {
     "rad": {"rad": 1},
     "rad/s": {"rad": 1, "s": -1},
     "1/s": {"s": -1},
+    "1/m": {"m": -1},
+    "1/m2": {"m": -2},
     "s": {"s": 1},
 }
 
@@ -133,13 +138,26 @@ class TableSlave(Fmi2Slave):
         self._inputs = tuple(v.name for v in self.VARIABLES if v.causality == INPUT)
         self._time = 0.0
         self._failed = False
+        self._initializing = False
 
     # -- FMI life cycle -------------------------------------------------------
 
     def setup_experiment(self, start_time, stop_time=None, tolerance=None):
         self._time = start_time
 
+    def enter_initialization_mode(self):
+        self._initializing = True
+
+    def get_real(self, vrs):
+        # Initialization mode: the outputs follow the parameters set so far, so that
+        # a master that reads them before the first step (libcosim does) sees the
+        # same initial values as one that reads them after exitInitializationMode.
+        if self._initializing and not any(v.check(getattr(self, v.name)) for v in self._parameters):
+            self.initialize()
+        return super().get_real(vrs)
+
     def exit_initialization_mode(self):
+        self._initializing = False
         problems = [msg for msg in (v.check(getattr(self, v.name)) for v in self._parameters) if msg]
         if problems:
             for msg in problems:
