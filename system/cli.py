@@ -56,7 +56,8 @@ def _add_run_options(p):
                    help="set an FMU parameter (instances: plant, controller); repeatable; applied after --start")
     g = p.add_argument_group("simulation")
     g.add_argument("--stop-time", type=_float, metavar="T", help="stop time, s (default: one period of the scaled path)")
-    g.add_argument("--step", type=_float, default=0.001, metavar="H", help="communication step, s (default: 0.001)")
+    # default None, read as 0.001, so that `run --system` can tell an explicit --step
+    g.add_argument("--step", type=_float, metavar="H", help="communication step, s (default: 0.001)")
     g.add_argument("--output-interval", type=_float, metavar="DT",
                    help="recording interval, s; a whole multiple of --step (default: about 2000 rows)")
     g.add_argument("--algorithm", default="gauss-seidel", choices=["gauss-seidel", "jacobi"],
@@ -84,6 +85,19 @@ def build_parser():
                                    "print a summary and optionally write a CSV with a JSON sidecar.")
     _add_run_options(p)
     p.add_argument("--out", type=Path, metavar="FILE.csv", help="write the results here (and FILE.json beside it)")
+    p.add_argument("--system", type=Path, metavar="FILE.ssp",
+                   help="run this SSP (e.g. from `rover-cosim export --format ssp`) instead of --path/--plant/...: "
+                        "FMUs, parameters, connections, step and stop time come from the file; "
+                        "--step, --stop-time, --set, --algorithm, --output-interval still apply")
+
+    p = sub.add_parser("export", help="write Figure 3 as an OSP or SSP system for other tools",
+                       description="Write trajectory, controller and plant FMUs with every resolved parameter "
+                                   "and the connections as an Open Simulation Platform folder "
+                                   "(OspSystemStructure.xml beside the FMUs) or an SSP 1.0 archive.")
+    _add_run_options(p)
+    p.add_argument("--format", required=True, choices=["osp", "ssp"], help="osp: a folder; ssp: a .ssp file")
+    p.add_argument("--out", type=Path, required=True, metavar="DIR|FILE.ssp",
+                   help="folder for --format osp, .ssp file for --format ssp")
     return parser
 
 
@@ -102,7 +116,8 @@ def _config_from(args):
     for text in args.set:
         inst, param, value = parse_set(text)
         sets[f"{inst}.{param}"] = value
-    return RunConfig(path=args.path, time_scale=args.time_scale, stop_time=args.stop_time, step=args.step,
+    return RunConfig(path=args.path, time_scale=args.time_scale, stop_time=args.stop_time,
+                     step=0.001 if args.step is None else args.step,
                      output_interval=args.output_interval, guidance=args.guidance, algorithm=args.algorithm,
                      start=args.start, sets=sets, plant=args.plant, controller=args.controller)
 
@@ -146,6 +161,8 @@ def _cmd_run(args):
     from .results import write_csv, write_sidecar
     from .scenario import prepare, run_case
 
+    if args.system is not None:
+        return _cmd_run_system(args)
     config = _config_from(args)
     case = prepare(config, log=lambda msg: print(msg, file=sys.stderr))
     limit = case.parameters["plant"]["v_max"]
@@ -176,7 +193,79 @@ def _cmd_run(args):
     return code
 
 
-COMMANDS = {"build": _cmd_build, "run": _cmd_run}
+#: Options that --system replaces, with their defaults.
+_SYSTEM_REPLACES = {"path": "I", "time_scale": "auto", "guidance": "tracking", "start": "reference",
+                    "plant": None, "controller": None}
+
+
+def _cmd_run_system(args):
+    from .master import SimulationFailed
+    from .results import write_csv, write_sidecar
+    from .scenario import parse_set
+    from .ssp import load_ssp, run_system
+
+    given = [f"--{k.replace('_', '-')}" for k, d in _SYSTEM_REPLACES.items() if getattr(args, k) != d]
+    if given:
+        raise UsageError(f"rover-cosim run: {', '.join(given)} cannot be combined with --system "
+                         f"(the SSP file defines the FMUs and their parameters)")
+    sets = {}
+    for text in args.set:
+        inst, param, value = parse_set(text)
+        sets.setdefault(inst, {})[param] = value
+    with load_ssp(args.system) as system:
+        progress = _Progress(args.stop_time or system.stop_time or 0.0)
+        try:
+            result, metrics, meta = run_system(system, step=args.step, stop_time=args.stop_time,
+                                               output_interval=args.output_interval, algorithm=args.algorithm,
+                                               sets=sets, progress=progress)
+            code = EXIT_OK
+        except SimulationFailed as exc:
+            result, metrics, meta = exc.result, exc.metrics, exc.metadata
+            code = EXIT_FAILED
+        finally:
+            progress.done()
+    meta["system"] = str(Path(args.system).resolve())
+    if args.out is not None:
+        write_csv(args.out, result.columns, result.data)
+        write_sidecar(args.out, meta)
+    lines = [f"system {args.system}, {args.algorithm}, h = {meta['step']:g} s, {result.steps} steps "
+             f"to t = {result.end_time:.6g} s"]
+    if metrics is not None:
+        m = metrics
+        lines += [f"tracking error    max {_fmt(m.max_error, ' m')}   RMS {_fmt(m.rms_error, ' m')}   "
+                  f"(max |z1| {_fmt(m.max_abs_z1, ' m')}, max |z2| {_fmt(m.max_abs_z2, ' m')})",
+                  f"wheel speed       max |v| {m.max_wheel:.5f} m/s  (limit {m.v_max:g} m/s), "
+                  f"saturated {100 * m.saturated_fraction:.1f} % of the time"]
+    lines.append(f"final             " + ", ".join(f"{c} = {result.data[-1, i]:.17g}" for i, c in
+                                                   enumerate(result.columns) if c in ("x", "y", "theta")))
+    lines.append(f"wall time         {result.wall_time:.2f} s")
+    print("\n".join(lines))
+    if args.out is not None:
+        print(f"results           {args.out} ({len(result.data)} rows), metadata {Path(args.out).with_suffix('.json')}")
+    if code != EXIT_OK:
+        print(f"rover-cosim: simulation {result.status}: {result.reason}", file=sys.stderr)
+    return code
+
+
+def _cmd_export(args):
+    from .export import export
+    from .scenario import prepare
+
+    if args.format == "ssp" and args.out.suffix != ".ssp":
+        raise UsageError(f"rover-cosim export: --out {args.out} must be a FILE.ssp for --format ssp")
+    if args.format == "osp" and args.out.exists() and not args.out.is_dir():
+        raise UsageError(f"rover-cosim export: --out {args.out} must be a folder for --format osp")
+    case = prepare(_config_from(args), log=lambda msg: print(msg, file=sys.stderr))
+    path = export(case, args.format, args.out)
+    print(f"wrote {path}")
+    print(f"path {case.config.path}, time scale {case.time_scale:g}, start {case.config.start}, "
+          f"h = {case.config.step:g} s, stop time {case.stop_time:.9g} s; instances trajectory, controller, plant")
+    print("libcosim's fixedStep algorithm is Jacobi: compare with `rover-cosim run --algorithm jacobi` "
+          "and the same options" + ("" if args.format == "osp" else f", or `rover-cosim run --system {path}`"))
+    return EXIT_OK
+
+
+COMMANDS = {"build": _cmd_build, "run": _cmd_run, "export": _cmd_export}
 
 
 def main(argv=None):

@@ -1,0 +1,243 @@
+"""Write a prepared Figure 3 case as a system file other tools run: OSP or SSP.
+
+Three FMU instances, ``trajectory`` (TrajectorySource.fmu), ``controller`` and
+``plant``, joined by :data:`rover_cosim.diagram.FIGURE3_CONNECTIONS`, with every
+parameter written out explicitly (the resolved values of
+:func:`rover_cosim.scenario.prepare`, including the ``--start`` pose and wheel
+speeds), so that the file does not depend on the FMUs' defaults.
+
+* OSP (Open Simulation Platform, libcosim): ``DIR/OspSystemStructure.xml`` beside
+  copies of the three FMUs.  libcosim's ``fixedStep`` algorithm is Jacobi.
+* SSP 1.0: ``FILE.ssp``, a zip holding ``SystemStructure.ssd`` (parameters as
+  inline ParameterBindings, the step in libcosim's ``com.opensimulationplatform``
+  DefaultExperiment annotation) and the FMUs under ``resources/``.
+
+libcosim counts time in integer nanoseconds, so the step and the stop time must
+be whole numbers of nanoseconds; :func:`system_for` refuses anything else.
+"""
+import shutil
+import zipfile
+from dataclasses import dataclass
+from pathlib import Path
+from xml.etree.ElementTree import Element, SubElement, indent, tostring
+
+from rover_models.trajectories import PATH_NAMES
+
+from .components import read_fmu
+from .diagram import FIGURE3_CONNECTIONS, split_port
+from .scenario import ConfigError, ensure_fmus
+
+FORMATS = ("osp", "ssp")
+#: Instance name -> FMU model identifier of the trajectory source.
+TRAJECTORY_FMU = "TrajectorySource"
+
+OSP_NS = "http://opensimulationplatform.com/MSMI/OSPSystemStructure"
+SSD_NS = "http://ssp-standard.org/SSP1/SystemStructureDescription"
+SSC_NS = "http://ssp-standard.org/SSP1/SystemStructureCommon"
+SSV_NS = "http://ssp-standard.org/SSP1/SystemStructureParameterValues"
+OSPA_NS = "http://opensimulationplatform.com/SSP/OSPAnnotations"
+#: The annotation type libcosim reads for the fixed step of an SSP.
+OSP_ANNOTATION = "com.opensimulationplatform"
+
+
+@dataclass
+class SystemSpec:
+    """A Figure 3 system ready to be written: instances, typed parameters, connections, timing.
+
+    ``instances`` maps instance name -> (FMU path, {parameter: (type, value)}),
+    in the order trajectory, controller, plant.
+    """
+
+    instances: dict
+    connections: tuple
+    start_time: float
+    stop_time: float
+    step: float
+
+
+def _whole_nanoseconds(name, value):
+    ns = round(value * 1e9)
+    if ns < 1 or abs(ns * 1e-9 - value) > 1e-12 * max(1.0, abs(value)):
+        raise ConfigError(f"{name} = {value!r} s is out of range for export: libcosim counts time in integer "
+                          f"nanoseconds, so it must be a whole number of ns (e.g. {max(ns, 1) * 1e-9:.9g})")
+    return ns
+
+
+def _typed(fmu_path, values):
+    md = read_fmu(fmu_path)
+    types = {v.name: v.type for v in md.modelVariables if v.causality == "parameter"}
+    out = {}
+    for name, value in values.items():
+        kind = types.get(name)
+        if kind is None:
+            raise ConfigError(f"{fmu_path}: has no parameter {name!r}")
+        out[name] = (kind, int(value) if kind in ("Integer", "Enumeration") else
+                     bool(value) if kind == "Boolean" else float(value))
+    return out
+
+
+def system_for(case, fmu_dir=None):
+    """The :class:`SystemSpec` of a prepared case (builds TrajectorySource.fmu if needed)."""
+    from .scenario import DEFAULT_FMU_DIR
+
+    _whole_nanoseconds("step", case.config.step)
+    _whole_nanoseconds("stop time", case.stop_time)
+    source = ensure_fmus(fmu_dir or DEFAULT_FMU_DIR, names=(TRAJECTORY_FMU,))[TRAJECTORY_FMU]
+    instances = {
+        "trajectory": (source, _typed(source, {"path": PATH_NAMES[case.config.path],
+                                               "time_scale": case.time_scale})),
+        "controller": (case.fmus["controller"], _typed(case.fmus["controller"], case.parameters["controller"])),
+        "plant": (case.fmus["plant"], _typed(case.fmus["plant"], case.parameters["plant"])),
+    }
+    return SystemSpec(instances, FIGURE3_CONNECTIONS, 0.0, case.stop_time, case.config.step)
+
+
+def _value(kind, value):
+    if kind == "Real":
+        return repr(float(value))   # shortest string that reads back to the same double
+    if kind == "Boolean":
+        return "true" if value else "false"
+    return str(int(value))
+
+
+def _xml(root):
+    indent(root)
+    return b'<?xml version="1.0" encoding="UTF-8"?>\n' + tostring(root, encoding="utf-8") + b"\n"
+
+
+# -- OSP -------------------------------------------------------------------------
+
+def osp_xml(spec, sources):
+    """OspSystemStructure.xml as bytes; ``sources`` maps instance -> FMU file name relative to the file."""
+    root = Element("OspSystemStructure", xmlns=OSP_NS, version="0.1")
+    SubElement(root, "StartTime").text = repr(spec.start_time)
+    SubElement(root, "BaseStepSize").text = repr(spec.step)
+    SubElement(root, "Algorithm").text = "fixedStep"   # required by libcosim beside BaseStepSize
+    sims = SubElement(root, "Simulators")
+    for name, (_, params) in spec.instances.items():
+        sim = SubElement(sims, "Simulator", name=name, source=sources[name])
+        if params:
+            values = SubElement(sim, "InitialValues")
+            for pname, (kind, value) in params.items():
+                SubElement(SubElement(values, "InitialValue", variable=pname), kind, value=_value(kind, value))
+    conns = SubElement(root, "Connections")
+    for src, dst in spec.connections:
+        conn = SubElement(conns, "VariableConnection")
+        for port in (src, dst):
+            inst, var = split_port(port)
+            SubElement(conn, "Variable", simulator=inst, name=var)
+    return _xml(root)
+
+
+def write_osp(spec, out_dir):
+    """Write ``out_dir/OspSystemStructure.xml`` and copy the FMUs beside it; return the XML path."""
+    out_dir = Path(out_dir)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    sources = {}
+    for name, (fmu, _) in spec.instances.items():
+        dest = out_dir / Path(fmu).name
+        if Path(fmu).resolve() != dest.resolve():
+            shutil.copyfile(fmu, dest)
+        sources[name] = dest.name
+    path = out_dir / "OspSystemStructure.xml"
+    path.write_bytes(osp_xml(spec, sources))
+    return path
+
+
+# -- SSP -------------------------------------------------------------------------
+
+def _q(ns, tag):
+    return f"{{{ns}}}{tag}"
+
+
+def ssd_xml(spec, sources, name="rover-cosim Figure 3"):
+    """SystemStructure.ssd (SSP 1.0) as bytes; ``sources`` maps instance -> path inside the archive.
+
+    The prefixes are the conventional ssd/ssc/ssv/osp: libcosim's parser looks
+    elements up by prefixed name.
+    """
+    from xml.etree.ElementTree import register_namespace
+
+    for prefix, ns in (("ssd", SSD_NS), ("ssc", SSC_NS), ("ssv", SSV_NS), ("osp", OSPA_NS)):
+        register_namespace(prefix, ns)
+    ssd, ssc, ssv = (lambda t: _q(SSD_NS, t)), (lambda t: _q(SSC_NS, t)), (lambda t: _q(SSV_NS, t))
+
+    # Connector kinds and types: from the connections and each FMU's model description.
+    ports = {inst: {} for inst in spec.instances}
+    for src, dst in spec.connections:
+        for port, kind in ((src, "output"), (dst, "input")):
+            inst, var = split_port(port)
+            ports[inst][var] = kind
+    units = set()
+
+    root = Element(ssd("SystemStructureDescription"), version="1.0", name=name)
+    system = SubElement(root, ssd("System"), name="figure3")
+    elements = SubElement(system, ssd("Elements"))
+    for inst, (fmu, params) in spec.instances.items():
+        md = read_fmu(fmu)
+        variables = {v.name: v for v in md.modelVariables}
+        comp = SubElement(elements, ssd("Component"), name=inst, source=sources[inst],
+                          type="application/x-fmu-sharedlibrary")
+        connectors = SubElement(comp, ssd("Connectors"))
+        for var in (v for v in md.modelVariables if v.name in ports[inst]):
+            conn = SubElement(connectors, ssd("Connector"), name=var.name, kind=ports[inst][var.name])
+            attrs = {"unit": var.unit} if var.unit else {}
+            units.update(attrs.values())
+            SubElement(conn, ssc(var.type), attrs)
+        if params:
+            binding = SubElement(SubElement(comp, ssd("ParameterBindings")), ssd("ParameterBinding"))
+            pset = SubElement(SubElement(binding, ssd("ParameterValues")), ssv("ParameterSet"),
+                              version="1.0", name=f"{inst} parameters")
+            plist = SubElement(pset, ssv("Parameters"))
+            for pname, (kind, value) in params.items():
+                attrs = {"value": _value(kind, value)}
+                if kind == "Real" and variables[pname].unit:
+                    attrs["unit"] = variables[pname].unit
+                    units.add(variables[pname].unit)
+                SubElement(SubElement(plist, ssv("Parameter"), name=pname), ssv(kind), attrs)
+    conns = SubElement(system, ssd("Connections"))
+    for src, dst in spec.connections:
+        si, sp = split_port(src)
+        di, dp = split_port(dst)
+        SubElement(conns, ssd("Connection"), startElement=si, startConnector=sp, endElement=di, endConnector=dp)
+
+    if units:
+        from rover_fmi import UNITS
+
+        unit_defs = SubElement(root, ssd("Units"))
+        for unit in sorted(units):
+            u = SubElement(unit_defs, ssc("Unit"), name=unit)
+            SubElement(u, ssc("BaseUnit"), {k: str(e) for k, e in UNITS[unit].items()})
+    experiment = SubElement(root, ssd("DefaultExperiment"), startTime=repr(spec.start_time),
+                            stopTime=repr(spec.stop_time))
+    annotations = SubElement(experiment, ssd("Annotations"))
+    osp = SubElement(annotations, ssc("Annotation"), type=OSP_ANNOTATION)
+    SubElement(SubElement(osp, _q(OSPA_NS, "Algorithm")), _q(OSPA_NS, "FixedStepAlgorithm"),
+               baseStepSize=repr(spec.step))
+    return _xml(root)
+
+
+def write_ssp(spec, out_file):
+    """Write an SSP archive: SystemStructure.ssd plus resources/<FMU>.fmu; return its path."""
+    out_file = Path(out_file)
+    out_file.parent.mkdir(parents=True, exist_ok=True)
+    sources = {name: f"resources/{Path(fmu).name}" for name, (fmu, _) in spec.instances.items()}
+    entries = {"SystemStructure.ssd": ssd_xml(spec, sources)}
+    for name, (fmu, _) in spec.instances.items():
+        entries[sources[name]] = Path(fmu).read_bytes()
+    with zipfile.ZipFile(out_file, "w", zipfile.ZIP_DEFLATED) as archive:
+        for entry in sorted(entries):
+            info = zipfile.ZipInfo(entry, date_time=(1980, 1, 1, 0, 0, 0))
+            info.compress_type = zipfile.ZIP_DEFLATED
+            info.external_attr = 0o644 << 16
+            info.create_system = 3
+            archive.writestr(info, entries[entry])
+    return out_file
+
+
+def export(case, fmt, out, fmu_dir=None):
+    """Write ``case`` as ``fmt`` ('osp': a folder, 'ssp': a .ssp file); return the written path."""
+    if fmt not in FORMATS:
+        raise ConfigError(f"export format {fmt!r} is unknown: must be one of {', '.join(FORMATS)}")
+    spec = system_for(case, fmu_dir)
+    return write_osp(spec, out) if fmt == "osp" else write_ssp(spec, out)
