@@ -98,6 +98,8 @@ def build_parser():
     p.add_argument("--format", required=True, choices=["osp", "ssp"], help="osp: a folder; ssp: a .ssp file")
     p.add_argument("--out", type=Path, required=True, metavar="DIR|FILE.ssp",
                    help="folder for --format osp, .ssp file for --format ssp")
+    p.add_argument("--trajectory", type=Path, metavar="FMU",
+                   help="trajectory source FMU (default: build/fmus/TrajectorySource.fmu, built if missing)")
     return parser
 
 
@@ -256,7 +258,7 @@ def _cmd_export(args):
     if args.format == "osp" and args.out.exists() and not args.out.is_dir():
         raise UsageError(f"rover-cosim export: --out {args.out} must be a folder for --format osp")
     case = prepare(_config_from(args), log=lambda msg: print(msg, file=sys.stderr))
-    path = export(case, args.format, args.out)
+    path = export(case, args.format, args.out, trajectory_fmu=args.trajectory)
     print(f"wrote {path}")
     print(f"path {case.config.path}, time scale {case.time_scale:g}, start {case.config.start}, "
           f"h = {case.config.step:g} s, stop time {case.stop_time:.9g} s; instances trajectory, controller, plant")

@@ -76,13 +76,24 @@ def _typed(fmu_path, values):
     return out
 
 
-def system_for(case, fmu_dir=None):
-    """The :class:`SystemSpec` of a prepared case (builds TrajectorySource.fmu if needed)."""
+def system_for(case, trajectory_fmu=None):
+    """The :class:`SystemSpec` of a prepared case.
+
+    ``trajectory_fmu`` defaults to build/fmus/TrajectorySource.fmu, built if
+    missing or out of date.
+    """
     from .scenario import DEFAULT_FMU_DIR
 
     _whole_nanoseconds("step", case.config.step)
     _whole_nanoseconds("stop time", case.stop_time)
-    source = ensure_fmus(fmu_dir or DEFAULT_FMU_DIR, names=(TRAJECTORY_FMU,))[TRAJECTORY_FMU]
+    if trajectory_fmu is None:
+        source = ensure_fmus(DEFAULT_FMU_DIR, names=(TRAJECTORY_FMU,))[TRAJECTORY_FMU]
+    else:
+        source = Path(trajectory_fmu)
+    md = read_fmu(source)
+    missing = [p for p in ("path", "time_scale") if p not in {v.name for v in md.modelVariables}]
+    if missing:
+        raise ConfigError(f"trajectory FMU {source} lacks the parameters {', '.join(missing)} of TrajectorySource")
     instances = {
         "trajectory": (source, _typed(source, {"path": PATH_NAMES[case.config.path],
                                                "time_scale": case.time_scale})),
@@ -235,9 +246,9 @@ def write_ssp(spec, out_file):
     return out_file
 
 
-def export(case, fmt, out, fmu_dir=None):
+def export(case, fmt, out, trajectory_fmu=None):
     """Write ``case`` as ``fmt`` ('osp': a folder, 'ssp': a .ssp file); return the written path."""
     if fmt not in FORMATS:
         raise ConfigError(f"export format {fmt!r} is unknown: must be one of {', '.join(FORMATS)}")
-    spec = system_for(case, fmu_dir)
+    spec = system_for(case, trajectory_fmu)
     return write_osp(spec, out) if fmt == "osp" else write_ssp(spec, out)

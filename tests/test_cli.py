@@ -45,10 +45,11 @@ def test_paper_speed_warns_then_runs(fmus):
     assert "saturated" in p.stdout
 
 
-def test_build_writes_both_fmus(tmp_path):
+def test_build_writes_every_fmu(tmp_path):
     p = cli("build", "--out", tmp_path / "f")
     assert p.returncode == 0, p.stderr
-    assert sorted(x.name for x in (tmp_path / "f").iterdir()) == ["IntegralController.fmu", "RoverPlant.fmu"]
+    assert sorted(x.name for x in (tmp_path / "f").iterdir()) == [
+        "IntegralController.fmu", "KanayamaController.fmu", "RoverPlant.fmu", "TrajectorySource.fmu"]
 
 
 def test_run_builds_missing_fmus_into_build_fmus(tmp_path):
