@@ -1,0 +1,142 @@
+"""OSP and SSP export, run in libcosim (the OSP engine) and through `rover-cosim run --system`.
+
+libcosim's fixedStep algorithm is Jacobi; so the reference is our master's Jacobi
+run of the same case.  Tolerance 1e-9 m on x and y (seen: ~1e-15 m; libcosim's
+times are integer nanoseconds turned into doubles, ours are k*h).
+"""
+import json
+import subprocess
+import sys
+import zipfile
+from pathlib import Path
+
+import pytest
+from fmpy.ssp.ssd import read_ssd
+from numpy.testing import assert_allclose
+
+from rover_cosim.cli import main
+from rover_cosim.scenario import RunConfig, prepare, run_case
+
+pytest.importorskip("libcosimpy")
+
+RUNNER = Path(__file__).with_name("libcosim_runner.py")
+TOL = 1e-9  # m
+# path II, 2 s = 2000 steps of 1 ms, sampled every 500 steps
+STOP, STEP, EVERY = 2.0, 0.001, 500
+CONTROLLERS = ("IntegralController", "KanayamaController")
+
+
+def _case(fmu_dir, controller):
+    return prepare(RunConfig(path="II", stop_time=STOP, step=STEP, algorithm="jacobi", output_interval=STEP,
+                             plant=fmu_dir / "RoverPlant.fmu", controller=fmu_dir / f"{controller}.fmu",
+                             sets={"controller.v_max": 0.27778}))
+
+
+def _export_args(fmu_dir, controller, fmt, out):
+    return ["export", "--format", fmt, "--out", str(out), "--path", "II", "--stop-time", str(STOP),
+            "--step", str(STEP), "--set", "controller.v_max=0.27778",
+            "--plant", str(fmu_dir / "RoverPlant.fmu"), "--controller", str(fmu_dir / f"{controller}.fmu"),
+            "--trajectory", str(fmu_dir / "TrajectorySource.fmu")]
+
+
+def _libcosim(kind, path):
+    p = subprocess.run([sys.executable, str(RUNNER), kind, str(path), str(EVERY), str(round(STOP / STEP) // EVERY)],
+                       capture_output=True, text=True, timeout=120)
+    assert p.returncode == 0, f"libcosim failed on {path}: {p.stderr[-2000:]}"
+    return json.loads(p.stdout.strip().splitlines()[-1])
+
+
+@pytest.fixture(scope="module")
+def jacobi(fmu_dir):
+    """Our Jacobi run of each case: {controller: RunResult}."""
+    return {c: run_case(_case(fmu_dir, c))[0] for c in CONTROLLERS}
+
+
+def _compare(samples, result, what):
+    assert samples["time_ns"] == [EVERY * 1_000_000 * (k + 1) for k in range(len(samples["time_ns"]))]
+    rows = [round(t * 1e-9 / STEP) for t in samples["time_ns"]]
+    for name in ("x", "y"):
+        assert_allclose(samples[name], result[name][rows], rtol=0, atol=TOL, err_msg=f"{what}: {name}")
+    assert_allclose(samples["theta"], result["theta"][rows], rtol=0, atol=TOL, err_msg=f"{what}: theta")
+
+
+@pytest.mark.parametrize("controller", CONTROLLERS)
+def test_osp_export_runs_in_libcosim_like_our_jacobi_master(fmu_dir, jacobi, tmp_path, controller, capsys):
+    out = tmp_path / "osp"
+    assert main(_export_args(fmu_dir, controller, "osp", out)) == 0
+    assert "wrote" in capsys.readouterr().out
+    assert sorted(p.name for p in out.iterdir()) == sorted(
+        ["OspSystemStructure.xml", "RoverPlant.fmu", f"{controller}.fmu", "TrajectorySource.fmu"])
+    _compare(_libcosim("osp", out), jacobi[controller], f"OSP, {controller}")
+
+
+def test_ssp_export_validates_and_runs_in_libcosim_and_in_our_master(fmu_dir, jacobi, tmp_path, capsys):
+    ssp = tmp_path / "fig3.ssp"
+    assert main(_export_args(fmu_dir, "IntegralController", "ssp", ssp)) == 0
+    capsys.readouterr()
+
+    ssd = read_ssd(str(ssp), validate=True)   # raises on a schema violation
+    assert [e.name for e in ssd.system.elements] == ["trajectory", "controller", "plant"]
+    assert len(ssd.system.connections) == 11
+    bound = {p.name: p.value for b in ssd.system.elements[2].parameterBindings
+             for s in b.parameterValues for p in s.parameters}
+    case = _case(fmu_dir, "IntegralController")
+    assert float(bound["x0"]) == case.parameters["plant"]["x0"], "--start reference pose, exactly"
+    with zipfile.ZipFile(ssp) as z:
+        assert sorted(z.namelist()) == ["SystemStructure.ssd", "resources/IntegralController.fmu",
+                                        "resources/RoverPlant.fmu", "resources/TrajectorySource.fmu"]
+        z.extractall(tmp_path / "unpacked")
+    _compare(_libcosim("ssp", tmp_path / "unpacked"), jacobi["IntegralController"], "SSP in libcosim")
+
+    out = tmp_path / "sys.csv"
+    assert main(["run", "--system", str(ssp), "--algorithm", "jacobi", "--output-interval", str(STEP),
+                 "--out", str(out)]) == 0
+    assert "tracking error" in capsys.readouterr().out
+    import numpy as np
+    data = np.genfromtxt(out, delimiter=",", names=True)
+    ref = jacobi["IntegralController"]
+    assert_allclose(data["time"], ref["time"], rtol=0, atol=1e-12)
+    for name in ("x", "y"):
+        assert_allclose(data[name], ref[name], rtol=0, atol=TOL, err_msg=f"run --system: {name}")
+
+
+def test_run_system_gauss_seidel_matches_run(fmu_dir, tmp_path, capsys):
+    ssp = tmp_path / "k.ssp"
+    assert main(_export_args(fmu_dir, "KanayamaController", "ssp", ssp)) == 0
+    capsys.readouterr()
+    ref, _, _ = run_case(prepare(RunConfig(path="II", stop_time=STOP, step=STEP, sets={"controller.v_max": 0.27778},
+                                           plant=fmu_dir / "RoverPlant.fmu",
+                                           controller=fmu_dir / "KanayamaController.fmu")))
+    assert main(["run", "--system", str(ssp)]) == 0
+    text = capsys.readouterr().out
+    final = dict(part.split(" = ") for part in text.split("final")[1].splitlines()[0].strip().split(", "))
+    for name in ("x", "y"):
+        assert abs(float(final[name]) - ref[name][-1]) < TOL, f"run --system (Gauss-Seidel): {name}"
+
+
+@pytest.mark.parametrize("args, message", [
+    (["--format", "ssp", "--out", "x.txt"], "must be a FILE.ssp"),
+    (["--format", "osp", "--out", "o", "--step", "2.5e-10", "--stop-time", "1e-9"], "integer nanoseconds"),
+    (["--format", "zip", "--out", "o"], "invalid choice: 'zip'"),
+])
+def test_export_refuses_bad_input_in_one_line(fmu_dir, tmp_path, monkeypatch, capsys, args, message):
+    monkeypatch.chdir(tmp_path)
+    code = main(["export", *args, "--plant", str(fmu_dir / "RoverPlant.fmu"),
+                 "--controller", str(fmu_dir / "IntegralController.fmu"),
+                 "--trajectory", str(fmu_dir / "TrajectorySource.fmu")])
+    err = capsys.readouterr().err
+    assert code == 2 and message in err and len(err.strip().splitlines()) == 1, err
+
+
+def test_run_system_refuses_conflicting_options_and_bad_files(fmu_dir, tmp_path, capsys):
+    assert main(["run", "--system", str(tmp_path / "none.ssp")]) == 2
+    assert "does not exist" in capsys.readouterr().err
+    bad = tmp_path / "bad.ssp"
+    with zipfile.ZipFile(bad, "w") as z:
+        z.writestr("SystemStructure.ssd", "<ssd:SystemStructureDescription xmlns:ssd="
+                   "'http://ssp-standard.org/SSP1/SystemStructureDescription' version='1.0'/>")
+    assert main(["run", "--system", str(bad)]) == 2
+    err = capsys.readouterr().err
+    assert "is not valid SSP 1.0" in err and len(err.strip().splitlines()) == 1, err
+    assert main(["run", "--system", str(bad), "--path", "II"]) == 2
+    assert "--path cannot be combined with --system" in capsys.readouterr().err
