@@ -201,3 +201,15 @@ def test_kanayama_recovers_from_an_offset_start(fmu_dir, plant_fmu):
     final = math.hypot(result["x"][-1] - result["x_d"][-1], result["y"][-1] - result["y_d"][-1])
     assert metrics.max_error > 0.05, "the start really was off the path"
     assert final < 1e-3, f"path I, Kanayama, 7 cm / 0.3 rad off at rest: error after one lap {final}"
+
+
+def test_comparison_table_rows_are_measured(fmu_dir):
+    from rover_cosim import compare
+
+    fmus = {n: fmu_dir / f"{n}.fmu" for n in ("RoverPlant", "IntegralController", "KanayamaController")}
+    row = compare.measure("I", "offset", "KanayamaController", fmus)
+    assert_allclose(row["max_error"], math.hypot(0.05, 0.05), rtol=1e-12, err_msg="offset start: error at t0")
+    assert row["end_error"] < 1e-3 and 0.0 < row["rms_wheel_accel"] < 10.0
+    text = compare.table([row], 0.001)
+    assert "| I | offset | KanayamaController | 7.07e-02 |" in text
+    assert "--set plant.x0=0.05 --set plant.y0=1.95" in text
