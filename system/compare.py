@@ -1,6 +1,9 @@
 """Measure both controllers on paths I-III and print (or write) a Markdown table.
 
-    python -m rover_cosim.compare [--out docs/controller_comparison.md] [--step H]
+    python -m rover_cosim.compare [--out docs/controller_comparison.md] [--update docs/INTERFACE.md] [--step H]
+
+``--update FILE`` replaces the text between the lines ``<!-- compare:begin -->``
+and ``<!-- compare:end -->`` of FILE with the table.
 
 Each row is one `rover-cosim run` (the command is in the table), one lap at the
 auto time scale, Gauss-Seidel, h = 1 ms unless told otherwise.  Starts:
@@ -29,6 +32,7 @@ from rover_models.trajectories import PATHS, reference_start
 from .scenario import DEFAULT_FMU_DIR, RunConfig, ensure_fmus, prepare, run_case
 
 CONTROLLERS = ("IntegralController", "KanayamaController")
+BEGIN, END = "<!-- compare:begin -->", "<!-- compare:end -->"
 STARTS = ("reference", "rest", "offset")
 #: The offset start: (dx, dy, dtheta) from the reference start, m, m, rad.
 OFFSET = (0.05, -0.05, 0.3)
@@ -81,9 +85,15 @@ def table(rows, step):
 def main(argv=None):
     parser = argparse.ArgumentParser(prog="python -m rover_cosim.compare", description=__doc__.splitlines()[0])
     parser.add_argument("--out", type=Path, help="also write the table (Markdown) to this file")
+    parser.add_argument("--update", type=Path, action="append", default=[], metavar="FILE",
+                        help="replace the table between <!-- compare:begin --> and <!-- compare:end --> in FILE")
     parser.add_argument("--step", type=float, default=0.001, help="communication step, s (default: 0.001)")
     parser.add_argument("--paths", nargs="+", default=list(PATHS), choices=list(PATHS))
     args = parser.parse_args(argv)
+    for path in args.update:
+        text = path.read_text() if path.is_file() else ""
+        if BEGIN not in text or END not in text:
+            parser.error(f"--update {path}: the file has no {BEGIN} ... {END} markers")
     fmus = ensure_fmus(DEFAULT_FMU_DIR, names=("RoverPlant",) + CONTROLLERS,
                        log=lambda m: print(m, file=sys.stderr))
     rows = [measure(p, s, c, fmus, args.step) for p in args.paths for s in STARTS for c in CONTROLLERS]
@@ -99,6 +109,10 @@ def main(argv=None):
     if args.out is not None:
         args.out.parent.mkdir(parents=True, exist_ok=True)
         args.out.write_text(text + "\n\n" + note + "\n")
+    for path in args.update:
+        before, _, rest = path.read_text().partition(BEGIN)
+        _, _, after = rest.partition(END)
+        path.write_text(f"{before}{BEGIN}\n{text}\n\n{note}\n{END}{after}")
     return 0
 
 
