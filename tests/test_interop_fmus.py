@@ -163,7 +163,7 @@ def _instantiate(fmu_dir, name, tmp_path):
     ("TrajectorySource", {"time_scale": 2.0}, dict(zip(("x_d", "y_d", "xdot_d"), Trajectory("I", 2.0).evaluate(0.0)))),
 ])
 def test_initial_outputs_are_readable_in_initialization_mode(fmu_dir, tmp_path, name, params, expected):
-    """libcosim reads outputs in initialization mode and hands them on before the first step."""
+    """FMI 2.0 lets a master read the InitialUnknowns in initialization mode; they must be right there."""
     fmu, vr = _instantiate(fmu_dir, name, tmp_path)
     try:
         fmu.setupExperiment(startTime=0.0)

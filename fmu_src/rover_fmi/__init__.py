@@ -9,8 +9,8 @@ then inputs, then outputs: value references follow that order), and implements
   ``InitialUnknowns``), declaring which outputs depend directly on which inputs,
   plus ``UnitDefinitions`` and no build timestamp;
 * in initialization mode, answers fmi2GetReal with initial outputs computed
-  from the parameters set so far (FMI 2.0: InitialUnknowns are computable
-  there); masters such as libcosim read and transfer them before the first step;
+  from the parameters set so far (FMI 2.0 lets a master read the
+  InitialUnknowns there; pythonfmu would report the pre-initialization values);
 * checks every parameter at initialization, and every input and the
   communication point at each step.  On a bad value it logs a message naming
   the variable, the value and the allowed range *before* failing: pythonfmu
@@ -150,8 +150,8 @@ class TableSlave(Fmi2Slave):
 
     def get_real(self, vrs):
         # Initialization mode: the outputs follow the parameters set so far, so that
-        # a master that reads them before the first step (libcosim does) sees the
-        # same initial values as one that reads them after exitInitializationMode.
+        # a master that reads them there sees the same initial values as one that
+        # reads them after exitInitializationMode.
         if self._initializing and not any(v.check(getattr(self, v.name)) for v in self._parameters):
             self.initialize()
         return super().get_real(vrs)
