@@ -17,8 +17,6 @@ from numpy.testing import assert_allclose
 from rover_cosim.cli import main
 from rover_cosim.scenario import RunConfig, prepare, run_case
 
-pytest.importorskip("libcosimpy")
-
 RUNNER = Path(__file__).with_name("libcosim_runner.py")
 TOL = 1e-9  # m
 # path II, 2 s = 2000 steps of 1 ms, sampled every 500 steps
@@ -40,6 +38,7 @@ def _export_args(fmu_dir, controller, fmt, out):
 
 
 def _libcosim(kind, path):
+    pytest.importorskip("libcosimpy", reason="libcosimpy (the OSP engine) is in the [test] extra")
     p = subprocess.run([sys.executable, str(RUNNER), kind, str(path), str(EVERY), str(round(STOP / STEP) // EVERY)],
                        capture_output=True, text=True, timeout=120)
     assert p.returncode == 0, f"libcosim failed on {path}: {p.stderr[-2000:]}"
