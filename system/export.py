@@ -100,6 +100,10 @@ def system_for(case, trajectory_fmu=None):
         "controller": (case.fmus["controller"], _typed(case.fmus["controller"], case.parameters["controller"])),
         "plant": (case.fmus["plant"], _typed(case.fmus["plant"], case.parameters["plant"])),
     }
+    names = [Path(fmu).name for fmu, _ in instances.values()]
+    if len(set(names)) != len(names):
+        raise ConfigError(f"FMU file names must differ to sit side by side in the export, got "
+                          f"{', '.join(f'{i}: {Path(f)}' for i, (f, _) in instances.items())}")
     return SystemSpec(instances, FIGURE3_CONNECTIONS, 0.0, case.stop_time, case.config.step)
 
 

@@ -139,3 +139,19 @@ def test_run_system_refuses_conflicting_options_and_bad_files(fmu_dir, tmp_path,
     assert "is not valid SSP 1.0" in err and len(err.strip().splitlines()) == 1, err
     assert main(["run", "--system", str(bad), "--path", "II"]) == 2
     assert "--path cannot be combined with --system" in capsys.readouterr().err
+
+
+def test_ssp_export_is_reproducible(fmu_dir, tmp_path, capsys):
+    for name in ("a.ssp", "b.ssp"):
+        assert main(_export_args(fmu_dir, "KanayamaController", "ssp", tmp_path / name)) == 0
+    assert (tmp_path / "a.ssp").read_bytes() == (tmp_path / "b.ssp").read_bytes()
+
+
+def test_export_refuses_two_fmus_with_one_file_name(fmu_dir, tmp_path, capsys):
+    other = tmp_path / "x" / "RoverPlant.fmu"
+    other.parent.mkdir()
+    other.write_bytes((fmu_dir / "IntegralController.fmu").read_bytes())
+    args = _export_args(fmu_dir, "IntegralController", "osp", tmp_path / "o")
+    args[args.index("--controller") + 1] = str(other)
+    assert main(args) == 2
+    assert "FMU file names must differ" in capsys.readouterr().err
