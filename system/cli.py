@@ -158,6 +158,13 @@ def summary(case, metrics, result):
     return "\n".join(lines)
 
 
+def _note_unused_guidance(case):
+    """--guidance only reaches a controller with a `guidance` parameter (a swapped-in one may have none)."""
+    if case.config.guidance != "tracking" and "guidance" not in case.parameters["controller"]:
+        print(f"note: --guidance {case.config.guidance} has no effect: {Path(case.fmus['controller']).name} "
+              f"has no parameter guidance", file=sys.stderr)
+
+
 def _cmd_run(args):
     from .master import SimulationFailed
     from .results import write_csv, write_sidecar
@@ -167,6 +174,7 @@ def _cmd_run(args):
         return _cmd_run_system(args)
     config = _config_from(args)
     case = prepare(config, log=lambda msg: print(msg, file=sys.stderr))
+    _note_unused_guidance(case)
     limit = case.parameters["plant"]["v_max"]
     if case.peak_wheel_demand > limit:
         print(f"note: at time scale {case.time_scale:g}, path {config.path} needs wheel speeds up to "
@@ -258,6 +266,7 @@ def _cmd_export(args):
     if args.format == "osp" and args.out.exists() and not args.out.is_dir():
         raise UsageError(f"rover-cosim export: --out {args.out} must be a folder for --format osp")
     case = prepare(_config_from(args), log=lambda msg: print(msg, file=sys.stderr))
+    _note_unused_guidance(case)
     path = export(case, args.format, args.out, trajectory_fmu=args.trajectory)
     print(f"wrote {path}")
     print(f"path {case.config.path}, time scale {case.time_scale:g}, start {case.config.start}, "

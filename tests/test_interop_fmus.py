@@ -213,3 +213,12 @@ def test_comparison_table_rows_are_measured(fmu_dir):
     text = compare.table([row], 0.001)
     assert "| I | offset | KanayamaController | 7.07e-02 |" in text
     assert "--set plant.x0=0.05 --set plant.y0=1.95" in text
+
+
+def test_guidance_with_a_controller_without_it_is_noted(fmu_dir, plant_fmu, capsys):
+    from rover_cosim.cli import main
+
+    assert main(["run", "--guidance", "paper", "--stop-time", "0.01", "--plant", str(plant_fmu),
+                 "--controller", str(fmu_dir / "KanayamaController.fmu")]) == 0
+    assert "note: --guidance paper has no effect: KanayamaController.fmu has no parameter guidance" \
+        in capsys.readouterr().err
