@@ -48,6 +48,24 @@ def test_default_gains_are_critically_damped():
     assert kanayama.K_THETA == 2.0 * math.sqrt(kanayama.K_Y)
 
 
+def test_default_gains_give_the_critically_damped_cross_track_response():
+    """Straight line at v_r, start e0 to the side: e_y(t) = e0 (1 + a t) exp(-a t), a = v_r sqrt(K_y)."""
+    from rover_models.kinematics import arc_step
+
+    v_r, e0, h = 0.2, 1e-4, 1e-4
+    a = v_r * math.sqrt(kanayama.K_Y)
+    x, y, theta = 0.0, -e0, 0.0
+    for k in range(1, 20001):
+        t = (k - 1) * h
+        v_L, v_R = kanayama.wheel_commands(x, y, theta, v_r * t, 0.0, v_r, 0.0, 0.0, 0.0,
+                                           kanayama.K_X, kanayama.K_Y, kanayama.K_THETA, B, V_MAX)[:2]
+        x, y, theta = arc_step(x, y, theta, 0.5 * (v_L + v_R), (v_R - v_L) / B, h)
+        if k % 5000 == 0:
+            t = k * h
+            assert_allclose(-y, e0 * (1 + a * t) * math.exp(-a * t), rtol=0, atol=2e-4 * e0,  # seen 3e-5 e0 (sample and hold, h = 0.1 ms)
+                            err_msg=f"cross-track error at t = {t}")
+
+
 def test_standstill_reference_has_no_heading():
     assert kanayama.reference_posture(0.0, 0.0, 1.0, 1.0) == (0.0, 0.0, 0.0)
 

@@ -23,8 +23,10 @@ Control law::
 and wheel commands v_L, v_R = v -/+ b omega / 2, each clamped to +/- v_max.
 
 Gains.  Linearised about e = 0 at constant v_r, omega_r, the error dynamics are
-e_x' = -K_x e_x + omega_r e_y and, for (e_y, e_theta),
-s^2 + v_r K_theta s + v_r^2 K_y = 0.  Kanayama's critical damping is
+e_x' = -K_x e_x + omega_r e_y, e_y' = -omega_r e_x + v_r e_theta,
+e_theta' = -v_r (K_y e_y + K_theta e_theta).  On a straight reference
+(omega_r = 0), (e_y, e_theta) has s^2 + v_r K_theta s + v_r^2 K_y = 0, and
+Kanayama's critical damping is
 K_theta = 2 sqrt(K_y): a double pole at s = -v_r sqrt(K_y).  The defaults are
 the paper's own values converted to SI: K_x = 10 1/s, K_y = 6.4e-3 1/cm^2 =
 64 1/m^2, K_theta = 0.16 1/cm = 16 1/m (= 2 sqrt(64)).
