@@ -150,6 +150,11 @@ class TableSlave(Fmi2Slave):
     # cost of one FMI call in a co-simulation step).
 
     def get_real(self, vrs):
+        if self._initializing and not any(v.check(getattr(self, v.name)) for v in self._parameters):
+            # Initialization mode: the outputs follow the parameters set so far, so that
+            # a master that reads them there sees the same initial values as one that
+            # reads them after exitInitializationMode.
+            self.initialize()
         names = self._real_names
         try:
             return [getattr(self, names[vr]) for vr in vrs]
@@ -172,14 +177,6 @@ class TableSlave(Fmi2Slave):
 
     def enter_initialization_mode(self):
         self._initializing = True
-
-    def get_real(self, vrs):
-        # Initialization mode: the outputs follow the parameters set so far, so that
-        # a master that reads them there sees the same initial values as one that
-        # reads them after exitInitializationMode.
-        if self._initializing and not any(v.check(getattr(self, v.name)) for v in self._parameters):
-            self.initialize()
-        return super().get_real(vrs)
 
     def exit_initialization_mode(self):
         self._initializing = False
