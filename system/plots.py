@@ -1,0 +1,378 @@
+"""The paper's figure set for one run (Figs. 4-10, 11-17, 18-24), drawn from a results file.
+
+Each path has seven figures, in the paper's order::
+
+    1 x-y trajectory, desired and actual      Fig. 4 / 11 / 18
+    2 x(t) with x_d(t)                          Fig. 5 / 12 / 19
+    3 error z1 = x - x_d                        Fig. 6 / 13 / 20
+    4 y(t) with y_d(t)                          Fig. 7 / 14 / 21
+    5 error z2 = y - y_d                        Fig. 8 / 15 / 22
+    6 theta(t) with theta_des(t)                Fig. 9 / 16 / 23
+    7 v_L(t), v_R(t) and the +/- v_max limits  Fig. 10 / 17 / 24
+
+plus a one-page overview with all seven panels.  Plots read a results CSV
+(``rover-cosim run --out``) and its JSON sidecar, or an in-memory run; they
+never simulate.
+
+Conventions, the same in every figure:
+
+- the error axes are symmetric-log, linear within +/- ``ERROR_LINTHRESH`` m,
+  so that 1e-7 m and 4 m errors read on one kind of axis;
+- theta is the plant's continuous (unwrapped) heading; theta_des, which the
+  controller computes with atan2 in (-pi, pi], is unwrapped and shifted by a
+  whole number of turns to start within pi of theta.  The controller itself
+  acts on wrap(theta_des - theta), so the plotted gap, taken modulo 2 pi, is
+  what it sees.
+"""
+import json
+import math
+from pathlib import Path
+
+import numpy as np
+
+#: Rover 5 wheel limit from the paper (1 km/h), used only when a results file has no sidecar.
+PAPER_V_MAX = 0.27778
+#: First figure number of each path's set in the paper.
+FIRST_FIGURE = {"I": 4, "II": 11, "III": 18}
+#: The seven figures of a set: (key, what it shows).
+PANELS = (
+    ("xy", "$x$-$y$ trajectory"),
+    ("x", "$x(t)$ and $x_d(t)$"),
+    ("z1", "error $z_1 = x - x_d$"),
+    ("y", "$y(t)$ and $y_d(t)$"),
+    ("z2", "error $z_2 = y - y_d$"),
+    ("theta", r"heading $\theta(t)$ and $\theta_{des}(t)$"),
+    ("wheels", "wheel speeds $v_L(t)$, $v_R(t)$"),
+)
+FORMATS = ("png", "svg", "pdf")
+#: Symlog error axes are linear within +/- this, m.
+ERROR_LINTHRESH = 1e-7
+REQUIRED_COLUMNS = ("time", "x_d", "y_d", "theta_des", "x", "y", "theta", "v_L", "v_R")
+
+COLORS = {"desired": "0.15", "actual": "#1f5fbf", "v_L": "#1f5fbf", "v_R": "#c0392b", "limit": "0.45"}
+STYLE = {
+    "font.size": 9,
+    "axes.titlesize": 9,
+    "axes.labelsize": 9,
+    "legend.fontsize": 8,
+    "xtick.labelsize": 8,
+    "ytick.labelsize": 8,
+    "axes.grid": True,
+    "grid.color": "0.85",
+    "grid.linewidth": 0.6,
+    "lines.linewidth": 1.3,
+    "axes.spines.top": False,
+    "axes.spines.right": False,
+    "legend.frameon": True,
+    "legend.framealpha": 0.9,
+    "savefig.bbox": "tight",
+    "savefig.pad_inches": 0.05,
+}
+SINGLE_SIZE = (6.0, 3.4)      # inches
+XY_SIZE = (5.2, 4.6)
+OVERVIEW_SIZE = (10.0, 12.0)
+DEFAULT_DPI = 110
+ACTUAL_LW = 2.2
+
+
+class PlotError(ValueError):
+    """A results file or option that cannot be plotted (one line: the thing, the value, what is allowed)."""
+
+
+class Run:
+    """Recorded columns of one run plus its sidecar metadata (``{}`` if none)."""
+
+    def __init__(self, columns, data, metadata=None, source=None):
+        self.columns = list(columns)
+        self.data = np.asarray(data, dtype=float)
+        self.metadata = dict(metadata or {})
+        self.source = source
+        missing = [c for c in REQUIRED_COLUMNS if c not in self.columns]
+        if missing:
+            raise PlotError(f"{source or 'results'}: missing column(s) {', '.join(missing)}; "
+                            f"a results file needs {', '.join(REQUIRED_COLUMNS)}")
+        if len(self.data) < 2:
+            raise PlotError(f"{source or 'results'}: {len(self.data)} data row(s); at least 2 are needed to plot")
+
+    @classmethod
+    def from_csv(cls, path):
+        from .results import read_csv, sidecar_path
+
+        path = Path(path)
+        if not path.is_file():
+            raise PlotError(f"results file {str(path)!r} does not exist")
+        try:
+            columns, data = read_csv(path)
+        except (ValueError, StopIteration) as exc:
+            raise PlotError(f"results file {str(path)!r} is not a rover-cosim results CSV ({exc})") from None
+        meta = {}
+        side = sidecar_path(path)
+        if side.is_file():
+            try:
+                meta = json.loads(side.read_text())
+            except ValueError as exc:
+                raise PlotError(f"sidecar {str(side)!r} is not valid JSON ({exc})") from None
+        return cls(columns, data, meta, source=str(path))
+
+    @classmethod
+    def from_result(cls, result, metadata):
+        return cls(result.columns, result.data, metadata, source="run")
+
+    def __getitem__(self, name):
+        return self.data[:, self.columns.index(name)]
+
+    @property
+    def path(self):
+        return self.metadata.get("path")
+
+    @property
+    def v_max(self):
+        try:
+            return float(self.metadata["parameters"]["plant"]["v_max"])
+        except (KeyError, TypeError, ValueError):
+            return None
+
+
+def figure_stems(path=None):
+    """File stems of the seven figures, e.g. ``fig04-path-I-xy``; without a path, ``xy`` etc."""
+    if path is None:
+        return [key for key, _ in PANELS]
+    first = FIRST_FIGURE[path]
+    return [f"fig{first + i:02d}-path-{path}-{key}" for i, (key, _) in enumerate(PANELS)]
+
+
+def overview_stem(path=None):
+    return f"overview-path-{path}" if path else "overview"
+
+
+def describe(meta):
+    """One line naming the configuration of a run, from its sidecar ('' if unknown)."""
+    if not meta:
+        return ""
+    parts = []
+    if "guidance" in meta:
+        parts.append(f"guidance {meta['guidance']}")
+    law = (meta.get("parameters") or {}).get("controller", {}).get("law")
+    if law is not None:
+        parts.append("printed law z4 + z5" if int(law) == 1 else "corrected law")
+    if "time_scale" in meta:
+        parts.append(f"s = {meta['time_scale']:g}")
+    if "step" in meta:
+        parts.append(f"h = {1e3 * meta['step']:g} ms")
+    return ", ".join(parts)
+
+
+def _unwrapped_theta_des(run):
+    """theta_des unwrapped, shifted by whole turns so it starts within pi of theta."""
+    des = np.unwrap(run["theta_des"])
+    turns = np.round((run["theta"][0] - des[0]) / (2 * np.pi))
+    return des + 2 * np.pi * turns
+
+
+def _fmt_m(value):
+    return f"{value:.2g} m" if value >= 1e-2 else f"{value:.2e} m"
+
+
+# -- panels: each draws one figure's content on an Axes -------------------------------------------
+
+def draw_xy(ax, run, compact=False):
+    # The robot is drawn wide and light, the desired path thin and dashed on top, so that
+    # both stay visible when they coincide.
+    ax.plot(run["x"], run["y"], color=COLORS["actual"], lw=ACTUAL_LW, alpha=0.75, label="robot $(x, y)$")
+    ax.plot(run["x_d"], run["y_d"], "--", color=COLORS["desired"], lw=1.0, label="desired $(x_d, y_d)$")
+    ax.plot(run["x_d"][0], run["y_d"][0], "o", ms=6, mfc="none", color=COLORS["desired"], label="start, t = 0")
+    ax.plot(run["x"][-1], run["y"][-1], "s", ms=4, color=COLORS["actual"], label=f"robot at t = {run['time'][-1]:.4g} s")
+    ax.set_xlabel("x (m)")
+    ax.set_ylabel("y (m)")
+    ax.set_aspect("equal", adjustable="datalim")
+    # below the axes: inside, any corner may hide part of a path
+    ax.legend(loc="upper center", bbox_to_anchor=(0.5, -0.11), ncol=2, fontsize=7 if compact else 8)
+
+
+def _draw_signal(ax, run, name, desired, symbol):
+    t = run["time"]
+    ax.plot(t, run[name], color=COLORS["actual"], lw=ACTUAL_LW, alpha=0.75, label=f"robot ${symbol}(t)$")
+    ax.plot(t, run[desired], "--", color=COLORS["desired"], lw=1.0, label=f"desired ${symbol}_d(t)$")
+    ax.set_xlabel("t (s)")
+    ax.set_ylabel(f"${symbol}$ (m)")
+    ax.set_xlim(t[0], t[-1])
+    ax.legend(loc="best")
+
+
+def draw_x(ax, run, compact=False):
+    _draw_signal(ax, run, "x", "x_d", "x")
+
+
+def draw_y(ax, run, compact=False):
+    _draw_signal(ax, run, "y", "y_d", "y")
+
+
+def _draw_error(ax, run, name, actual, desired, symbol):
+    from matplotlib.ticker import SymmetricalLogLocator, NullFormatter
+
+    t = run["time"]
+    z = run[name] if name in run.columns else run[actual] - run[desired]
+    peak = float(np.max(np.abs(z)))
+    ax.plot(t, z, color=COLORS["actual"], label=f"${symbol} = {actual} - {actual}_d$, max $|{symbol}|$ = {_fmt_m(peak)}")
+    top = 10.0 ** math.ceil(math.log10(max(peak, 10 * ERROR_LINTHRESH)) + 1e-12)
+    ax.set_yscale("symlog", linthresh=ERROR_LINTHRESH, linscale=0.6)
+    ax.set_ylim(-top, top)
+    decades = int(round(math.log10(top / ERROR_LINTHRESH)))
+    # a labelled tick every decade up to 4 decades, else every other one, counted down
+    # from the top; +/- linthresh itself is left unlabelled (it would collide with 0)
+    stride = 1 if decades <= 4 else 2
+    ticks = sorted(ERROR_LINTHRESH * 10.0 ** k for k in range(decades, 0, -stride))
+    ax.set_yticks([-v for v in reversed(ticks)] + [0.0] + ticks)
+    ax.yaxis.set_minor_locator(SymmetricalLogLocator(linthresh=ERROR_LINTHRESH, base=10, subs=[1.0]))
+    ax.yaxis.set_minor_formatter(NullFormatter())
+    ax.axhspan(-ERROR_LINTHRESH, ERROR_LINTHRESH, color="0.92", zorder=0, lw=0)
+    ax.set_xlabel("t (s)")
+    ax.set_ylabel(f"${symbol}$ (m)\nsymlog, linear within ±{ERROR_LINTHRESH:.0e} (shaded)")
+    ax.set_xlim(t[0], t[-1])
+    ax.legend(loc="best")
+
+
+def draw_z1(ax, run, compact=False):
+    _draw_error(ax, run, "z1", "x", "x_d", "z_1")
+
+
+def draw_z2(ax, run, compact=False):
+    _draw_error(ax, run, "z2", "y", "y_d", "z_2")
+
+
+def draw_theta(ax, run, compact=False):
+    t = run["time"]
+    ax.plot(t, run["theta"], color=COLORS["actual"], lw=ACTUAL_LW, alpha=0.75, label=r"robot $\theta(t)$ (continuous)")
+    ax.plot(t, _unwrapped_theta_des(run), "--", color=COLORS["desired"], lw=1.0,
+            label=r"$\theta_{des}(t)$ (atan2, unwrapped)")
+    ax.set_xlabel("t (s)")
+    ax.set_ylabel(r"$\theta$ (rad)")
+    ax.set_xlim(t[0], t[-1])
+    ax.legend(loc="best")
+
+
+def draw_wheels(ax, run, compact=False, v_max=None):
+    t = run["time"]
+    ax.plot(t, run["v_L"], color=COLORS["v_L"], label="left $v_L(t)$")
+    ax.plot(t, run["v_R"], color=COLORS["v_R"], lw=1.0, label="right $v_R(t)$")
+    if v_max is not None:
+        for sign in (1, -1):
+            ax.axhline(sign * v_max, color=COLORS["limit"], ls=":", lw=1.2, zorder=3,
+                       label=f"limit ±{v_max:g} m/s" if sign == 1 else None)
+        ax.set_ylim(-1.6 * v_max, 1.6 * v_max)  # room for the legend above the limit
+    ax.set_xlabel("t (s)")
+    ax.set_ylabel("wheel speed (m/s)")
+    ax.set_xlim(t[0], t[-1])
+    ax.legend(loc="upper center", ncol=3)
+
+
+DRAW = {"xy": draw_xy, "x": draw_x, "z1": draw_z1, "y": draw_y, "z2": draw_z2,
+        "theta": draw_theta, "wheels": draw_wheels}
+
+
+def _title(path, number, what, meta):
+    head = f"Fig. {number}: path {path}, {what}" if number else (f"path {path}, {what}" if path else what)
+    config = describe(meta)
+    return f"{head}\n{config}" if config else head
+
+
+def _save(fig, out, fmt, dpi):
+    # No timestamps, so that the same run gives the same file.
+    metadata = {"png": {"Software": None}, "svg": {"Date": None}, "pdf": {"CreationDate": None}}[fmt]
+    fig.savefig(out, format=fmt, dpi=dpi, metadata=metadata)
+
+
+def plot_run(run, out_dir, fmt="png", path=None, dpi=DEFAULT_DPI, overview=True, figures=True):
+    """Draw the figure set (and the overview page) of ``run`` into ``out_dir``.
+
+    Parameters
+    ----------
+    run : Run
+    out_dir : path-like
+    fmt : {"png", "svg", "pdf"}
+    path : {"I", "II", "III"} or None
+        Names the figures with the paper's numbers.  Taken from the sidecar when
+        there is one (a different ``path`` is an error); with neither, the files
+        carry no figure numbers.
+    dpi : int
+        Raster resolution (PNG).
+
+    Returns
+    -------
+    list of Path : the files written, in the paper's order, the overview last.
+    """
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    if fmt not in FORMATS:
+        raise PlotError(f"format {fmt!r} is unknown: must be one of {', '.join(FORMATS)}")
+    if not (isinstance(dpi, int) and 20 <= dpi <= 600):
+        raise PlotError(f"dpi {dpi!r} is out of range: must be a whole number in 20..600")
+    side_path = run.path
+    if path is not None and path not in FIRST_FIGURE:
+        raise PlotError(f"path {path!r} is unknown: must be one of {', '.join(FIRST_FIGURE)}")
+    if side_path is not None and side_path not in FIRST_FIGURE:
+        raise PlotError(f"sidecar path {side_path!r} is unknown: must be one of {', '.join(FIRST_FIGURE)}")
+    if path is not None and side_path is not None and path != side_path:
+        raise PlotError(f"--path {path} contradicts the sidecar, which says path {side_path}")
+    path = path or side_path
+    v_max = run.v_max if run.v_max is not None else PAPER_V_MAX
+
+    out_dir = Path(out_dir)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    written = []
+    with plt.rc_context(STYLE):
+        if figures:
+            first = FIRST_FIGURE.get(path)
+            for i, ((key, what), stem) in enumerate(zip(PANELS, figure_stems(path))):
+                fig, ax = plt.subplots(figsize=XY_SIZE if key == "xy" else SINGLE_SIZE)
+                if key == "wheels":
+                    draw_wheels(ax, run, v_max=v_max)
+                else:
+                    DRAW[key](ax, run)
+                ax.set_title(_title(path, first + i if first else None, what, run.metadata))
+                out = out_dir / f"{stem}.{fmt}"
+                _save(fig, out, fmt, dpi)
+                plt.close(fig)
+                written.append(out)
+        if overview:
+            written.append(plot_overview(run, out_dir / f"{overview_stem(path)}.{fmt}", fmt, path, v_max, dpi))
+    return written
+
+
+def plot_overview(run, out, fmt, path, v_max, dpi):
+    """All seven panels of a run on one page, with its metrics in the heading."""
+    import matplotlib.pyplot as plt
+
+    fig = plt.figure(figsize=OVERVIEW_SIZE, layout="constrained")
+    grid = fig.add_gridspec(4, 2, height_ratios=[1, 1, 1, 1])
+    axes = {
+        "xy": fig.add_subplot(grid[0:2, 0]),
+        "x": fig.add_subplot(grid[0, 1]),
+        "y": fig.add_subplot(grid[1, 1]),
+        "z1": fig.add_subplot(grid[2, 0]),
+        "z2": fig.add_subplot(grid[2, 1]),
+        "theta": fig.add_subplot(grid[3, 0]),
+        "wheels": fig.add_subplot(grid[3, 1]),
+    }
+    first = FIRST_FIGURE.get(path)
+    for i, (key, what) in enumerate(PANELS):
+        ax = axes[key]
+        if key == "wheels":
+            draw_wheels(ax, run, compact=True, v_max=v_max)
+        else:
+            DRAW[key](ax, run, compact=True)
+        ax.set_title(f"Fig. {first + i}: {what}" if first else what)
+    head = f"Path {path}" if path else "Run"
+    config = describe(run.metadata)
+    lines = [f"{head}: overview" + (f" ({config})" if config else "")]
+    m = run.metadata.get("metrics")
+    if m:
+        lines.append(f"max |p - p_d| = {_fmt_m(m['max_error_m'])}, RMS {_fmt_m(m['rms_error_m'])};  "
+                     f"max |wheel| = {m['max_wheel_speed_m_s']:.5f} m/s (limit {m['v_max_m_s']:g} m/s), "
+                     f"saturated {100 * m['saturated_fraction']:.1f} % of steps")
+    fig.suptitle("\n".join(lines), fontsize=10)
+    _save(fig, out, fmt, dpi)
+    plt.close(fig)
+    return out
