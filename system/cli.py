@@ -84,7 +84,53 @@ def build_parser():
                                    "print a summary and optionally write a CSV with a JSON sidecar.")
     _add_run_options(p)
     p.add_argument("--out", type=Path, metavar="FILE.csv", help="write the results here (and FILE.json beside it)")
+    _add_plot_parser(sub)
+    _add_report_parser(sub)
     return parser
+
+
+def _dpi(text):
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} is not a whole number") from None
+    if not 20 <= value <= 600:
+        raise argparse.ArgumentTypeError(f"{value} is out of range: must be in 20..600")
+    return value
+
+
+def _add_plot_parser(sub):
+    from rover_models.trajectories import PATHS
+
+    from .plots import DEFAULT_DPI, FORMATS
+
+    p = sub.add_parser("plot", help="draw the paper's seven figures and an overview page for one run",
+                       description="Draw Figs. 4-10 (path I), 11-17 (II) or 18-24 (III) and a one-page overview "
+                                   "from a results CSV written by 'rover-cosim run --out'. The path and the wheel "
+                                   "limit come from the JSON sidecar; without one, --path names the figures "
+                                   "(else they carry no figure numbers) and the limit is the paper's 0.27778 m/s.")
+    p.add_argument("results", type=Path, metavar="RESULTS.csv", help="results file (its FILE.json sidecar is read too)")
+    p.add_argument("--out", type=Path, required=True, metavar="DIR", help="output folder")
+    p.add_argument("--format", default="png", choices=list(FORMATS), help="file format (default: png)")
+    p.add_argument("--path", choices=list(PATHS), help="path of the run, if the results have no sidecar")
+    p.add_argument("--dpi", type=_dpi, default=DEFAULT_DPI, metavar="N", help=f"PNG resolution (default: {DEFAULT_DPI})")
+
+
+def _add_report_parser(sub):
+    from rover_models.trajectories import PATHS
+
+    from .plots import DEFAULT_DPI, FORMATS
+    from .report import DEFAULT_OUT
+
+    p = sub.add_parser("report", help="run every case of the paper and write the reproduction report",
+                       description="Run paths I-III as printed (a), with the printed law (b) and tracking (c); draw "
+                                   "the paper's Figs. 4-24 for (a) and (c) and an overview page per case; write "
+                                   "results.json and REPRODUCTION.md.")
+    p.add_argument("--out", type=Path, default=DEFAULT_OUT, metavar="DIR", help=f"output folder (default: {DEFAULT_OUT})")
+    p.add_argument("--path", action="append", choices=list(PATHS), dest="paths",
+                   help="only this path (repeatable; default: all)")
+    p.add_argument("--format", default="png", choices=list(FORMATS), help="figure format (default: png)")
+    p.add_argument("--dpi", type=_dpi, default=DEFAULT_DPI, metavar="N", help=f"PNG resolution (default: {DEFAULT_DPI})")
 
 
 def _cmd_build(args):
@@ -176,7 +222,33 @@ def _cmd_run(args):
     return code
 
 
-COMMANDS = {"build": _cmd_build, "run": _cmd_run}
+def _cmd_plot(args):
+    from .plots import PlotError, Run, plot_run
+
+    try:
+        run = Run.from_csv(args.results)
+        if not run.metadata and args.path is None:
+            print("note: no sidecar and no --path: figures are named without figure numbers, and the wheel limit "
+                  "drawn is the paper's 0.27778 m/s", file=sys.stderr)
+        for path in plot_run(run, args.out, fmt=args.format, path=args.path, dpi=args.dpi):
+            print(path)
+    except PlotError as exc:
+        raise UsageError(str(exc)) from None
+    return EXIT_OK
+
+
+def _cmd_report(args):
+    from rover_models.trajectories import PATHS
+
+    from .report import REPORT_NAME, run_report
+
+    paths = [p for p in PATHS if p in (args.paths or PATHS)]
+    run_report(args.out, paths=paths, fmt=args.format, dpi=args.dpi, log=lambda msg: print(msg, file=sys.stderr))
+    print(Path(args.out) / REPORT_NAME)
+    return EXIT_OK
+
+
+COMMANDS = {"build": _cmd_build, "run": _cmd_run, "plot": _cmd_plot, "report": _cmd_report}
 
 
 def main(argv=None):

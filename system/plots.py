@@ -26,6 +26,7 @@ Conventions, the same in every figure:
 """
 import json
 import math
+import os
 from pathlib import Path
 
 import numpy as np
@@ -178,7 +179,9 @@ def _fmt_m(value):
 def draw_xy(ax, run, compact=False):
     # The robot is drawn wide and light, the desired path thin and dashed on top, so that
     # both stay visible when they coincide.
-    ax.plot(run["x"], run["y"], color=COLORS["actual"], lw=ACTUAL_LW, alpha=0.75, label="robot $(x, y)$")
+    travel = float(np.sum(np.hypot(np.diff(run["x"]), np.diff(run["y"]))))
+    ax.plot(run["x"], run["y"], color=COLORS["actual"], lw=ACTUAL_LW, alpha=0.75,
+            label=f"robot $(x, y)$, travels {_fmt_m(travel)}")
     ax.plot(run["x_d"], run["y_d"], "--", color=COLORS["desired"], lw=1.0, label="desired $(x_d, y_d)$")
     ax.plot(run["x_d"][0], run["y_d"][0], "o", ms=6, mfc="none", color=COLORS["desired"], label="start, t = 0")
     ax.plot(run["x"][-1], run["y"][-1], "s", ms=4, color=COLORS["actual"], label=f"robot at t = {run['time'][-1]:.4g} s")
@@ -214,7 +217,8 @@ def _draw_error(ax, run, name, actual, desired, symbol):
     z = run[name] if name in run.columns else run[actual] - run[desired]
     peak = float(np.max(np.abs(z)))
     ax.plot(t, z, color=COLORS["actual"], label=f"${symbol} = {actual} - {actual}_d$, max $|{symbol}|$ = {_fmt_m(peak)}")
-    top = 10.0 ** math.ceil(math.log10(max(peak, 10 * ERROR_LINTHRESH)) + 1e-12)
+    # the decade above the peak, and one more as headroom for the legend
+    top = 10.0 ** (math.ceil(math.log10(max(peak, 10 * ERROR_LINTHRESH)) - 1e-12) + 1)
     ax.set_yscale("symlog", linthresh=ERROR_LINTHRESH, linscale=0.6)
     ax.set_ylim(-top, top)
     decades = int(round(math.log10(top / ERROR_LINTHRESH)))
@@ -229,7 +233,7 @@ def _draw_error(ax, run, name, actual, desired, symbol):
     ax.set_xlabel("t (s)")
     ax.set_ylabel(f"${symbol}$ (m)\nsymlog, linear within ±{ERROR_LINTHRESH:.0e} (shaded)")
     ax.set_xlim(t[0], t[-1])
-    ax.legend(loc="best")
+    ax.legend(loc="upper right")
 
 
 def draw_z1(ax, run, compact=False):
@@ -277,9 +281,27 @@ def _title(path, number, what, meta):
 
 
 def _save(fig, out, fmt, dpi):
-    # No timestamps, so that the same run gives the same file.
-    metadata = {"png": {"Software": None}, "svg": {"Date": None}, "pdf": {"CreationDate": None}}[fmt]
-    fig.savefig(out, format=fmt, dpi=dpi, metadata=metadata)
+    """Write a figure; no timestamps, so that the same run gives the same file.
+
+    PNGs are reduced to a 256-colour palette (line art loses nothing visible, and
+    the files shrink about threefold, which matters for figures kept in git).
+    """
+    if fmt != "png":
+        metadata = {"svg": {"Date": None}, "pdf": {"CreationDate": None}}[fmt]
+        fig.savefig(out, format=fmt, dpi=dpi, metadata=metadata)
+        return
+    import io
+    from PIL import Image
+
+    buffer = io.BytesIO()
+    fig.savefig(buffer, format="png", dpi=dpi)
+    buffer.seek(0)
+    with Image.open(buffer) as image:
+        palette = image.convert("RGB").quantize(colors=256, method=Image.Quantize.MEDIANCUT,
+                                                dither=Image.Dither.NONE)
+    tmp = Path(out).with_name(Path(out).name + ".part")
+    palette.save(tmp, format="png", optimize=True)
+    os.replace(tmp, out)
 
 
 def plot_run(run, out_dir, fmt="png", path=None, dpi=DEFAULT_DPI, overview=True, figures=True):

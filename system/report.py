@@ -1,0 +1,479 @@
+"""The reproduction report: every case of the paper, run, measured, drawn and written up.
+
+Each path I, II, III runs in three configurations:
+
+- **a, as printed**: s = 1, guidance paper (eq. 25, v_des = 0.01 m/s), corrected law, Table 1;
+- **b, as printed with the literal law**: as a, with the printed zeta omega_n (z4 + z5);
+- **c, tracking**: guidance tracking at the automatic time scale, one period.
+
+:func:`run_report` runs them, draws the figures (the paper's Figs. 4-24 for a
+and c, an overview page for every case) and writes ``results.json`` (every
+measured number) and ``REPRODUCTION.md``.  The Markdown is rendered from
+``results.json`` alone (:func:`render_markdown`), so every number in it comes
+from a run; the tests re-render it and re-run cases to check the committed copy.
+"""
+import json
+import math
+import os
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from rover_models import control_law
+from rover_models.trajectories import PATHS, Trajectory
+
+from . import __version__
+from . import plots
+from .reference import simulate_reference
+from .scenario import RunConfig, prepare, run_case
+
+DEFAULT_OUT = Path("docs/reproduction")
+REPORT_NAME = "REPRODUCTION.md"
+RESULTS_NAME = "results.json"
+#: The paper's headline: errors "of order 10^-6 or 10^-5".  On a log scale "order
+#: 1e-5" ends half a decade up, so the claim holds when max |z1|, |z2| < 10^-4.5 m.
+CLAIM_ERROR_BOUND = 10.0 ** -4.5
+
+
+@dataclass(frozen=True)
+class Configuration:
+    key: str
+    title: str
+    meaning: str
+    guidance: str
+    time_scale: object
+    sets: dict = field(default_factory=dict)
+    figures: bool = True           # the paper's seven figures per path (else the overview only)
+
+    @property
+    def folder(self):
+        return f"{self.key}-{self.title.replace(',', '').replace(' ', '-')}"
+
+    def command(self, path):
+        """The ``rover-cosim run`` command that runs this case on its own."""
+        parts = ["rover-cosim run", f"--path {path}", f"--guidance {self.guidance}", f"--time-scale {self.time_scale}"]
+        parts += [f"--set {k}={v:g}" for k, v in self.sets.items()]
+        return " ".join(parts)
+
+
+CONFIGURATIONS = (
+    Configuration("a", "as printed", "s = 1, guidance paper (eq. 25, v_des = 0.01 m/s), corrected law, Table 1",
+                  "paper", 1),
+    Configuration("b", "literal law", "as (a), with the printed ζω_n(z4 + z5) of eq. (20)-(21) (`controller.law = 1`)",
+                  "paper", 1, {"controller.law": 1.0}, figures=False),
+    Configuration("c", "tracking", "guidance tracking (position feedback and feed-forward) at the automatic "
+                  "time scale, one period", "tracking", "auto"),
+)
+CONFIG_BY_KEY = {c.key: c for c in CONFIGURATIONS}
+#: Plain-text names of the seven figures, for Markdown (plots.PANELS uses mathtext).
+FIGURE_TEXT = {"xy": "x-y trajectory", "x": "x(t) and x_d(t)", "z1": "error z1 = x − x_d", "y": "y(t) and y_d(t)",
+               "z2": "error z2 = y − y_d", "theta": "heading θ(t) and θ_des(t)", "wheels": "wheel speeds v_L(t), v_R(t)"}
+
+
+# -- measuring -------------------------------------------------------------------------------------
+
+def run_one(path, config, step=0.001, log=None):
+    """Run one case; return (plots.Run, row dict of its measured numbers)."""
+    case = prepare(RunConfig(path=path, guidance=config.guidance, time_scale=config.time_scale,
+                             step=step, sets=dict(config.sets)), log=log)
+    result, metrics, meta = run_case(case)
+    ref = simulate_reference(case.trajectory, case.parameters["plant"], case.parameters["controller"],
+                             result["time"])
+    ref_distance = float(np.max(np.hypot(result["x"] - ref["x"], result["y"] - ref["y"])))
+    ref_error = float(np.max(np.hypot(ref["x"] - result["x_d"], ref["y"] - result["y_d"])))
+    m = metrics.as_dict()
+    row = {
+        "path": path,
+        "configuration": config.key,
+        "command": config.command(path),
+        "time_scale": case.time_scale,
+        "auto_time_scale": case.auto_time_scale,
+        "stop_time": case.stop_time,
+        "step": step,
+        "peak_wheel_demand_m_s": case.peak_wheel_demand,
+        "law": int(case.parameters["controller"]["law"]),
+        "guidance": config.guidance,
+        "max_abs_z1_m": m["max_abs_z1_m"],
+        "max_abs_z2_m": m["max_abs_z2_m"],
+        "max_error_m": m["max_error_m"],
+        "rms_error_m": m["rms_error_m"],
+        "max_wheel_speed_m_s": m["max_wheel_speed_m_s"],
+        "v_max_m_s": m["v_max_m_s"],
+        "saturated_fraction": m["saturated_fraction"],
+        "samples": m["samples"],
+        "max_distance_to_reference_m": ref_distance,
+        "reference_max_error_m": ref_error,
+        "robot_travel_m": _travel(result["x"], result["y"]),
+        "target_travel_m": _travel(result["x_d"], result["y_d"]),
+    }
+    row["claim_holds"] = claim_holds(row)
+    # The plots need only what a sidecar carries; leave out machine-specific paths.
+    meta = {k: v for k, v in meta.items() if k != "fmus"}
+    return plots.Run.from_result(result, meta), row
+
+
+def _travel(x, y):
+    """Length of a recorded path, m (sum of the chords between samples)."""
+    return float(np.sum(np.hypot(np.diff(x), np.diff(y))))
+
+
+def claim_holds(row):
+    """The headline claim: errors of order 1e-5 or below, wheels within their limits, never saturated."""
+    return bool(max(row["max_abs_z1_m"], row["max_abs_z2_m"]) < CLAIM_ERROR_BOUND
+                and row["max_wheel_speed_m_s"] <= row["v_max_m_s"] and row["saturated_fraction"] == 0.0)
+
+
+def paper_facts(b, v_max, samples=200000):
+    """Numbers behind the printed paper's errors, per path at s = 1 (see :func:`render_markdown`)."""
+    from rover_models.trajectories import auto_time_scale, peak_wheel_demand
+
+    facts = {}
+    for name in PATHS:
+        traj = Trajectory(name, 1.0)
+        t = np.linspace(0.0, traj.period, samples, endpoint=False)
+        x_d, y_d, xd, yd = (np.array(v) for v in zip(*(traj.evaluate(tk)[:4] for tk in t)))
+        speed = np.hypot(xd, yd)
+        # eq. (25) as printed, tan^-1(y_d / x_d): count its jumps over one period
+        with np.errstate(divide="ignore", invalid="ignore"):
+            printed = np.arctan(y_d / x_d)
+        jumps = np.abs(np.diff(np.append(printed, printed[0])))
+        peak, _ = peak_wheel_demand(name, b)
+        facts[name] = {
+            "period_s": traj.period,
+            "max_path_speed_m_s": float(speed.max()),
+            "mean_path_speed_m_s": float(speed.mean()),
+            "peak_wheel_demand_m_s": peak,
+            "peak_wheel_demand_over_v_max": peak / v_max,
+            "auto_time_scale": auto_time_scale(name, b, v_max),
+            "x_d_zero_crossings_per_period": int(np.count_nonzero(np.diff(np.signbit(np.append(x_d, x_d[0]))))),
+            "printed_atan_jumps_per_period": int(np.count_nonzero(jumps > 0.5 * math.pi)),
+            "printed_atan_max_jump_rad": float(jumps.max()),
+        }
+    return facts
+
+
+def heading_step(law, omega_n=100.0, zeta=0.7, tau=0.1, b=0.277, theta_des=0.1, t_end=0.5):
+    """theta(t) of the inner loops alone under a theta_des step, v_des = 0, no limits (eq. 14)."""
+    from scipy.integrate import solve_ivp
+
+    def rhs(t, s):
+        theta, z4, z5 = s
+        u1, u2 = control_law.inner_loops(z4, z5, theta, theta_des, 0.0, 0.0, 0.0, omega_n, zeta, tau, b, law)
+        return [(z4 - z5) / b, u1, u2]
+
+    t = np.linspace(0.0, t_end, 50001)
+    sol = solve_ivp(rhs, (0.0, t_end), [0.0, 0.0, 0.0], t_eval=t, rtol=1e-12, atol=1e-14, method="DOP853")
+    theta = sol.y[0]
+    late = theta[t >= 0.8 * t_end]
+    return {
+        "theta_des_rad": theta_des,
+        "overshoot": float(theta.max() / theta_des - 1.0),
+        "peak_time_s": float(t[theta.argmax()]),
+        "late_window_s": [0.8 * t_end, t_end],
+        "late_min_rad": float(late.min()),
+        "late_max_rad": float(late.max()),
+    }
+
+
+def law_facts(controller):
+    omega_n, zeta, tau, b = (controller[k] for k in ("omega_n", "zeta", "tau", "b"))
+    return {
+        "omega_n": omega_n, "zeta": zeta, "tau": tau, "b": b,
+        "expected_overshoot": math.exp(-math.pi * zeta / math.sqrt(1 - zeta ** 2)),
+        "expected_peak_time_s": math.pi / (omega_n * math.sqrt(1 - zeta ** 2)),
+        "corrected": heading_step(control_law.LAW_CORRECTED, omega_n, zeta, tau, b),
+        "printed": heading_step(control_law.LAW_PRINTED, omega_n, zeta, tau, b),
+    }
+
+
+def run_report(out_dir=DEFAULT_OUT, paths=tuple(PATHS), fmt="png", dpi=plots.DEFAULT_DPI, log=None):
+    """Run every case, draw every figure, write results.json and REPRODUCTION.md; return the results dict."""
+    say = log or (lambda msg: None)
+    out_dir = Path(out_dir)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    rows, figures, params = [], {}, None
+    for path in paths:
+        for config in CONFIGURATIONS:
+            run, row = run_one(path, config, log=say)
+            params = params or run.metadata["parameters"]
+            files = plots.plot_run(run, out_dir / config.folder, fmt=fmt, dpi=dpi, figures=config.figures)
+            figures[f"{path}/{config.key}"] = [f.relative_to(out_dir).as_posix() for f in files]
+            rows.append(row)
+            say(f"path {path:>3} ({config.key}) {config.title:<12} s = {row['time_scale']:<7g} "
+                f"max |z1| {row['max_abs_z1_m']:.3e} m, max |z2| {row['max_abs_z2_m']:.3e} m, "
+                f"max |wheel| {row['max_wheel_speed_m_s']:.5f} m/s, saturated {100 * row['saturated_fraction']:.1f} %")
+    plant, controller = params["plant"], params["controller"]
+    results = {
+        "generated_by": "rover-cosim report",
+        "rover_cosim_version": __version__,
+        "paths": list(paths),
+        "figure_format": fmt,
+        "claim_error_bound_m": CLAIM_ERROR_BOUND,
+        "table1": {k: controller[k] for k in ("omega_n", "zeta", "tau", "v_des")},
+        "plant": {k: plant[k] for k in ("b", "v_max")},
+        "cases": rows,
+        "figures": figures,
+        "paper": paper_facts(plant["b"], plant["v_max"]),
+        "law": law_facts(controller),
+    }
+    _write(out_dir / RESULTS_NAME, json.dumps(results, indent=2, sort_keys=True) + "\n")
+    _write(out_dir / REPORT_NAME, render_markdown(results))
+    return results
+
+
+def _write(path, text):
+    tmp = path.with_name(path.name + ".part")
+    tmp.write_text(text)
+    os.replace(tmp, path)
+
+
+# -- writing ---------------------------------------------------------------------------------------
+
+def _m(value):
+    """A length for the tables: 3 significant digits, scientific below 1 cm."""
+    return f"{value:.3g} m" if value >= 1e-2 else f"{value:.2e} m"
+
+
+def _pct(fraction):
+    return f"{100 * fraction:.1f} %"
+
+
+def _yes(flag):
+    return "**yes**" if flag else "no"
+
+
+def rows_for(results, path=None, key=None):
+    return [r for r in results["cases"] if (path is None or r["path"] == path) and (key is None or r["configuration"] == key)]
+
+
+def render_markdown(results):
+    """REPRODUCTION.md from the results dict alone (every number below comes from ``results``)."""
+    paths = results["paths"]
+    v_max = results["plant"]["v_max"]
+    b = results["plant"]["b"]
+    t1 = results["table1"]
+    bound = results["claim_error_bound_m"]
+    L = []
+    add = L.append
+    add("# Reproduction report: Sharaf, Raheem & Majeed, integral trajectory-tracking controller")
+    add("")
+    add("<!-- Generated by `rover-cosim report`. Do not edit: every number comes from results.json, "
+        "written by the same run. -->")
+    add("")
+    add("Regenerate everything on this page (figures, `results.json`, this file) with:")
+    add("")
+    add("```sh")
+    add("rover-cosim report            # writes docs/reproduction/ (under a minute on 2 cores)")
+    add("```")
+    add("")
+    add(f"rover-cosim {results['rover_cosim_version']}; FMI 2.0 co-simulation FMUs on a fixed-step "
+        f"Gauss-Seidel master, h = {1e3 * rows_for(results)[0]['step']:g} ms, start on the path "
+        f"(`--start reference`), one period of each path. Plant: b = {b:g} m, wheels saturated at ±{v_max:g} m/s. "
+        f"Table 1: ω_n = {t1['omega_n']:g} rad/s, ζ = {t1['zeta']:g}, τ = {t1['tau']:g} s, "
+        f"v_des = {t1['v_des']:g} m/s. Errors are measured at every communication step.")
+    add("")
+    add("Each path runs in three configurations:")
+    add("")
+    for c in CONFIGURATIONS:
+        add(f"- **({c.key}) {c.title}**: {c.meaning}.")
+    add("")
+
+    # ---- claims
+    add("## The paper's claims beside what we measure")
+    add("")
+    add("The paper claims (Section 4) that on paths I-III \"the corresponding error behavior is of order of "
+        "(10^-6 or 10^-5)\" and that \"the designed controller is able to achieve the imposed trajectories "
+        "within the actuator limits\". We count the first claim as met when max |z1| and max |z2| are below "
+        f"10^-4.5 m = {bound:.3g} m (the upper edge of \"order 10^-5\" on a log scale), and the second when "
+        "no wheel ever reaches its limit.")
+    add("")
+    add("| path | claim | paper | (a) as printed | (b) literal law | (c) tracking |")
+    add("| --- | --- | --- | --- | --- | --- |")
+    for p in paths:
+        cells = {k: rows_for(results, p, k) for k in CONFIG_BY_KEY}
+        def cell(key, fn):
+            rs = cells[key]
+            return fn(rs[0]) if rs else "not run"
+        add(f"| {p} | max \\|z1\\|, max \\|z2\\| | order 1e-6 or 1e-5 | "
+            + " | ".join(cell(k, lambda r: f"{_m(r['max_abs_z1_m'])}, {_m(r['max_abs_z2_m'])}") for k in CONFIG_BY_KEY) + " |")
+        add(f"| {p} | wheels within ±{v_max:g} m/s | yes | "
+            + " | ".join(cell(k, lambda r: f"max {r['max_wheel_speed_m_s']:.5f} m/s, saturated {_pct(r['saturated_fraction'])}")
+                         for k in CONFIG_BY_KEY) + " |")
+        add(f"| {p} | claim holds | yes | "
+            + " | ".join(cell(k, lambda r: _yes(r["claim_holds"])) for k in CONFIG_BY_KEY) + " |")
+    add("")
+
+    # ---- full table
+    add("## Every case, measured")
+    add("")
+    add("| path | config | time scale s | max \\|z1\\| | max \\|z2\\| | max \\|p − p_d\\| | RMS \\|p − p_d\\| | "
+        "max \\|wheel\\| / limit | saturated | max distance to continuous reference |")
+    add("| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |")
+    for r in results["cases"]:
+        add(f"| {r['path']} | ({r['configuration']}) {CONFIG_BY_KEY[r['configuration']].title} | {r['time_scale']:g} | "
+            f"{_m(r['max_abs_z1_m'])} | {_m(r['max_abs_z2_m'])} | {_m(r['max_error_m'])} | {_m(r['rms_error_m'])} | "
+            f"{r['max_wheel_speed_m_s']:.5f} / {r['v_max_m_s']:g} m/s | {_yes(r['saturated_fraction'] > 0)} "
+            f"({_pct(r['saturated_fraction'])} of steps) | {_m(r['max_distance_to_reference_m'])} |")
+    add("")
+    add("Each row is one period of the (scaled) path, "
+        "and each is one `rover-cosim run` (the numbers above are its summary):")
+    add("")
+    add("```sh")
+    for r in results["cases"]:
+        add(f"{r['command']}")
+    add("```")
+    add("")
+    add("*Saturated* counts the steps at which either wheel is at its limit. The last column is the largest "
+        "distance, over the recorded samples, between the co-simulated robot and the continuous-time model of "
+        "the same loop (`rover_cosim.reference`, scipy DOP853 at rtol 1e-11): it shows how much of each result "
+        "is co-simulation artefact.")
+    add("")
+
+    # ---- what (a) and (b) show
+    a_rows = rows_for(results, key="a")
+    add("## What the paper's controller does as printed")
+    add("")
+    if a_rows:
+        worst = max(a_rows, key=lambda r: r["max_error_m"])
+        add(f"With guidance `paper` the controller never uses z1 or z2: θ_des = atan2(y_d, x_d) is the bearing of "
+            f"the desired point seen from the origin, and v_des = {t1['v_des']:g} m/s is a constant. Position is not fed "
+            f"back at all. The error is then the distance between a robot that asks for {t1['v_des']:g} m/s, on wheels "
+            f"limited to {v_max:g} m/s, and a target running round the path at up to "
+            f"{max(results['paper'][r['path']]['max_path_speed_m_s'] for r in a_rows):.4g} m/s. Over one period:")
+        add("")
+        for r in a_rows:
+            add(f"- path {r['path']}: the target runs {r['target_travel_m']:.3g} m, the robot travels "
+                f"{r['robot_travel_m']:.3g} m; a wheel is at its limit {_pct(r['saturated_fraction'])} of the time; "
+                f"max |p − p_d| = {_m(r['max_error_m'])}.")
+        add("")
+        add("The robot turns on the spot, its wheels at ±v_max in opposite directions, chasing a bearing that "
+            "turns faster than it can (Figs. 9-10, 16-17, 23-24); it reverses whenever the gap θ_des − θ passes π, "
+            "because the law acts on wrap(θ_des − θ) and turns the short way round. The errors are the size of the paths "
+            f"(up to {_m(worst['max_error_m'])}), not 1e-5 m.")
+        add("")
+    b_rows = rows_for(results, key="b")
+    if a_rows and b_rows:
+        diffs = [abs(rb["max_error_m"] - ra["max_error_m"]) for ra, rb in zip(a_rows, b_rows)]
+        sat = [r["saturated_fraction"] for r in b_rows]
+        add(f"The literal law (b) changes these numbers little (max |p − p_d| differs from (a) by at most "
+            f"{_m(max(diffs))}; a wheel is at its limit {_pct(min(sat))} to {_pct(max(sat))} of the time): the error is "
+            "set by a target that runs away from a robot too slow to follow, whatever the inner loop does. The "
+            "printed law's defect shows in the inner loop alone (point 2 below).")
+        add("")
+
+    # ---- errata
+    pf = results["paper"]
+    lf = results["law"]
+    add("## Where the printed paper is wrong or ambiguous")
+    add("")
+    add("1. **The sign of ẋ (eq. 2 and 6).** The paper prints ẋ = −v cos θ, ẏ = v sin θ, with θ measured "
+        "counter-clockwise from the x axis (its eq. 1). At θ = 0 the robot faces +x, so driving forward (v > 0) "
+        "must give ẋ = +v; the printed sign moves it backwards along its own heading. The printed model is the "
+        "mirror image x → −x of the unicycle, and Kanayama et al. [2], on whom the paper builds, use +cos θ. "
+        "We use ẋ = v cos θ.")
+    c, pr = lf["corrected"], lf["printed"]
+    add(f"2. **z4 + z5 in eq. (20)-(21).** The steering reference model θ̈ + 2ζω_n θ̇ + ω_n² θ = ω_n² θ_des needs a "
+        "damping term in θ̇, and b θ̇ = v_R − v_L = z4 − z5 (eq. 3, 12). Since θ̈ = (u1 − u2)/b, the law needs "
+        "(u1 − u2)/2 = −ζω_n (z4 − z5) + (ω_n² b/2)(θ_des − θ). As printed, ζω_n (z4 + z5) = 2ζω_n v acts on the mean "
+        "speed, so with v = 0 the steering loop is θ̈ = ω_n²(θ_des − θ): an undamped oscillator. Measured on the inner "
+        f"loops alone (ω_n = {lf['omega_n']:g} rad/s, ζ = {lf['zeta']:g}, θ_des step of {c['theta_des_rad']:g} rad, "
+        f"v_des = 0, no limits): the corrected law overshoots by {100 * c['overshoot']:.2f} % at "
+        f"t = {1e3 * c['peak_time_s']:.2f} ms (theory: {100 * lf['expected_overshoot']:.2f} % at "
+        f"{1e3 * lf['expected_peak_time_s']:.2f} ms) and settles to [{c['late_min_rad']:.6f}, {c['late_max_rad']:.6f}] rad "
+        f"over t = {pr['late_window_s'][0]:g}-{pr['late_window_s'][1]:g} s; the printed law still swings over "
+        f"[{pr['late_min_rad']:.4f}, {pr['late_max_rad']:.4f}] rad there, overshooting by {100 * pr['overshoot']:.0f} %. "
+        "Configuration (b) runs the printed law.")
+    jumps = ", ".join(f"path {p}: {pf[p]['printed_atan_jumps_per_period']} jumps of up to "
+                      f"{pf[p]['printed_atan_max_jump_rad']:.4f} rad ({pf[p]['x_d_zero_crossings_per_period']} zero "
+                      f"crossings of x_d)" for p in paths)
+    add("3. **θ_des = tan⁻¹(y_d / x_d) (eq. 25).** This is the bearing of the *desired point seen from the origin*, "
+        "not the direction from the robot to the target or along the path, so it does not depend on where the robot "
+        "is. tan⁻¹ of a ratio lives in (−π/2, π/2) and jumps by π every time x_d crosses zero; per period at "
+        f"s = 1: {jumps}. A steering loop with ω_n = {t1['omega_n']:g} rad/s turns such a jump into a full-speed spin. "
+        "We read it as atan2(y_d, x_d), which is continuous except where the path passes through the origin; "
+        "the figures plot it unwrapped.")
+    speeds = "; ".join(f"path {p}: up to {pf[p]['max_path_speed_m_s']:.4g} m/s along the path, "
+                       f"{pf[p]['peak_wheel_demand_m_s']:.4g} m/s on the outer wheel "
+                       f"({pf[p]['peak_wheel_demand_over_v_max']:.1f} × v_max)" for p in paths)
+    scales = ", ".join(f"{pf[p]['auto_time_scale']:g} (path {p})" for p in paths)
+    add(f"4. **The speed the paths need at s = 1.** The paths are 2 m in amplitude with periods of 1-2 s. "
+        f"Following them exactly needs v = |ṗ_d| and wheel speeds v ± bω/2: {speeds}. The Rover 5 wheel limit the "
+        f"paper itself quotes is {v_max:g} m/s (1 km/h), so no controller can track these paths within the "
+        f"actuator limits. Slowing them to p_d(t/s) divides every speed by s; the smallest s that keeps both wheels "
+        f"within 90 % of v_max is {scales}.")
+    add("5. **The missing fourth trajectory.** Section 4 announces \"the following four testing desired "
+        "trajectories\", but only three follow (eq. 22-24, paths I-III), and only three figure sets (Figs. 4-24). "
+        "Later the text says \"the rest of figures are dedicated to show the simulation results for the desired "
+        "trajectories (I and II)\", where II and III are meant.")
+    add("6. **Fig. 23's caption** reads \"Orientation Angle θ variable response on Trajectory Path II\". It sits "
+        "in the path III set (Figs. 18-24, between Fig. 22, the y error on path III, and Fig. 24, the wheel "
+        "speeds on path III), so it is path III.")
+    add("")
+
+    # ---- headline claim
+    c_rows = rows_for(results, key="c")
+    add("## What it takes to meet the headline claim honestly")
+    add("")
+    add("Errors of order 1e-5 to 1e-6 m within the wheel limits need three changes to the paper's set-up, and no "
+        "change to its inner loops (Table 1, the corrected law):")
+    add("")
+    add("1. **Feed the position error back.** Guidance `tracking` steers along "
+        "c = ṗ_d + k_p (p_d − p) (θ_des = atan2(c_y, c_x), v_des = min(|c|, v_max)) with feed-forward of θ̇_des "
+        "and v̇_des, so z1 and z2 enter the law.")
+    add("2. **Slow the paths to what the robot can drive**: the time scale s above, so that the fastest wheel "
+        "needs 90 % of v_max.")
+    add("3. **Start on the path**, heading along it, with the integrators at the path's own wheel speeds.")
+    add("")
+    if c_rows:
+        meets = all(r["claim_holds"] for r in c_rows)
+        add(f"Configuration (c) does this, and {'meets the claim on every path' if meets else 'does not meet the claim on every path'}:")
+        add("")
+        for r in c_rows:
+            add(f"- path {r['path']}, s = {r['time_scale']:g}: max |z1| = {_m(r['max_abs_z1_m'])}, max |z2| = "
+                f"{_m(r['max_abs_z2_m'])}, RMS |p − p_d| = {_m(r['rms_error_m'])}; max |wheel| = "
+                f"{r['max_wheel_speed_m_s']:.5f} m/s of {r['v_max_m_s']:g} m/s, saturated {_pct(r['saturated_fraction'])}; "
+                f"max distance to the continuous-time loop {_m(r['max_distance_to_reference_m'])}; "
+                f"claim holds: {_yes(r['claim_holds'])}.")
+        add("")
+        refs = ", ".join(f"{_m(r['reference_max_error_m'])} (path {r['path']})" for r in c_rows)
+        add("On path I the start is an exact equilibrium of the loop (constant speed and turn rate on a circle), so "
+            "what remains is round-off. On paths II and III the error is the co-simulation's sampled-data coupling "
+            "(each input held over a step of h = 1 ms), not the control law: the continuous-time model of the same "
+            f"loop tracks to a max |p − p_d| of {refs}, and the co-simulated error halves with h "
+            "(`pytest tests/test_closed_loop.py` checks h = 2, 1 and 0.5 ms against the continuous loop).")
+        add("")
+
+    # ---- figures
+    add("## Figures")
+    add("")
+    add("Every figure is drawn from the run in the table. Errors are on a symmetric-log axis, linear within "
+        f"±{plots.ERROR_LINTHRESH:.0e} m (shaded), so that 1e-7 m and 4 m read on the same kind of axis. θ is the "
+        "plant's continuous heading; θ_des (atan2, in (−π, π]) is unwrapped and shifted by whole turns to start "
+        "within π of θ. The dotted lines are the wheel limits ±v_max.")
+    add("")
+    add("| Fig. | what | (a) as printed | (c) tracking |")
+    add("| --- | --- | --- | --- |")
+    figs = results["figures"]
+    for p in paths:
+        first = plots.FIRST_FIGURE[p]
+        for i, (key, what) in enumerate(plots.PANELS):
+            links = []
+            for k in ("a", "c"):
+                files = figs.get(f"{p}/{k}", [])
+                match = [f for f in files if f.rsplit("/", 1)[-1].startswith(f"fig{first + i:02d}-")]
+                links.append(f"[{k}]({match[0]})" if match else "not drawn")
+            add(f"| {first + i} | path {p}, {FIGURE_TEXT[key]} | {links[0]} | {links[1]} |")
+    add("")
+    for p in paths:
+        add(f"### Path {p}")
+        add("")
+        for k in CONFIG_BY_KEY:
+            files = figs.get(f"{p}/{k}", [])
+            over = [f for f in files if f.rsplit("/", 1)[-1].startswith("overview")]
+            if over:
+                add(f"**({k}) {CONFIG_BY_KEY[k].title}**")
+                add("")
+                add(f"![Path {p}, configuration ({k}): overview]({over[0]})")
+                add("")
+    return "\n".join(L).rstrip() + "\n"
