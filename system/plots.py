@@ -67,7 +67,7 @@ STYLE = {
     "legend.frameon": True,
     "legend.framealpha": 0.9,
     "savefig.bbox": "tight",
-    "savefig.pad_inches": 0.05,
+    "savefig.pad_inches": 0.12,
 }
 SINGLE_SIZE = (6.0, 3.4)      # inches
 XY_SIZE = (5.2, 4.6)
@@ -171,7 +171,7 @@ def _unwrapped_theta_des(run):
 
 
 def _fmt_m(value):
-    return f"{value:.2g} m" if value >= 1e-2 else f"{value:.2e} m"
+    return f"{value:.3g} m" if value >= 1e-2 else f"{value:.2e} m"
 
 
 # -- panels: each draws one figure's content on an Axes -------------------------------------------
@@ -210,15 +210,15 @@ def draw_y(ax, run, compact=False):
     _draw_signal(ax, run, "y", "y_d", "y")
 
 
-def _draw_error(ax, run, name, actual, desired, symbol):
+def _draw_error(ax, run, name, actual, desired, symbol, compact=False):
     from matplotlib.ticker import SymmetricalLogLocator, NullFormatter
 
     t = run["time"]
     z = run[name] if name in run.columns else run[actual] - run[desired]
     peak = float(np.max(np.abs(z)))
     ax.plot(t, z, color=COLORS["actual"], label=f"${symbol} = {actual} - {actual}_d$, max $|{symbol}|$ = {_fmt_m(peak)}")
-    # the decade above the peak, and one more as headroom for the legend
-    top = 10.0 ** (math.ceil(math.log10(max(peak, 10 * ERROR_LINTHRESH)) - 1e-12) + 1)
+    # the decade above the peak (at least 10 linthresh)
+    top = 10.0 ** math.ceil(math.log10(max(peak, 10 * ERROR_LINTHRESH)) - 1e-12)
     ax.set_yscale("symlog", linthresh=ERROR_LINTHRESH, linscale=0.6)
     ax.set_ylim(-top, top)
     decades = int(round(math.log10(top / ERROR_LINTHRESH)))
@@ -233,15 +233,16 @@ def _draw_error(ax, run, name, actual, desired, symbol):
     ax.set_xlabel("t (s)")
     ax.set_ylabel(f"${symbol}$ (m)\nsymlog, linear within ±{ERROR_LINTHRESH:.0e} (shaded)")
     ax.set_xlim(t[0], t[-1])
-    ax.legend(loc="upper right")
+    # below the axes: an error curve can fill the whole plot
+    ax.legend(loc="upper center", bbox_to_anchor=(0.5, -0.2 if compact else -0.17))
 
 
 def draw_z1(ax, run, compact=False):
-    _draw_error(ax, run, "z1", "x", "x_d", "z_1")
+    _draw_error(ax, run, "z1", "x", "x_d", "z_1", compact)
 
 
 def draw_z2(ax, run, compact=False):
-    _draw_error(ax, run, "z2", "y", "y_d", "z_2")
+    _draw_error(ax, run, "z2", "y", "y_d", "z_2", compact)
 
 
 def draw_theta(ax, run, compact=False):

@@ -73,10 +73,16 @@ FIGURE_TEXT = {"xy": "x-y trajectory", "x": "x(t) and x_d(t)", "z1": "error z1 =
 
 # -- measuring -------------------------------------------------------------------------------------
 
-def run_one(path, config, step=0.001, log=None):
-    """Run one case; return (plots.Run, row dict of its measured numbers)."""
+def run_one(path, config, step=0.001, fmus=None, log=None):
+    """Run one case; return (plots.Run, row dict of its measured numbers).
+
+    ``fmus`` = {"plant": path, "controller": path} uses those FMUs instead of
+    build/fmus/ (built there if missing or stale).
+    """
+    fmus = fmus or {}
     case = prepare(RunConfig(path=path, guidance=config.guidance, time_scale=config.time_scale,
-                             step=step, sets=dict(config.sets)), log=log)
+                             step=step, sets=dict(config.sets), plant=fmus.get("plant"),
+                             controller=fmus.get("controller")), log=log)
     result, metrics, meta = run_case(case)
     ref = simulate_reference(case.trajectory, case.parameters["plant"], case.parameters["controller"],
                              result["time"])
@@ -187,7 +193,7 @@ def law_facts(controller):
     }
 
 
-def run_report(out_dir=DEFAULT_OUT, paths=tuple(PATHS), fmt="png", dpi=plots.DEFAULT_DPI, log=None):
+def run_report(out_dir=DEFAULT_OUT, paths=tuple(PATHS), fmt="png", dpi=plots.DEFAULT_DPI, fmus=None, log=None):
     """Run every case, draw every figure, write results.json and REPRODUCTION.md; return the results dict."""
     say = log or (lambda msg: None)
     out_dir = Path(out_dir)
@@ -195,7 +201,7 @@ def run_report(out_dir=DEFAULT_OUT, paths=tuple(PATHS), fmt="png", dpi=plots.DEF
     rows, figures, params = [], {}, None
     for path in paths:
         for config in CONFIGURATIONS:
-            run, row = run_one(path, config, log=say)
+            run, row = run_one(path, config, fmus=fmus, log=say)
             params = params or run.metadata["parameters"]
             files = plots.plot_run(run, out_dir / config.folder, fmt=fmt, dpi=dpi, figures=config.figures)
             figures[f"{path}/{config.key}"] = [f.relative_to(out_dir).as_posix() for f in files]
