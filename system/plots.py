@@ -369,7 +369,7 @@ def plot_overview(run, out, fmt, path, v_max, dpi):
     import matplotlib.pyplot as plt
 
     fig = plt.figure(figsize=OVERVIEW_SIZE, layout="constrained")
-    grid = fig.add_gridspec(4, 2, height_ratios=[1, 1, 1, 1])
+    grid = fig.add_gridspec(4, 2)
     axes = {
         "xy": fig.add_subplot(grid[0:2, 0]),
         "x": fig.add_subplot(grid[0, 1]),
