@@ -192,6 +192,15 @@ def draw_xy(ax, run, compact=False):
     ax.legend(loc="upper center", bbox_to_anchor=(0.5, -0.11), ncol=2, fontsize=7 if compact else 8)
 
 
+def _headroom_legend(ax, *series):
+    """One-row legend at the top, above the data (the y range is extended to make room)."""
+    lo = min(float(np.min(v)) for v in series)
+    hi = max(float(np.max(v)) for v in series)
+    span = max(hi - lo, 1e-9)
+    ax.set_ylim(lo - 0.06 * span, hi + 0.3 * span)
+    ax.legend(loc="upper center", ncol=2)
+
+
 def _draw_signal(ax, run, name, desired, symbol):
     t = run["time"]
     ax.plot(t, run[name], color=COLORS["actual"], lw=ACTUAL_LW, alpha=0.75, label=f"robot ${symbol}(t)$")
@@ -199,7 +208,7 @@ def _draw_signal(ax, run, name, desired, symbol):
     ax.set_xlabel("t (s)")
     ax.set_ylabel(f"${symbol}$ (m)")
     ax.set_xlim(t[0], t[-1])
-    ax.legend(loc="best")
+    _headroom_legend(ax, run[name], run[desired])
 
 
 def draw_x(ax, run, compact=False):
@@ -216,7 +225,9 @@ def _draw_error(ax, run, name, actual, desired, symbol, compact=False):
     t = run["time"]
     z = run[name] if name in run.columns else run[actual] - run[desired]
     peak = float(np.max(np.abs(z)))
-    ax.plot(t, z, color=COLORS["actual"], label=f"${symbol} = {actual} - {actual}_d$, max $|{symbol}|$ = {_fmt_m(peak)}")
+    note = f" (inside the linear band, invisible here)" if peak < 0.05 * ERROR_LINTHRESH else ""
+    ax.plot(t, z, color=COLORS["actual"],
+            label=f"${symbol} = {actual} - {actual}_d$, max $|{symbol}|$ = {_fmt_m(peak)}{note}")
     # the decade above the peak (at least 10 linthresh)
     top = 10.0 ** math.ceil(math.log10(max(peak, 10 * ERROR_LINTHRESH)) - 1e-12)
     ax.set_yscale("symlog", linthresh=ERROR_LINTHRESH, linscale=0.6)
@@ -248,12 +259,13 @@ def draw_z2(ax, run, compact=False):
 def draw_theta(ax, run, compact=False):
     t = run["time"]
     ax.plot(t, run["theta"], color=COLORS["actual"], lw=ACTUAL_LW, alpha=0.75, label=r"robot $\theta(t)$ (continuous)")
-    ax.plot(t, _unwrapped_theta_des(run), "--", color=COLORS["desired"], lw=1.0,
+    des = _unwrapped_theta_des(run)
+    ax.plot(t, des, "--", color=COLORS["desired"], lw=1.0,
             label=r"$\theta_{des}(t)$ (atan2, unwrapped)")
     ax.set_xlabel("t (s)")
     ax.set_ylabel(r"$\theta$ (rad)")
     ax.set_xlim(t[0], t[-1])
-    ax.legend(loc="best")
+    _headroom_legend(ax, run["theta"], des)
 
 
 def draw_wheels(ax, run, compact=False, v_max=None):
