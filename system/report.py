@@ -58,7 +58,8 @@ class Configuration:
 
 
 CONFIGURATIONS = (
-    Configuration("a", "as printed", "s = 1, guidance paper (eq. 25, v_des = 0.01 m/s), corrected law, Table 1",
+    Configuration("a", "as printed", "s = 1, guidance paper (eq. 25, v_des = 0.01 m/s), corrected law, Table 1 "
+                  "(and ẋ = +v cos θ, see point 1 below)",
                   "paper", 1),
     Configuration("b", "literal law", "as (a), with the printed ζω_n(z4 + z5) of eq. (20)-(21) (`controller.law = 1`)",
                   "paper", 1, {"controller.law": 1.0}, figures=False),
@@ -238,7 +239,7 @@ def _write(path, text):
 
 def _m(value):
     """A length for the tables: 3 significant digits, scientific below 1 cm."""
-    return f"{value:.3g} m" if value >= 1e-2 else f"{value:.2e} m"
+    return f"{value:#.3g} m" if value >= 1e-2 else f"{value:.2e} m"
 
 
 def _pct(fraction):
@@ -291,8 +292,8 @@ def render_markdown(results):
     add("The paper claims (Section 4) that on paths I-III \"the corresponding error behavior is of order of "
         "(10^-6 or 10^-5)\" and that \"the designed controller is able to achieve the imposed trajectories "
         "within the actuator limits\". We count the first claim as met when max |z1| and max |z2| are below "
-        f"10^-4.5 m = {bound:.3g} m (the upper edge of \"order 10^-5\" on a log scale), and the second when "
-        "no wheel ever reaches its limit.")
+        f"10^-4.5 m = {bound:.3g} m (the upper edge of \"order 10^-5\" on a log scale; anything smaller counts), and "
+        "the second when no wheel ever reaches its limit.")
     add("")
     add("| path | claim | paper | (a) as printed | (b) literal law | (c) tracking |")
     add("| --- | --- | --- | --- | --- | --- |")
@@ -354,7 +355,10 @@ def render_markdown(results):
                 f"max |p − p_d| = {_m(r['max_error_m'])}.")
         add("")
         add("The robot turns on the spot, its wheels at ±v_max in opposite directions, chasing a bearing that "
-            "turns faster than it can (Figs. 9-10, 16-17, 23-24); it reverses whenever the gap θ_des − θ passes π, "
+            "turns faster than it can (Figs. 9-10, 16-17, 23-24). With both wheels pinned at opposite limits, the "
+            f"{t1['v_des']:g} m/s the speed loop asks for is lost: the robot travels at most "
+            f"{_m(max(r['robot_travel_m'] for r in a_rows))} in a period. It reverses "
+            "whenever the gap θ_des − θ passes π, "
             "because the law acts on wrap(θ_des − θ) and turns the short way round. The errors are the size of the paths "
             f"(up to {_m(worst['max_error_m'])}), not 1e-5 m.")
         add("")
@@ -396,14 +400,15 @@ def render_markdown(results):
     add("3. **θ_des = tan⁻¹(y_d / x_d) (eq. 25).** This is the bearing of the *desired point seen from the origin*, "
         "not the direction from the robot to the target or along the path, so it does not depend on where the robot "
         "is. tan⁻¹ of a ratio lives in (−π/2, π/2) and jumps by π every time x_d crosses zero; per period at "
-        f"s = 1: {jumps}. A steering loop with ω_n = {t1['omega_n']:g} rad/s turns such a jump into a full-speed spin. "
+        f"s = 1: {jumps}. Each jump demands an instant half turn of the robot while the desired point moves on smoothly. "
         "We read it as atan2(y_d, x_d), which is continuous except where the path passes through the origin; "
         "the figures plot it unwrapped.")
     speeds = "; ".join(f"path {p}: up to {pf[p]['max_path_speed_m_s']:.4g} m/s along the path, "
                        f"{pf[p]['peak_wheel_demand_m_s']:.4g} m/s on the outer wheel "
                        f"({pf[p]['peak_wheel_demand_over_v_max']:.1f} × v_max)" for p in paths)
     scales = ", ".join(f"{pf[p]['auto_time_scale']:g} (path {p})" for p in paths)
-    add(f"4. **The speed the paths need at s = 1.** The paths are 2 m in amplitude with periods of 1-2 s. "
+    periods = ", ".join(f"{pf[p]['period_s']:g} s (path {p})" for p in paths)
+    add(f"4. **The speed the paths need at s = 1.** The paths are 2 m in amplitude with periods of {periods}. "
         f"Following them exactly needs v = |ṗ_d| and wheel speeds v ± bω/2: {speeds}. The Rover 5 wheel limit the "
         f"paper itself quotes is {v_max:g} m/s (1 km/h), so no controller can track these paths within the "
         f"actuator limits. Slowing them to p_d(t/s) divides every speed by s; the smallest s that keeps both wheels "
