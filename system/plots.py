@@ -104,8 +104,10 @@ class Run:
             raise PlotError(f"results file {str(path)!r} does not exist")
         try:
             columns, data = read_csv(path)
-        except (ValueError, StopIteration) as exc:
-            raise PlotError(f"results file {str(path)!r} is not a rover-cosim results CSV ({exc})") from None
+        except StopIteration:
+            raise PlotError(f"results file {str(path)!r} is empty: expected a header row and data") from None
+        except ValueError as exc:
+            raise PlotError(f"results file {str(path)!r} is not a rover-cosim results CSV ({str(exc).rstrip('.')})") from None
         meta = {}
         side = sidecar_path(path)
         if side.is_file():

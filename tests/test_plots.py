@@ -172,8 +172,14 @@ def test_cli_plot_bad_input(tmp_path):
     run = synthetic_run("II")
     write_csv(side, run.columns, run.data)
     side.with_suffix(".json").write_text(json.dumps(run.metadata))
+    empty = tmp_path / "empty.csv"
+    empty.write_text("")
+    garbage = tmp_path / "garbage.csv"
+    garbage.write_text("hello\nworld,1\n")
     cases = [
         (["plot", tmp_path / "nope.csv", "--out", tmp_path / "o"], "does not exist"),
+        (["plot", empty, "--out", tmp_path / "o"], "is empty"),
+        (["plot", garbage, "--out", tmp_path / "o"], "is not a rover-cosim results CSV"),
         (["plot", bad_cols, "--out", tmp_path / "o"], "missing column(s) x_d"),
         (["plot", side, "--out", tmp_path / "o", "--path", "I"], "--path I contradicts the sidecar"),
         (["plot", side, "--out", tmp_path / "o", "--format", "jpg"], "invalid choice: 'jpg'"),
