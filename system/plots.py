@@ -413,3 +413,50 @@ def plot_overview(run, out, fmt, path, v_max, dpi):
     _save(fig, out, fmt, dpi)
     plt.close(fig)
     return out
+
+
+#: Decades below the top that the reference-comparison axis shows.
+DECADES_SHOWN = 5
+
+
+def plot_reference(run, reference, out, fmt="png", dpi=DEFAULT_DPI, floor=1e-17):
+    """Co-simulation against the continuous-time loop: both tracking errors and their distance, log axis.
+
+    ``reference`` is the dict of :func:`rover_cosim.reference.simulate_reference`,
+    sampled at ``run["time"]``.  The axis shows DECADES_SHOWN decades (not below
+    ``floor``); smaller values, such as the exact zero at t = 0, are drawn at its bottom edge.
+    """
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    t = run["time"]
+    cosim = np.hypot(run["x"] - run["x_d"], run["y"] - run["y_d"])
+    cont = np.hypot(reference["x"] - run["x_d"], reference["y"] - run["y_d"])
+    gap = np.hypot(run["x"] - reference["x"], run["y"] - reference["y"])
+    with plt.rc_context(STYLE):
+        fig, ax = plt.subplots(figsize=SINGLE_SIZE)
+        h = run.metadata.get("step")
+        series = []
+        for values, style, label in (
+                (cosim, dict(color=COLORS["actual"], lw=ACTUAL_LW, alpha=0.75),
+                 "co-simulation $|p - p_d|$" + (f", h = {1e3 * h:g} ms" if h else "")),
+                (cont, dict(color=COLORS["desired"], ls="--", lw=1.0), "continuous-time loop $|p_{ref} - p_d|$"),
+                (gap, dict(color=COLORS["v_R"], lw=1.0), "distance $|p - p_{ref}|$")):
+            series.append((values, style, label))
+        top = max(float(cosim.max()), float(cont.max()), float(gap.max()), 10 * floor)
+        top = 10.0 ** math.ceil(math.log10(top) - 1e-12)
+        bottom = max(floor, top * 10.0 ** -DECADES_SHOWN)   # lower values are drawn at the bottom edge
+        for values, style, label in series:
+            ax.plot(t, np.maximum(values, bottom), label=f"{label}, max {_fmt_m(float(values.max()))}", **style)
+        ax.set_yscale("log")
+        ax.set_ylim(bottom, top)
+        ax.set_xlim(t[0], t[-1])
+        ax.set_xlabel("t (s)")
+        ax.set_ylabel("distance (m), log scale")
+        path = run.path
+        ax.set_title(_title(path, None, "co-simulation against the continuous-time loop", run.metadata))
+        ax.legend(loc="upper center", bbox_to_anchor=(0.5, -0.17), ncol=1)
+        _save(fig, out, fmt, dpi)
+        plt.close(fig)
+    return Path(out)

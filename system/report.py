@@ -45,6 +45,7 @@ class Configuration:
     time_scale: object
     sets: dict = field(default_factory=dict)
     figures: bool = True           # the paper's seven figures per path (else the overview only)
+    reference_figure: bool = False  # co-simulation against the continuous-time loop
 
     @property
     def folder(self):
@@ -64,7 +65,7 @@ CONFIGURATIONS = (
     Configuration("b", "literal law", "as (a), with the printed ζω_n(z4 + z5) of eq. (20)-(21) (`controller.law = 1`)",
                   "paper", 1, {"controller.law": 1.0}, figures=False),
     Configuration("c", "tracking", "guidance tracking (position feedback and feed-forward) at the automatic "
-                  "time scale, one period", "tracking", "auto"),
+                  "time scale, one period", "tracking", "auto", reference_figure=True),
 )
 CONFIG_BY_KEY = {c.key: c for c in CONFIGURATIONS}
 #: Plain-text names of the seven figures, for Markdown (plots.PANELS uses mathtext).
@@ -117,7 +118,9 @@ def run_one(path, config, step=0.001, fmus=None, log=None):
     row["claim_holds"] = claim_holds(row)
     # The plots need only what a sidecar carries; leave out machine-specific paths.
     meta = {k: v for k, v in meta.items() if k != "fmus"}
-    return plots.Run.from_result(result, meta), row
+    run = plots.Run.from_result(result, meta)
+    run.reference = ref
+    return run, row
 
 
 def _travel(x, y):
@@ -205,6 +208,9 @@ def run_report(out_dir=DEFAULT_OUT, paths=tuple(PATHS), fmt="png", dpi=plots.DEF
             run, row = run_one(path, config, fmus=fmus, log=say)
             params = params or run.metadata["parameters"]
             files = plots.plot_run(run, out_dir / config.folder, fmt=fmt, dpi=dpi, figures=config.figures)
+            if config.reference_figure:
+                files.append(plots.plot_reference(run, run.reference, out_dir / config.folder /
+                                                  f"reference-path-{path}.{fmt}", fmt=fmt, dpi=dpi))
             figures[f"{path}/{config.key}"] = [f.relative_to(out_dir).as_posix() for f in files]
             rows.append(row)
             say(f"path {path:>3} ({config.key}) {config.title:<12} s = {row['time_scale']:<7g} "
@@ -454,6 +460,18 @@ def render_markdown(results):
             f"loop tracks to a max |p − p_d| of {refs}, and the co-simulated error halves with h "
             "(`pytest tests/test_closed_loop.py` checks h = 2, 1 and 0.5 ms against the continuous loop).")
         add("")
+
+    refs = [(p, f) for p in paths for f in results["figures"].get(f"{p}/c", [])
+            if f.rsplit("/", 1)[-1].startswith("reference-")]
+    if refs:
+        add("### Co-simulation against the continuous-time loop")
+        add("")
+        add("For each path in (c): the tracking error of the co-simulation, the tracking error of the continuous-time "
+            "model of the same loop (no sampling, no hold), and the distance between the two robots, on a log axis.")
+        add("")
+        for p, f in refs:
+            add(f"![Path {p}, tracking: co-simulation against the continuous-time loop]({f})")
+            add("")
 
     # ---- figures
     add("## Figures")

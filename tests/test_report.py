@@ -52,9 +52,9 @@ def test_committed_report_covers_every_case_and_figure(committed):
     assert sorted((r["path"], r["configuration"]) for r in committed["cases"]) == \
         sorted((p, k) for p in ("I", "II", "III") for k in "abc")
     for p in ("I", "II", "III"):
-        for key in "ac":
+        for key, extra in (("a", []), ("c", [f"reference-path-{p}.png"])):
             names = [Path(f).name for f in committed["figures"][f"{p}/{key}"]]
-            assert names == [f"{s}.png" for s in plots.figure_stems(p)] + [f"overview-path-{p}.png"], (p, key)
+            assert names == [f"{s}.png" for s in plots.figure_stems(p)] + [f"overview-path-{p}.png"] + extra, (p, key)
         assert [Path(f).name for f in committed["figures"][f"{p}/b"]] == [f"overview-path-{p}.png"]
     for files in committed["figures"].values():
         for f in files:
@@ -85,9 +85,9 @@ def test_report_command_end_to_end(committed, plant_fmu, controller_fmu, tmp_pat
                                 fmus={"plant": plant_fmu, "controller": controller_fmu})
     text = (tmp_path / "rep" / report.REPORT_NAME).read_text()
     assert text == report.render_markdown(json.loads((tmp_path / "rep" / report.RESULTS_NAME).read_text()))
-    for key in "ac":
+    for key, extra in (("a", []), ("c", ["reference-path-I.png"])):
         assert sorted(f.name for f in (tmp_path / "rep" / report.CONFIG_BY_KEY[key].folder).iterdir()) == \
-            sorted([f"{s}.png" for s in plots.figure_stems("I")] + ["overview-path-I.png"])
+            sorted([f"{s}.png" for s in plots.figure_stems("I")] + ["overview-path-I.png"] + extra)
     assert [f.name for f in (tmp_path / "rep" / report.CONFIG_BY_KEY["b"].folder).iterdir()] == ["overview-path-I.png"]
     # the path I rows of the committed table, re-derived: the numbers ...
     for row in results["cases"]:
