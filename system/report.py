@@ -455,10 +455,10 @@ def render_markdown(results):
         add("")
         refs = ", ".join(f"{_m(r['reference_max_error_m'])} (path {r['path']})" for r in c_rows)
         add("On path I the start is an exact equilibrium of the loop (constant speed and turn rate on a circle), so "
-            "what remains is round-off. On paths II and III the error is the co-simulation's sampled-data coupling "
-            "(each input held over a step of h = 1 ms), not the control law: the continuous-time model of the same "
-            f"loop tracks to a max |p − p_d| of {refs}, and the co-simulated error halves with h "
-            "(`pytest tests/test_closed_loop.py` checks h = 2, 1 and 0.5 ms against the continuous loop).")
+            "what remains is round-off. On paths II and III the error is mostly the co-simulation's sampled-data "
+            "coupling (each input held over a communication step), not the control law: the continuous-time model of "
+            f"the same loop tracks to a max |p − p_d| of {refs}, and the co-simulation's distance to it halves with h "
+            "(`pytest tests/test_closed_loop.py` checks h = 2, 1 and 0.5 ms).")
         add("")
 
     refs = [(p, f) for p in paths for f in results["figures"].get(f"{p}/c", [])
