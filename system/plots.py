@@ -68,6 +68,7 @@ STYLE = {
     "legend.framealpha": 0.9,
     "savefig.bbox": "tight",
     "savefig.pad_inches": 0.12,
+    "svg.hashsalt": "rover-cosim",   # stable element ids, so identical runs give identical SVGs
 }
 SINGLE_SIZE = (6.0, 3.4)      # inches
 XY_SIZE = (5.2, 4.6)
