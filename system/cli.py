@@ -40,11 +40,25 @@ def _time_scale(text):
         raise argparse.ArgumentTypeError(f"{text!r} is neither a number nor 'auto'") from None
 
 
-def _add_run_options(p):
+def _paths(text):
+    from .scenario import ConfigError
+    from .sweep import parse_paths
+
+    try:
+        return parse_paths(text)
+    except ConfigError as exc:
+        raise argparse.ArgumentTypeError(str(exc).partition(": ")[2]) from None
+
+
+def _add_run_options(p, several_paths=False):
     from rover_models.trajectories import PATHS
 
     g = p.add_argument_group("case")
-    g.add_argument("--path", default="I", choices=list(PATHS), help="desired trajectory, eq. (22)-(24) (default: I)")
+    if several_paths:
+        g.add_argument("--path", default=["I"], type=_paths, metavar="I,II,III",
+                       help="desired trajectories, eq. (22)-(24), comma-separated (default: I)")
+    else:
+        g.add_argument("--path", default="I", choices=list(PATHS), help="desired trajectory, eq. (22)-(24) (default: I)")
     g.add_argument("--time-scale", default="auto", type=_time_scale, metavar="S|auto",
                    help="p_d(t) = P(t/S); 1 is the paper as printed; 'auto' (default) picks the smallest S "
                         "keeping both wheels within 90%% of v_max")
@@ -85,6 +99,24 @@ def build_parser():
                                    "print a summary and optionally write a CSV with a JSON sidecar.")
     _add_run_options(p)
     p.add_argument("--out", type=Path, metavar="FILE.csv", help="write the results here (and FILE.json beside it)")
+
+    p = sub.add_parser("sweep", help="run many co-simulations over a parameter grid, in parallel",
+                       description="Run the cartesian product of --path and every --grid, locally in a process "
+                                   "pool or on a Dask cluster; write DIR/summary.csv and plots. Finished cases "
+                                   "are cached in DIR: a rerun recomputes nothing.")
+    _add_run_options(p, several_paths=True)
+    g = p.add_argument_group("sweep")
+    g.add_argument("--grid", action="append", default=[], metavar="INSTANCE.PARAM=V1,V2,...",
+                   help="sweep an FMU parameter over these values; repeatable (their cartesian product)")
+    g.add_argument("--out", type=Path, required=True, metavar="DIR",
+                   help="summary.csv, plots, and the case cache (rerunning into DIR recomputes nothing)")
+    g.add_argument("--workers", type=int, metavar="N",
+                   help="local worker processes, or LocalCluster workers with --dask local (default: every core)")
+    g.add_argument("--dask", metavar="ADDRESS",
+                   help="run on the Dask scheduler at ADDRESS (e.g. tcp://host:8786), or 'local' for a "
+                        "LocalCluster; needs pip install 'rover-cosim[distributed]'")
+    g.add_argument("--keep-results", action="store_true", help="also write DIR/results/CASE_ID.csv per case")
+    g.add_argument("--no-plots", action="store_true", help="do not draw DIR/*.png")
     return parser
 
 
@@ -179,7 +211,52 @@ def _cmd_run(args):
     return code
 
 
-COMMANDS = {"build": _cmd_build, "run": _cmd_run}
+def _cmd_sweep(args):
+    from .sweep import SweepInterrupted, best, parse_grid, plan, run_sweep
+
+    if args.workers is not None and args.workers < 1:
+        raise UsageError(f"rover-cosim sweep: --workers {args.workers} is out of range: must be an integer >= 1")
+    grid = {}
+    for text in args.grid:
+        key, values = parse_grid(text)
+        if key in grid:
+            raise UsageError(f"rover-cosim sweep: --grid {key} is given twice; give all its values in one --grid")
+        grid[key] = values
+    base = _config_from(args)
+    sweep_plan = plan(base, args.path, grid, log=lambda msg: print(msg, file=sys.stderr))
+    where = f"Dask {args.dask}" if args.dask else f"{args.workers or len(os.sched_getaffinity(0))} local workers"
+    print(f"{len(sweep_plan.points)} cases ({' x '.join(str(len(v)) for v in [args.path, *grid.values()])}) "
+          f"on {where}, into {args.out}/", file=sys.stderr)
+    try:
+        result = run_sweep(sweep_plan, args.out, workers=args.workers, dask=args.dask,
+                           keep_results=args.keep_results)
+        code = EXIT_OK
+    except SweepInterrupted as exc:
+        result = exc.summary
+        print(f"rover-cosim: {exc}", file=sys.stderr)
+        code = EXIT_INTERRUPTED
+    if not args.no_plots and code == EXIT_OK:
+        from .sweep_plots import plot_summary
+        pngs = plot_summary(result.rows, sweep_plan, args.out)
+    else:
+        pngs = []
+    print(f"{len(result.rows)} cases: {result.computed} run, {result.cached} from the cache, "
+          f"{len(result.failed)} failed")
+    top = best(result.rows)
+    if top is not None:
+        coords = ", ".join(f"{k} = {top[k]:g}" if k != "path" else f"path {top[k]}" for k in ["path", *grid])
+        print(f"smallest max error {top['max_error_m']:.3e} m at {coords}")
+    print(f"summary           {result.path}")
+    for png in pngs:
+        print(f"plot              {png}")
+    if code == EXIT_OK and result.failed:
+        print(f"rover-cosim: {len(result.failed)} of {len(result.rows)} cases failed; the reasons are in the "
+              f"status and reason columns of {result.path}", file=sys.stderr)
+        code = EXIT_FAILED
+    return code
+
+
+COMMANDS = {"build": _cmd_build, "run": _cmd_run, "sweep": _cmd_sweep}
 
 
 def main(argv=None):

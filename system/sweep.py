@@ -1,0 +1,579 @@
+"""Parameter sweeps: many Figure 3 runs over a grid, in a process pool or on a Dask cluster.
+
+A sweep is the cartesian product of its paths and its grid
+(``{"controller.tau": [0.05, 0.1], ...}``), each point a :class:`RunConfig`
+built from one base configuration.  :func:`plan` resolves and checks
+everything up front and gives every point a *case id*: the SHA-256 of its
+full resolved configuration (every parameter value, time scale, steps,
+algorithm, rover-cosim version and the FMUs' own SHA-256s).  :func:`run_sweep`
+then
+
+* serves points already under ``DIR/cache/<case id>.json`` from there (a rerun
+  recomputes nothing; an interrupted sweep continues where it stopped);
+* runs the rest in-process (``workers=1``), in a process pool (default) or on
+  a Dask cluster.  Each worker process keeps its FMUs loaded across cases
+  (:class:`~rover_cosim.components.FMUCache`); Dask workers get the FMU bytes
+  shipped to them and write them to their own local directory;
+* writes ``DIR/summary.csv``, one row per point in grid order.
+
+A point that fails (a parameter an FMU rejects, a run that stops early) is a
+row with status ``failed`` and the reason; it never stops the sweep.  Runs are
+deterministic, so every backend gives the same summary apart from wall times.
+"""
+import csv
+import hashlib
+import itertools
+import json
+import math
+import os
+import shutil
+import signal
+import sys
+import tempfile
+import threading
+import time
+from dataclasses import dataclass, replace
+from pathlib import Path
+
+from . import __version__
+from .components import FMUCache, FMUError, StepFailed, read_fmu
+from .master import SimulationFailed
+from .results import sha256, write_csv, write_sidecar
+from .scenario import INSTANCES, ConfigError, ensure_fmus, parameter_defaults, prepare, run_case
+
+#: Metric columns of summary.csv, from TrackingMetrics.as_dict().
+METRICS = ("max_error_m", "rms_error_m", "max_wheel_speed_m_s", "saturated_fraction")
+#: Columns after the metrics.
+TAIL = ("wall_time_s", "status", "reason", "case_id")
+#: Statuses a case can end with in the summary.
+STATUSES = ("complete", "failed")
+
+
+# -- the grid ---------------------------------------------------------------------
+
+
+def parse_grid(text):
+    """'controller.tau=0.05,0.1' -> ('controller.tau', [0.05, 0.1])."""
+    target, eq, values = text.partition("=")
+    inst, dot, param = target.strip().partition(".")
+    if not eq or not dot or not param:
+        raise ConfigError(f"--grid {text!r}: expected INSTANCE.PARAM=V1,V2,..., with INSTANCE one of "
+                          f"{', '.join(INSTANCES)}")
+    if inst not in INSTANCES:
+        raise ConfigError(f"--grid {text!r}: unknown instance {inst!r}; instances are {', '.join(INSTANCES)}")
+    out = []
+    for item in values.split(","):
+        try:
+            out.append(float(item))
+        except ValueError:
+            raise ConfigError(f"--grid {text!r}: value {item.strip()!r} is not a number") from None
+    if len(set(out)) != len(out):
+        raise ConfigError(f"--grid {text!r}: values repeat")
+    return f"{inst}.{param}", out
+
+
+def parse_paths(text):
+    """'I,II' -> ['I', 'II'] (checked against the known paths)."""
+    from rover_models.trajectories import PATHS
+
+    paths = [p.strip() for p in text.split(",")]
+    bad = [p for p in paths if p not in PATHS]
+    if bad or not paths:
+        raise ConfigError(f"--path {text!r}: unknown path {bad[0] if bad else ''!r}; "
+                          f"paths are {', '.join(PATHS)} (comma-separated for several)")
+    if len(set(paths)) != len(paths):
+        raise ConfigError(f"--path {text!r}: paths repeat")
+    return paths
+
+
+@dataclass
+class Point:
+    """One case of a sweep: its grid coordinates and, once planned, the prepared case."""
+
+    index: int
+    coords: dict          # {"path": "I", "controller.tau": 0.1, ...}
+    case: object = None   # scenario.Case, or None when prepare() refused the point
+    case_id: str = ""
+    error: str = None     # why prepare() refused it
+
+
+def case_id(case, fmu_digests):
+    """SHA-256 of everything that determines a case's results."""
+    c = case.config
+    text = json.dumps({
+        "rover_cosim_version": __version__,
+        "path": c.path, "guidance": c.guidance, "start": c.start, "algorithm": c.algorithm,
+        "time_scale": case.time_scale, "step": c.step, "stop_time": case.stop_time,
+        "output_interval": case.output_interval, "parameters": case.parameters,
+        "fmus": fmu_digests,
+    }, sort_keys=True)
+    return hashlib.sha256(text.encode()).hexdigest()
+
+
+@dataclass
+class Plan:
+    points: list
+    grid: dict            # {"controller.tau": [...]} in the order given
+    paths: list
+    fmus: dict            # instance -> Path
+    digests: dict         # instance -> SHA-256
+    units: dict           # grid key -> unit string or None
+
+    @property
+    def columns(self):
+        return ["path", *self.grid, *METRICS, *TAIL]
+
+
+def plan(base, paths, grid, log=None):
+    """Resolve a sweep: one :class:`Point` per element of paths x grid, each prepared and hashed.
+
+    Errors that hold for every point (unknown options, unknown grid parameters,
+    bad FMUs) raise :class:`ConfigError`.  Errors of single points (a grid value
+    that ``prepare`` refuses) become failed points.
+    """
+    if not paths:
+        raise ConfigError("no path given")
+    fmus = {}
+    if base.plant is None or base.controller is None:
+        built = ensure_fmus(log=log)
+        fmus = {"plant": built["RoverPlant"], "controller": built["IntegralController"]}
+    fmus["plant"] = Path(base.plant) if base.plant is not None else fmus["plant"]
+    fmus["controller"] = Path(base.controller) if base.controller is not None else fmus["controller"]
+    base = replace(base, plant=fmus["plant"], controller=fmus["controller"])
+
+    # Everything that does not depend on the grid is checked once, as for `run`.
+    prepare(replace(base, path=paths[0]))
+    descriptions = {inst: read_fmu(path) for inst, path in fmus.items()}
+    defaults = {inst: parameter_defaults(path) for inst, path in fmus.items()}
+    units = {}
+    for key in grid:
+        inst, _, param = key.partition(".")
+        if param not in defaults[inst]:
+            raise ConfigError(f"--grid {key}: {inst} has no parameter {param!r}; it has: {', '.join(defaults[inst])}")
+        if key in base.sets:
+            raise ConfigError(f"--grid {key} and --set {key} both give {key}; use one of them")
+        units[key] = next((v.unit for v in descriptions[inst].modelVariables if v.name == param), None)
+    digests = {inst: sha256(path) for inst, path in fmus.items()}
+
+    points = []
+    keys = list(grid)
+    for index, (path, *values) in enumerate(itertools.product(paths, *(grid[k] for k in keys))):
+        coords = {"path": path, **dict(zip(keys, values))}
+        point = Point(index, coords)
+        config = replace(base, path=path, sets={**base.sets, **dict(zip(keys, values))})
+        try:
+            point.case = prepare(config)
+            point.case_id = case_id(point.case, digests)
+        except ConfigError as exc:
+            point.error = str(exc)
+        points.append(point)
+    return Plan(points, dict(grid), list(paths), fmus, digests, units)
+
+
+# -- running one case (in whatever process) -----------------------------------------
+
+#: Per process: the FMUs loaded so far, kept across cases.  One case at a time
+#: per process: FMU log routing (components._SINKS) and the cache are per process.
+_STATE = {"cache": None}
+_LOCK = threading.Lock()
+
+
+def _cache():
+    if _STATE["cache"] is None:
+        _STATE["cache"] = FMUCache()
+    return _STATE["cache"]
+
+
+def close_cache():
+    """Unload every FMU this process keeps for sweeps and delete their folders."""
+    with _LOCK:
+        cache, _STATE["cache"] = _STATE["cache"], None
+        if cache is not None:
+            cache.close()
+
+
+def run_point(case, keep_results=False):
+    """Run one prepared case; return its outcome as plain data (never raises for a failing case).
+
+    Returns
+    -------
+    dict
+        ``status`` ("complete", "failed" or "interrupted"), ``reason``,
+        ``wall_time_s`` (prepare-free: instantiate, initialize, run), ``metrics``
+        (TrackingMetrics.as_dict() of a complete run, else None), and with
+        ``keep_results`` the ``columns``, ``data`` and ``metadata`` of the run.
+    """
+    with _LOCK:
+        started = time.perf_counter()
+        result = meta = None
+        try:
+            result, metrics, meta = run_case(case, cache=_cache())
+            status, reason = "complete", None
+        except SimulationFailed as exc:
+            result, metrics, meta = exc.result, exc.metrics, exc.metadata
+            status, reason = exc.result.status, str(exc)
+        except (StepFailed, FMUError, ConfigError) as exc:
+            status, reason = "failed", str(exc)
+        wall = time.perf_counter() - started
+    out = {"status": status, "reason": reason, "wall_time_s": wall,
+           "metrics": metrics.as_dict() if status == "complete" else None}
+    if keep_results and result is not None:
+        out.update(columns=list(result.columns), data=result.data, metadata=meta)
+    return out
+
+
+def _pool_init():
+    # Ctrl-C is the sweep's to handle: the parent stops submitting and keeps what
+    # finished.  (During a run the master turns SIGINT into a clean "interrupted".)
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    import logging
+    logging.getLogger("rover_cosim.fmu").setLevel(logging.CRITICAL + 1)
+    from multiprocessing.util import Finalize
+    Finalize(None, close_cache, exitpriority=10)   # runs when the pool worker exits
+
+
+def _fmu_store():
+    try:
+        from distributed import get_worker
+        root = Path(get_worker().local_directory)
+    except (ImportError, ValueError, AttributeError):
+        root = Path(tempfile.gettempdir())
+    return root / "rover_cosim_fmus"
+
+
+def _materialize(digest, name, blob):
+    """Write shipped FMU bytes to this worker's store (once per SHA-256); return the path."""
+    path = _fmu_store() / digest / name
+    if not path.is_file():
+        if hashlib.sha256(blob).hexdigest() != digest:
+            raise FMUError(f"{name}: the bytes shipped to this worker do not have SHA-256 {digest}")
+        path.parent.mkdir(parents=True, exist_ok=True)
+        tmp = path.with_name(f"{name}.{os.getpid()}.part")
+        tmp.write_bytes(blob)
+        os.replace(tmp, path)
+    return path
+
+
+def dask_point(case, shipped, keep_results=False, version=__version__):
+    """Dask task: ``shipped`` maps instance -> (SHA-256, file name, FMU bytes)."""
+    if version != __version__:
+        return {"status": "failed", "reason": f"the Dask worker runs rover-cosim {__version__}, the sweep {version}",
+                "wall_time_s": 0.0, "metrics": None}
+    try:
+        fmus = {inst: _materialize(digest, name, blob) for inst, (digest, name, blob) in shipped.items()}
+    except (FMUError, OSError) as exc:
+        return {"status": "failed", "reason": str(exc), "wall_time_s": 0.0, "metrics": None}
+    return run_point(replace(case, fmus=fmus), keep_results)
+
+
+def dask_cleanup():
+    """Run on every Dask worker after a sweep: unload the FMUs, delete the shipped files."""
+    close_cache()
+    shutil.rmtree(_fmu_store(), ignore_errors=True)
+
+
+# -- backends: yield (index, outcome) as cases finish ---------------------------------
+
+
+def _run_inprocess(todo, keep):
+    try:
+        for point in todo:
+            yield point.index, run_point(point.case, keep)
+    finally:
+        close_cache()
+
+
+def _run_pool(todo, keep, workers):
+    import multiprocessing
+    from concurrent.futures import ProcessPoolExecutor, as_completed
+
+    pool = ProcessPoolExecutor(max_workers=workers, mp_context=multiprocessing.get_context("spawn"),
+                               initializer=_pool_init)
+    futures = {}
+    try:
+        futures = {pool.submit(run_point, point.case, keep): point.index for point in todo}
+        for future in as_completed(futures):
+            yield futures[future], _outcome(future.exception, future.result)
+    except KeyboardInterrupt:
+        # Keep what the running workers finish; drop what has not started.
+        for future in futures:
+            future.cancel()
+        pool.shutdown(wait=True, cancel_futures=True)
+        for future, index in futures.items():
+            if future.done() and not future.cancelled():
+                yield index, _outcome(future.exception, future.result)
+        raise
+    finally:
+        pool.shutdown(wait=True, cancel_futures=True)
+
+
+def _outcome(exception, result):
+    exc = exception()
+    if exc is not None:  # a worker that died, or a bug: a failed row, never cached
+        return {"status": "failed", "reason": f"worker error: {type(exc).__name__}: {exc}",
+                "wall_time_s": float("nan"), "metrics": None, "transient": True}
+    return result()
+
+
+def _dask_client(address, workers):
+    try:
+        from distributed import Client, LocalCluster
+    except ImportError:
+        raise ConfigError("--dask needs Dask: pip install 'rover-cosim[distributed]'") from None
+    import logging
+    if address == "local":
+        cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True, host="127.0.0.1",
+                               dashboard_address=None, silence_logs=logging.ERROR)
+        return Client(cluster), cluster
+    try:
+        return Client(address, timeout=10), None
+    except (OSError, TimeoutError, ValueError) as exc:
+        raise ConfigError(f"--dask {address}: cannot connect to a Dask scheduler there: {exc}") from None
+
+
+def _run_dask(todo, keep, plan_, address, workers, client=None):
+    own = client is None
+    cluster = None
+    if own:
+        client, cluster = _dask_client(address, workers)
+    futures = {}
+    try:
+        from distributed import as_completed
+        blobs = {inst: (plan_.digests[inst], path.name, path.read_bytes()) for inst, path in plan_.fmus.items()}
+        # One copy of each FMU per worker, not one per task.
+        shipped = client.scatter(blobs, broadcast=True)
+        futures = {client.submit(dask_point, replace(point.case, fmus={}), shipped, keep, pure=False): point.index
+                   for point in todo}
+        for future in as_completed(futures):
+            yield futures[future], _outcome(future.exception, future.result)
+    except KeyboardInterrupt:
+        client.cancel([f for f in futures if not f.done()])
+        for future, index in futures.items():
+            if future.status == "finished":
+                yield index, _outcome(future.exception, future.result)
+        raise
+    finally:
+        try:
+            client.run(dask_cleanup)
+        except Exception:  # a cluster that went away has nothing left to clean
+            pass
+        if own:
+            client.close()
+            if cluster is not None:
+                cluster.close()
+
+
+# -- the sweep ---------------------------------------------------------------------
+
+
+class SweepInterrupted(Exception):
+    """Ctrl-C: ``.summary`` holds the rows finished so far (all of them cached)."""
+
+    def __init__(self, message, summary):
+        super().__init__(message)
+        self.summary = summary
+
+
+@dataclass
+class Summary:
+    columns: list
+    rows: list            # dicts, in grid order
+    computed: int         # cases run now
+    cached: int           # cases served from the cache
+    path: Path = None
+
+    @property
+    def failed(self):
+        return [r for r in self.rows if r["status"] != "complete"]
+
+
+def _row(point, outcome):
+    row = dict(point.coords)
+    metrics = outcome.get("metrics") or {}
+    for name in METRICS:
+        row[name] = metrics.get(name, float("nan"))
+    row["wall_time_s"] = outcome["wall_time_s"]
+    row["status"] = "complete" if outcome["status"] == "complete" else "failed"
+    row["reason"] = outcome["reason"] or ""
+    row["case_id"] = point.case_id
+    return row
+
+
+def _write_json(path, data):
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_name(path.name + ".part")
+    tmp.write_text(json.dumps(data, sort_keys=True, allow_nan=True) + "\n")
+    os.replace(tmp, path)
+
+
+def write_summary(path, columns, rows):
+    """summary.csv: quoted header, strings quoted, numbers as repr (17 digits, round-trip exact)."""
+    path = Path(path)
+    tmp = path.with_name(path.name + ".part")
+    with open(tmp, "w", newline="") as f:
+        writer = csv.writer(f, quoting=csv.QUOTE_NONNUMERIC, lineterminator="\n")
+        writer.writerow(columns)
+        for row in rows:
+            writer.writerow([row[c] for c in columns])
+    os.replace(tmp, path)
+    return path
+
+
+def read_summary(path):
+    """Read summary.csv back: a list of dicts (numbers as float)."""
+    with open(path, newline="") as f:
+        reader = csv.reader(f, quoting=csv.QUOTE_NONNUMERIC)
+        columns = next(reader)
+        return [dict(zip(columns, r)) for r in reader]
+
+
+class Progress:
+    """One line on stderr, rewritten as cases finish; silent unless stderr is a TTY."""
+
+    def __init__(self, total, stream=None):
+        self.stream = stream or sys.stderr
+        self.total = total
+        self.enabled = self.stream.isatty()
+        self.done = self.failed = self.cached = 0
+        self.started = time.monotonic()
+
+    def update(self, status, cached=False):
+        self.done += 1
+        self.failed += status != "complete"
+        self.cached += cached
+        if self.enabled:
+            width = 30
+            filled = width * self.done // max(self.total, 1)
+            rate = (self.done - self.cached) / max(time.monotonic() - self.started, 1e-9)
+            self.stream.write(f"\r  [{'#' * filled}{'.' * (width - filled)}] {self.done}/{self.total} cases"
+                              f"  {self.cached} cached  {self.failed} failed  {rate:.2f} cases/s ")
+            self.stream.flush()
+
+    def close(self):
+        if self.enabled:
+            self.stream.write("\r" + " " * 100 + "\r")
+            self.stream.flush()
+
+
+def run_sweep(plan_, out_dir, workers=None, dask=None, keep_results=False, client=None, progress=True):
+    """Run every point of ``plan_`` not yet cached under ``out_dir``; write ``out_dir/summary.csv``.
+
+    Parameters
+    ----------
+    workers : int, optional
+        Local processes (default: every core); 1 runs in this process.  With
+        ``dask="local"``, the number of LocalCluster workers.
+    dask : str, optional
+        A Dask scheduler address, or "local" for a LocalCluster of ``workers``.
+    client : distributed.Client, optional
+        Use this client instead of connecting (its cluster is left running).
+
+    Returns
+    -------
+    Summary
+
+    Raises
+    ------
+    SweepInterrupted
+        On Ctrl-C, after writing the summary of the cases finished so far.
+    """
+    out_dir = Path(out_dir)
+    cache_dir, results_dir = out_dir / "cache", out_dir / "results"
+    cache_dir.mkdir(parents=True, exist_ok=True)
+    if workers is None:
+        workers = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else (os.cpu_count() or 1)
+    if not (isinstance(workers, int) and workers >= 1):
+        raise ConfigError(f"workers = {workers!r} is out of range: must be an integer >= 1")
+
+    rows = {}
+    bar = Progress(len(plan_.points)) if progress else None
+    cached = 0
+    todo = []
+    for point in plan_.points:
+        if point.case is None:
+            rows[point.index] = _row(point, {"status": "failed", "reason": point.error, "wall_time_s": 0.0})
+        else:
+            entry = cache_dir / f"{point.case_id}.json"
+            wanted = [entry] + ([results_dir / f"{point.case_id}.csv"] if keep_results else [])
+            if all(p.is_file() for p in wanted):
+                try:
+                    stored = json.loads(entry.read_text())
+                    rows[point.index] = _row(point, stored)
+                    cached += 1
+                except (ValueError, KeyError):
+                    todo.append(point)   # a damaged entry is recomputed
+                    continue
+            else:
+                todo.append(point)
+                continue
+        if bar:
+            bar.update(rows[point.index]["status"], cached=point.case is not None)
+
+    by_index = {p.index: p for p in plan_.points}
+
+    def finish(index, outcome):
+        point = by_index[index]
+        if keep_results and "data" in outcome:
+            target = results_dir / f"{point.case_id}.csv"
+            write_csv(target, outcome["columns"], outcome["data"])
+            meta = outcome["metadata"]
+            for inst, path in plan_.fmus.items():      # where the FMUs are here, not on a worker
+                meta["fmus"][inst]["path"] = str(Path(path).resolve())
+            write_sidecar(target, meta)
+        if not outcome.get("transient"):
+            _write_json(cache_dir / f"{point.case_id}.json",
+                        {k: outcome[k] for k in ("status", "reason", "wall_time_s", "metrics")}
+                        | {"coords": point.coords})
+        rows[index] = _row(point, outcome)
+        if bar:
+            bar.update(rows[index]["status"])
+
+    if not todo:
+        stream = iter(())
+    elif dask is not None or client is not None:
+        stream = _run_dask(todo, keep_results, plan_, dask, workers, client=client)
+    elif workers == 1 or len(todo) == 1:
+        stream = _run_inprocess(todo, keep_results)
+    else:
+        stream = _run_pool(todo, keep_results, min(workers, len(todo)))
+
+    def summary():
+        ordered = [rows[p.index] for p in plan_.points if p.index in rows]
+        path = write_summary(out_dir / "summary.csv", plan_.columns, ordered)
+        return Summary(plan_.columns, ordered, len(rows) - cached - sum(p.case is None for p in plan_.points),
+                       cached, path)
+
+    interrupted = False
+    try:
+        try:
+            for index, outcome in stream:
+                if outcome["status"] == "interrupted":   # Ctrl-C reached the run itself
+                    interrupted = True
+                    break
+                finish(index, outcome)
+        except KeyboardInterrupt:
+            interrupted = True
+        if interrupted:
+            # Let the backend stop and hand over whatever finished meanwhile.
+            try:
+                item = stream.throw(KeyboardInterrupt) if hasattr(stream, "throw") else next(stream)
+                while True:
+                    if item[1]["status"] != "interrupted":
+                        finish(*item)
+                    item = next(stream)
+            except (KeyboardInterrupt, StopIteration):
+                pass
+    finally:
+        if bar:
+            bar.close()
+    if interrupted:
+        s = summary()
+        raise SweepInterrupted(f"interrupted: {len(s.rows)} of {len(plan_.points)} cases done and cached in "
+                               f"{out_dir}; run the same command again to continue", s)
+    return summary()
+
+
+def best(rows, metric="max_error_m"):
+    """The complete row with the smallest ``metric``, or None."""
+    done = [r for r in rows if r["status"] == "complete" and math.isfinite(r[metric])]
+    return min(done, key=lambda r: r[metric]) if done else None
