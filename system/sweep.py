@@ -222,12 +222,17 @@ def run_point(case, keep_results=False):
     return out
 
 
+def _quiet_fmus():
+    # FMU messages reach the user through the reason column, not a worker's stderr.
+    import logging
+    logging.getLogger("rover_cosim.fmu").setLevel(logging.CRITICAL + 1)
+
+
 def _pool_init():
     # Ctrl-C is the sweep's to handle: the parent stops submitting and keeps what
     # finished.  (During a run the master turns SIGINT into a clean "interrupted".)
     signal.signal(signal.SIGINT, signal.SIG_IGN)
-    import logging
-    logging.getLogger("rover_cosim.fmu").setLevel(logging.CRITICAL + 1)
+    _quiet_fmus()
     from multiprocessing.util import Finalize
     Finalize(None, close_cache, exitpriority=10)   # runs when the pool worker exits
 
@@ -256,6 +261,7 @@ def _materialize(digest, name, blob):
 
 def dask_point(case, shipped, keep_results=False, version=__version__):
     """Dask task: ``shipped`` maps instance -> (SHA-256, file name, FMU bytes)."""
+    _quiet_fmus()
     if version != __version__:
         return {"status": "failed", "reason": f"the Dask worker runs rover-cosim {__version__}, the sweep {version}",
                 "wall_time_s": 0.0, "metrics": None}
@@ -321,6 +327,8 @@ def _dask_client(address, workers):
     except ImportError:
         raise ConfigError("--dask needs Dask: pip install 'rover-cosim[distributed]'") from None
     import logging
+    if not logging.getLogger().isEnabledFor(logging.DEBUG):   # unless rover-cosim -v
+        logging.getLogger("distributed").setLevel(logging.ERROR)
     if address == "local":
         cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True, host="127.0.0.1",
                                dashboard_address=None, silence_logs=logging.ERROR)

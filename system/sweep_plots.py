@@ -3,7 +3,7 @@
 * no grid parameter: max and RMS error per path (bars);
 * one: error against the parameter, one line per path (max solid, RMS dashed);
 * two or more: heat maps over the first two parameters, one column per path,
-  max error above and RMS below, on a log colour scale; with more than two
+  max error above and RMS below, each on its own colour scale (logarithmic when it spans a decade or more); with more than two
   parameters each cell shows the best (smallest) value over the others.
 
 Failed cases are drawn as grey cells (heat maps) or red crosses on the axis (lines).
@@ -22,6 +22,8 @@ SYMBOLS = {
 def label(key, units):
     unit = units.get(key) or "–"
     symbol = SYMBOLS.get(key)
+    if symbol == key.partition(".")[2]:
+        symbol = None
     return f"{key}" + (f" ({symbol})" if symbol else "") + f" [{unit}]"
 
 
@@ -102,7 +104,7 @@ def _lines(plt, rows, plan, key):
 
 def _maps(plt, rows, plan, keys):
     import numpy as np
-    from matplotlib.colors import LogNorm
+    from matplotlib.colors import LogNorm, Normalize
 
     kx, ky = keys[0], keys[1]
     xs, ys = plan.grid[kx], plan.grid[ky]
@@ -124,14 +126,15 @@ def _maps(plt, rows, plan, keys):
                 else:
                     failed[j, i] = True
             grids[path] = (z, failed & np.isnan(z))
-        finite = [v for z, _ in grids.values() for v in z[np.isfinite(z)].ravel()]
-        lo = _floor(finite)
-        hi = max(finite) if finite else 1.0
-        norm = LogNorm(vmin=lo, vmax=max(hi, lo * 10))
-        image = None
         for c, path in enumerate(plan.paths):
             ax = axes[r][c]
             z, failed = grids[path]
+            # One colour scale per panel: paths differ by decades, a grid point by less.
+            finite = z[np.isfinite(z)].ravel()
+            lo = _floor(finite)
+            hi = max(finite.max() if finite.size else 1.0, lo * 1.001)
+            # Log scale where the errors span a decade or more; linear otherwise.
+            norm = LogNorm(vmin=lo, vmax=hi) if hi >= 10 * lo else Normalize(vmin=lo, vmax=hi)
             ax.set_facecolor("0.8")      # failed and missing cells
             image = ax.imshow(np.clip(z, lo, None), norm=norm, cmap="viridis", origin="lower", aspect="auto")
             for j in range(len(ys)):
@@ -139,14 +142,14 @@ def _maps(plt, rows, plan, keys):
                     if failed[j, i]:
                         ax.text(i, j, "failed", ha="center", va="center", fontsize=8, color="black")
                     elif np.isfinite(z[j, i]) and len(xs) * len(ys) <= 64:
-                        ax.text(i, j, f"{z[j, i]:.1e}", ha="center", va="center", fontsize=7,
-                                color="white" if norm(z[j, i]) < 0.6 else "black")
+                        ax.text(i, j, f"{z[j, i]:.2e}", ha="center", va="center", fontsize=7,
+                                color="white" if norm(max(z[j, i], lo)) < 0.6 else "black")
             ax.set_xticks(range(len(xs)), [f"{v:g}" for v in xs])
             ax.set_yticks(range(len(ys)), [f"{v:g}" for v in ys])
             ax.set_xlabel(label(kx, plan.units))
             ax.set_ylabel(label(ky, plan.units))
             ax.set_title(f"path {path}: {name.split(' [')[0]}", fontsize=10)
-        fig.colorbar(image, ax=list(axes[r]), label=name, shrink=0.9)
+            fig.colorbar(image, ax=ax, label=name, shrink=0.9)
     title = "Tracking error over the grid"
     if rest:
         title += f" (each cell: best over {', '.join(rest)})"
