@@ -1,0 +1,245 @@
+"""Parameter sweeps (issue 7): the grid, the process pool, Dask, the case cache, failures, Ctrl-C."""
+import csv
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+import uuid
+
+import pytest
+
+from rover_cosim.scenario import ConfigError, RunConfig, prepare, run_case
+from rover_cosim.sweep import METRICS, parse_grid, parse_paths, plan, read_summary, run_sweep
+
+#: The 6-case grid of the issue: two paths x three tau, one of them out of range.
+GRID6 = ["--path", "I,II", "--grid", "controller.tau=-1,0.1,0.2", "--stop-time", "1"]
+
+
+def cli(*args, env=None, **kw):
+    return subprocess.run([sys.executable, "-m", "rover_cosim.cli", *map(str, args)],
+                          capture_output=True, text=True, env=env, timeout=300, **kw)
+
+
+@pytest.fixture
+def fmus(plant_fmu, controller_fmu):
+    return ["--plant", plant_fmu, "--controller", controller_fmu]
+
+
+def _marked_env(tmp_path):
+    """An environment whose processes we can find afterwards (leftover check), with a private TMPDIR."""
+    tmpdir = tmp_path / "tmp"
+    tmpdir.mkdir()
+    mark = uuid.uuid4().hex
+    return {**os.environ, "TMPDIR": str(tmpdir), "ROVER_SWEEP_TEST_MARK": mark}, tmpdir, mark
+
+
+def _processes_with(mark):
+    import psutil
+
+    found = []
+    for proc in psutil.process_iter():
+        try:
+            if proc.environ().get("ROVER_SWEEP_TEST_MARK") == mark:
+                found.append(proc)
+        except (psutil.AccessDenied, psutil.NoSuchProcess, psutil.ZombieProcess):
+            pass
+    return found
+
+
+def _assert_no_leftovers(mark, what):
+    deadline = time.monotonic() + 10
+    while _processes_with(mark) and time.monotonic() < deadline:
+        time.sleep(0.2)
+    left = _processes_with(mark)
+    assert not left, f"{what}: processes left behind: {[p.cmdline() for p in left]}"
+
+
+def _without_wall_time(rows):
+    """Rows to compare exactly: wall time dropped, numbers by repr (so that nan equals nan)."""
+    return [{k: repr(v) for k, v in r.items() if k != "wall_time_s"} for r in rows]
+
+
+# -- the grid ------------------------------------------------------------------------
+
+
+@pytest.mark.parametrize("text, expected", [
+    ("controller.tau=0.05,0.1", ("controller.tau", [0.05, 0.1])),
+    ("plant.v_max = 0.2", ("plant.v_max", [0.2])),
+    ("controller.zeta=0.5, 0.7 ,1e0", ("controller.zeta", [0.5, 0.7, 1.0])),
+])
+def test_parse_grid(text, expected):
+    assert parse_grid(text) == expected, text
+
+
+@pytest.mark.parametrize("text, fragment", [
+    ("controller.tau", "expected INSTANCE.PARAM=V1,V2"),
+    ("robot.b=1,2", "unknown instance 'robot'"),
+    ("controller.tau=0.1,fast", "value 'fast' is not a number"),
+    ("controller.tau=0.1,0.1", "values repeat"),
+])
+def test_parse_grid_refuses(text, fragment):
+    with pytest.raises(ConfigError, match=fragment):
+        parse_grid(text)
+
+
+def test_parse_paths():
+    assert parse_paths("I,II,III") == ["I", "II", "III"]
+    with pytest.raises(ConfigError, match="unknown path 'IV'; paths are I, II, III"):
+        parse_paths("I,IV")
+
+
+def test_plan_hashes_the_full_configuration(plant_fmu, controller_fmu):
+    base = RunConfig(stop_time=1, plant=plant_fmu, controller=controller_fmu)
+    p = plan(base, ["I", "II"], {"controller.tau": [-1.0, 0.1, 0.2]})
+    assert [pt.coords for pt in p.points][:3] == [
+        {"path": "I", "controller.tau": -1.0}, {"path": "I", "controller.tau": 0.1},
+        {"path": "I", "controller.tau": 0.2}]
+    ids = [pt.case_id for pt in p.points]
+    assert len(set(ids)) == 6 and all(len(i) == 64 for i in ids)
+    assert [pt.case_id for pt in plan(base, ["I", "II"], {"controller.tau": [-1.0, 0.1, 0.2]}).points] == ids
+    other = plan(RunConfig(stop_time=1, step=0.0005, plant=plant_fmu, controller=controller_fmu),
+                 ["I"], {"controller.tau": [0.1]})
+    assert other.points[0].case_id not in ids, "the step is part of the case id"
+    assert p.units == {"controller.tau": "s"}
+
+
+def test_plan_refuses_unknown_parameters_up_front(plant_fmu, controller_fmu):
+    base = RunConfig(stop_time=1, plant=plant_fmu, controller=controller_fmu)
+    with pytest.raises(ConfigError, match="controller has no parameter 'gain'; it has: omega_n, zeta, tau"):
+        plan(base, ["I"], {"controller.gain": [1.0, 2.0]})
+    with pytest.raises(ConfigError, match="--grid controller.tau and --set controller.tau"):
+        plan(RunConfig(stop_time=1, sets={"controller.tau": 0.2}, plant=plant_fmu, controller=controller_fmu),
+             ["I"], {"controller.tau": [0.1]})
+
+
+# -- the command line: local, cache, failures, Dask ------------------------------------
+
+
+def test_six_case_grid_local_then_cache_then_dask_same_answers(fmus, tmp_path):
+    env, tmpdir, mark = _marked_env(tmp_path)
+    out = tmp_path / "local"
+    p = cli("sweep", *fmus, *GRID6, "--workers", "2", "--out", out, env=env)
+    assert p.returncode == 1, p.stderr          # one case of each path fails: exit 1, sweep complete
+    assert "Traceback" not in p.stderr
+    assert "6 cases: 6 run, 0 from the cache, 2 failed" in p.stdout
+    assert p.stderr.strip().splitlines()[-1].startswith("rover-cosim: 2 of 6 cases failed")
+    with open(out / "summary.csv", newline="") as f:
+        header = next(csv.reader(f))
+    assert header == ["path", "controller.tau", *METRICS, "wall_time_s", "status", "reason", "case_id"]
+    rows = read_summary(out / "summary.csv")
+    assert [(r["path"], r["controller.tau"], r["status"]) for r in rows] == [
+        ("I", -1.0, "failed"), ("I", 0.1, "complete"), ("I", 0.2, "complete"),
+        ("II", -1.0, "failed"), ("II", 0.1, "complete"), ("II", 0.2, "complete")]
+    for r in rows:
+        if r["status"] == "failed":
+            assert "parameter tau = -1.0 is out of range: must be a finite number > 0" in r["reason"], r
+        else:
+            assert r["max_error_m"] >= r["rms_error_m"] > 0 and 0.1 < r["max_wheel_speed_m_s"] <= 0.27778, r
+    assert 5e-6 < rows[4]["max_error_m"] < 2e-5, "path II tracks to about 1e-5 m"
+    assert (out / "errors.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    assert list(tmpdir.iterdir()) == [], "every FMU extraction folder of the workers removed"
+    _assert_no_leftovers(mark, "local pool")
+
+    # The same sweep again: served from the cache, nothing recomputed.
+    stamps = {f.name: f.stat().st_mtime_ns for f in (out / "cache").iterdir()}
+    first = (out / "summary.csv").read_bytes()
+    assert len(stamps) == 6
+    p = cli("sweep", *fmus, *GRID6, "--workers", "2", "--out", out, env=env)
+    assert "6 cases: 0 run, 6 from the cache, 2 failed" in p.stdout, p.stdout
+    assert {f.name: f.stat().st_mtime_ns for f in (out / "cache").iterdir()} == stamps
+    assert (out / "summary.csv").read_bytes() == first, "a cached summary is the same, wall times included"
+
+    # In-process (--workers 1) and on a Dask LocalCluster: identical summaries apart from wall time.
+    for what, extra in (("workers 1", ["--workers", "1"]), ("dask", ["--dask", "local", "--workers", "2"])):
+        other = tmp_path / what.replace(" ", "")
+        p = cli("sweep", *fmus, *GRID6, *extra, "--out", other, env=env)
+        assert p.returncode == 1 and "6 cases: 6 run" in p.stdout, (what, p.stdout, p.stderr)
+        assert "Traceback" not in p.stderr and "distributed" not in p.stderr, (what, p.stderr)
+        assert _without_wall_time(read_summary(other / "summary.csv")) == _without_wall_time(rows), what
+        _assert_no_leftovers(mark, what)
+
+
+def test_metrics_are_those_of_a_single_run(plant_fmu, controller_fmu, tmp_path):
+    base = RunConfig(stop_time=1, plant=plant_fmu, controller=controller_fmu)
+    summary = run_sweep(plan(base, ["II"], {"controller.k_p": [0.0, 2.0]}), tmp_path, workers=1, progress=False)
+    _, metrics, _ = run_case(prepare(RunConfig(path="II", stop_time=1, sets={"controller.k_p": 2.0},
+                                               plant=plant_fmu, controller=controller_fmu)))
+    got = summary.rows[1]
+    assert got["controller.k_p"] == 2.0
+    for name in METRICS:   # deterministic: bit-identical, not approximately equal
+        assert got[name] == metrics.as_dict()[name], name
+
+
+def test_keep_results_writes_each_case(fmus, tmp_path):
+    out = tmp_path / "s"
+    p = cli("sweep", *fmus, "--path", "III", "--grid", "controller.zeta=0.5,1", "--stop-time", "0.5",
+            "--workers", "2", "--keep-results", "--out", out)
+    assert p.returncode == 0, p.stderr
+    rows = read_summary(out / "summary.csv")
+    for r in rows:
+        csv_path = out / "results" / f"{r['case_id']}.csv"
+        meta = json.loads(csv_path.with_suffix(".json").read_text())
+        assert meta["status"] == "complete" and meta["parameters"]["controller"]["zeta"] == r["controller.zeta"]
+        assert meta["metrics"]["max_error_m"] == r["max_error_m"]
+        assert meta["fmus"]["controller"]["path"] == str(fmus[3].resolve())
+        with open(csv_path) as f:
+            assert f.readline().startswith('"time",')
+
+
+BAD = [
+    (["--grid", "controller.gain=1,2"], ["controller has no parameter 'gain'", "omega_n, zeta, tau"]),
+    (["--grid", "robot.b=1,2"], ["unknown instance 'robot'", "plant, controller"]),
+    (["--grid", "controller.tau=0.1,x"], ["value 'x' is not a number"]),
+    (["--grid", "controller.tau=0.1", "--grid", "controller.tau=0.2"], ["--grid controller.tau is given twice"]),
+    (["--path", "I,IV"], ["unknown path 'IV'", "I, II, III"]),
+    (["--workers", "0"], ["--workers 0 is out of range", ">= 1"]),
+    (["--step", "0"], ["step = 0.0", "> 0"]),
+]
+
+
+@pytest.mark.parametrize("args, fragments", BAD, ids=[" ".join(a) for a, _ in BAD])
+def test_bad_input_gets_one_clear_line(fmus, tmp_path, args, fragments):
+    p = cli("sweep", *fmus, "--stop-time", "0.1", "--out", tmp_path / "s", *args)
+    assert p.returncode == 2, p.stderr
+    lines = p.stderr.strip().splitlines()
+    assert len(lines) == 1 and "Traceback" not in p.stderr, p.stderr
+    for fragment in fragments:
+        assert fragment in lines[0], lines[0]
+
+
+def test_run_still_takes_one_path(fmus):
+    p = cli("run", *fmus, "--path", "I,II", "--stop-time", "0.1")
+    assert p.returncode == 2 and "invalid choice: 'I,II'" in p.stderr
+
+
+def test_ctrl_c_keeps_finished_cases_and_a_rerun_continues(fmus, tmp_path):
+    env, tmpdir, mark = _marked_env(tmp_path)
+    out = tmp_path / "s"
+    args = ["sweep", *fmus, "--path", "II", "--grid", "controller.k_p=0,0.25,0.5,1,2,4,8,16", "--stop-time", "8",
+            "--workers", "2", "--no-plots", "--out", out]
+    proc = subprocess.Popen([sys.executable, "-m", "rover_cosim.cli", *map(str, args)], env=env,
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    try:
+        deadline = time.monotonic() + 120
+        while not (out / "cache").is_dir() or not any((out / "cache").glob("*.json")):
+            assert proc.poll() is None and time.monotonic() < deadline, "sweep ended before any case finished"
+            time.sleep(0.05)
+        proc.send_signal(signal.SIGINT)            # Ctrl-C on the sweep's own process
+        stdout, stderr = proc.communicate(timeout=120)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+    assert proc.returncode == 130, stderr
+    assert "interrupted:" in stderr and "run the same command again to continue" in stderr
+    assert "Traceback" not in stderr
+    done = len(list((out / "cache").glob("*.json")))
+    assert 1 <= done < 8, f"{done} cases cached"
+    assert len(read_summary(out / "summary.csv")) == done
+    _assert_no_leftovers(mark, "interrupted sweep")
+
+    p = cli(*args, env=env)
+    assert p.returncode == 0, p.stderr
+    assert f"8 cases: {8 - done} run, {done} from the cache, 0 failed" in p.stdout, p.stdout
+    assert list(tmpdir.iterdir()) == []
