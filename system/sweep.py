@@ -293,7 +293,11 @@ def _run_pool(todo, keep, workers):
     import multiprocessing
     from concurrent.futures import ProcessPoolExecutor, as_completed
 
-    pool = ProcessPoolExecutor(max_workers=workers, mp_context=multiprocessing.get_context("spawn"),
+    # fork starts a worker in milliseconds, spawn in most of a second (it imports
+    # numpy, fmpy, ... again).  Forking is safe only without other threads.
+    method = "fork" if threading.active_count() == 1 and "fork" in multiprocessing.get_all_start_methods() \
+        else "spawn"
+    pool = ProcessPoolExecutor(max_workers=workers, mp_context=multiprocessing.get_context(method),
                                initializer=_pool_init)
     futures = {}
     try:
