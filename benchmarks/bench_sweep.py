@@ -21,6 +21,7 @@ Dask task; and the bytes a case sends back with and without its results.
 """
 import argparse
 import datetime
+import json
 import os
 import pickle
 import platform
@@ -52,8 +53,9 @@ def _timed(sweep_plan, scratch, **kw):
     wall = time.perf_counter() - started
     assert all(r["status"] == "complete" for r in summary.rows), [r["reason"] for r in summary.rows]
     assert summary.computed == len(sweep_plan.points)
+    cpu = sum(json.loads(f.read_text())["cpu_time_s"] for f in (out / "cache").glob("*.json"))
     shutil.rmtree(out)
-    return wall, sum(r["wall_time_s"] for r in summary.rows)
+    return wall, sum(r["wall_time_s"] for r in summary.rows), cpu
 
 
 def breakdown(fmus, stop_time, repeat=5):
@@ -114,11 +116,13 @@ def main(argv=None):
         width = {"local 1": 1, "local 2": 2, f"local all ({cores})": cores, "dask 2": 2}
         times = {name: [] for name in width}
         busy = {name: [] for name in width}
+        share = {name: [] for name in width}
 
         def measure(name, **kw):
-            wall, in_cases = _timed(sweep_plan, scratch, **kw)
+            wall, in_cases, cpu = _timed(sweep_plan, scratch, **kw)
             times[name].append(wall)
             busy[name].append(in_cases / (width[name] * wall))
+            share[name].append(cpu / in_cases)
 
         # Local pools first: a live Dask client has threads, and the pool forks only without them.
         for _ in range(args.repeat):
@@ -147,12 +151,15 @@ def main(argv=None):
     print(f"# command: python benchmarks/bench_sweep.py --cases {args.cases} --stop-time {args.stop_time:g} "
           f"--repeat {args.repeat}")
     base = statistics.median(times["local 1"])
-    print(f"{'backend':<16} {'wall s':>8} {'cases/s':>8} {'vs local 1':>10} {'busy':>6}")
+    print(f"{'backend':<16} {'wall s':>8} {'cases/s':>8} {'vs local 1':>10} {'busy':>6} {'CPU':>6}")
     for name, ts in times.items():
         t = statistics.median(ts)
-        print(f"{name:<16} {t:8.2f} {args.cases / t:8.2f} {base / t:9.2f}x {100 * statistics.median(busy[name]):5.0f}%")
+        print(f"{name:<16} {t:8.2f} {args.cases / t:8.2f} {base / t:9.2f}x {100 * statistics.median(busy[name]):5.0f}%"
+              f" {100 * statistics.median(share[name]):5.0f}%")
     print("# busy: time the workers spent inside cases / (workers x wall time); the rest is start-up, "
           "scheduling and idle workers")
+    print("# CPU: CPU time / wall time inside cases, i.e. the share of a core each worker got "
+          "(below 100 % when other processes compete for the cores)")
     print()
     print("one case, in-process (median of 5):")
     print(f"  FMU load (extract + dlopen + import, both FMUs)  {1e3 * parts['load']:8.1f} ms   once per process")

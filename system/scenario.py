@@ -4,6 +4,7 @@
 diagram, runs the master and returns results, metrics and metadata.  The CLI
 is a thin layer over this module, and so are the report and the sweeps.
 """
+import functools
 import math
 import zipfile
 from dataclasses import dataclass, field, asdict
@@ -55,9 +56,16 @@ def _positive(name, value):
 
 def resolve_time_scale(config, b, v_max):
     """Return (s, s_auto, peak wheel demand at s)."""
-    s_auto = auto_time_scale(config.path, b, v_max)
-    s = s_auto if config.time_scale == "auto" else _positive("time scale", config.time_scale)
-    peak, _ = peak_wheel_demand(config.path, b, s)
+    return _time_scale(config.path, config.time_scale, b, v_max)
+
+
+# Pure in its arguments, and most of prepare()'s time: a sweep of many cases
+# over controller parameters asks the same question again and again.
+@functools.lru_cache(maxsize=256)
+def _time_scale(path, time_scale, b, v_max):
+    s_auto = auto_time_scale(path, b, v_max)
+    s = s_auto if time_scale == "auto" else _positive("time scale", time_scale)
+    peak, _ = peak_wheel_demand(path, b, s)
     return s, s_auto, peak
 
 

@@ -199,12 +199,13 @@ def run_point(case, keep_results=False):
     -------
     dict
         ``status`` ("complete", "failed" or "interrupted"), ``reason``,
-        ``wall_time_s`` (prepare-free: instantiate, initialize, run), ``metrics``
+        ``wall_time_s`` (prepare-free: instantiate, initialize, run) and
+        ``cpu_time_s`` (this process's CPU time over the same span), ``metrics``
         (TrackingMetrics.as_dict() of a complete run, else None), and with
         ``keep_results`` the ``columns``, ``data`` and ``metadata`` of the run.
     """
     with _LOCK:
-        started = time.perf_counter()
+        started, cpu_started = time.perf_counter(), time.process_time()
         result = meta = None
         try:
             result, metrics, meta = run_case(case, cache=_cache())
@@ -214,8 +215,8 @@ def run_point(case, keep_results=False):
             status, reason = exc.result.status, str(exc)
         except (StepFailed, FMUError, ConfigError) as exc:
             status, reason = "failed", str(exc)
-        wall = time.perf_counter() - started
-    out = {"status": status, "reason": reason, "wall_time_s": wall,
+        wall, cpu = time.perf_counter() - started, time.process_time() - cpu_started
+    out = {"status": status, "reason": reason, "wall_time_s": wall, "cpu_time_s": cpu,
            "metrics": metrics.as_dict() if status == "complete" else None}
     if keep_results and result is not None:
         out.update(columns=list(result.columns), data=result.data, metadata=meta)
@@ -534,7 +535,7 @@ def run_sweep(plan_, out_dir, workers=None, dask=None, keep_results=False, clien
             write_sidecar(target, meta)
         if not outcome.get("transient"):
             _write_json(cache_dir / f"{point.case_id}.json",
-                        {k: outcome[k] for k in ("status", "reason", "wall_time_s", "metrics")}
+                        {k: outcome.get(k) for k in ("status", "reason", "wall_time_s", "cpu_time_s", "metrics")}
                         | {"coords": point.coords})
         rows[index] = _row(point, outcome)
         if bar:
