@@ -17,7 +17,9 @@ Rows:
 
 Then the cost of one case split into FMU load (extract + dlopen + pythonfmu
 import), instantiate/initialize/free, and stepping; the round trip of an empty
-Dask task; and the bytes a case sends back with and without its results.
+Dask task; the bytes a case sends back with and without its results (and the
+time to write its CSV); the FMU bytes shipped to each Dask worker; and the
+serial planning cost per case in the parent (prepare + hash).
 """
 import argparse
 import datetime
@@ -27,6 +29,7 @@ import pickle
 import platform
 import shutil
 import statistics
+import subprocess
 import sys
 import tempfile
 import time
@@ -34,7 +37,28 @@ from pathlib import Path
 
 from rover_cosim.components import FMUCache, LoadedFMU
 from rover_cosim.scenario import RunConfig, ensure_fmus, prepare, run_case
+from rover_cosim.results import write_csv
 from rover_cosim.sweep import plan, run_point, run_sweep
+
+
+_FIRST_LOAD = """
+import sys, time
+from rover_cosim.scenario import RunConfig, prepare
+from rover_cosim.components import FMUCache
+from rover_cosim.master import Master
+from rover_cosim.scenario import diagram_for
+case = prepare(RunConfig(path="II", stop_time=0.001, plant=sys.argv[1], controller=sys.argv[2]))
+with FMUCache() as cache:
+    started = time.perf_counter()
+    for inst in ("plant", "controller"):
+        cache.get(inst, case.fmus[inst])
+    Master(diagram_for(case), cache=cache).run(0.001, 0.001)   # first instantiate imports the model modules
+    first = time.perf_counter() - started
+    started = time.perf_counter()
+    Master(diagram_for(case), cache=cache).run(0.001, 0.001)
+    again = time.perf_counter() - started
+print(first - again)
+"""
 
 
 def _noop(x):
@@ -78,10 +102,23 @@ def breakdown(fmus, stop_time, repeat=5):
             totals.append(time.perf_counter() - started)
             steps.append(result.wall_time)
     lean = pickle.dumps(run_point(case))
-    full = pickle.dumps(run_point(case, keep_results=True))
+    outcome = run_point(case, keep_results=True)
+    full = pickle.dumps(outcome)
     from rover_cosim.sweep import close_cache
     close_cache()
-    return {"load": statistics.median(loads), "setup": statistics.median(totals) - statistics.median(steps),
+    with tempfile.TemporaryDirectory() as tmp:
+        started = time.perf_counter()
+        write_csv(Path(tmp) / "r.csv", outcome["columns"], outcome["data"])
+        csv_write = time.perf_counter() - started
+    # The first load in a fresh process also imports pythonfmu's side and the model modules.
+    first = subprocess.run([sys.executable, "-c", _FIRST_LOAD, str(fmus["RoverPlant"]), str(fmus["IntegralController"])],
+                           capture_output=True, text=True, check=True)
+    # The sweep's own serial work in the parent: prepare + hash every case.
+    started = time.perf_counter()
+    big = _sweep_plan(fmus, 200, stop_time)
+    plan_per_case = (time.perf_counter() - started) / len(big.points)
+    return {"first_load": float(first.stdout.split()[-1]), "csv_write": csv_write, "plan": plan_per_case, "fmu_bytes": sum(Path(f).stat().st_size for f in fmus.values()),
+            "load": statistics.median(loads), "setup": statistics.median(totals) - statistics.median(steps),
             "step": statistics.median(steps), "steps": result.steps, "bytes_lean": len(lean),
             "bytes_full": len(full)}
 
@@ -163,12 +200,15 @@ def main(argv=None):
     print()
     print("one case, in-process (median of 5):")
     print(f"  FMU load (extract + dlopen + import, both FMUs)  {1e3 * parts['load']:8.1f} ms   once per process")
+    print(f"  the same, first in a fresh process (+ imports)   {1e3 * parts['first_load']:8.1f} ms   once per process")
     print(f"  instantiate + initialize + free                 {1e3 * parts['setup']:8.1f} ms   every case")
     print(f"  stepping ({parts['steps']} steps)                        {1e3 * parts['step']:8.1f} ms   "
           f"({1e6 * parts['step'] / parts['steps']:.1f} us per step)")
     print(f"  Dask round trip of an empty task (2 workers)    {1e3 * task:8.2f} ms")
     print(f"  outcome sent back: {parts['bytes_lean']} bytes (summary only), "
-          f"{parts['bytes_full']} bytes with --keep-results")
+          f"{parts['bytes_full']} bytes with --keep-results ({1e3 * parts['csv_write']:.1f} ms to write its CSV)")
+    print(f"  FMUs shipped once per Dask worker: {parts['fmu_bytes']} bytes (both)")
+    print(f"  planning in the parent (prepare + hash), per case      {1e3 * parts['plan']:8.2f} ms")
     return 0
 
 
