@@ -225,8 +225,10 @@ def _cmd_sweep(args):
     base = _config_from(args)
     sweep_plan = plan(base, args.path, grid, log=lambda msg: print(msg, file=sys.stderr))
     where = f"Dask {args.dask}" if args.dask else f"{args.workers or len(os.sched_getaffinity(0))} local workers"
-    print(f"{len(sweep_plan.points)} cases ({' x '.join(str(len(v)) for v in [args.path, *grid.values()])}) "
-          f"on {where}, into {args.out}/", file=sys.stderr)
+    if sys.stderr.isatty():   # chatter for people; a script sees only the outcome
+        n = len(sweep_plan.points)
+        print(f"{n} case{'s' if n != 1 else ''} ({' x '.join(str(len(v)) for v in [args.path, *grid.values()])}) "
+              f"on {where}, into {args.out}/", file=sys.stderr)
     try:
         result = run_sweep(sweep_plan, args.out, workers=args.workers, dask=args.dask,
                            keep_results=args.keep_results)

@@ -243,3 +243,43 @@ def test_ctrl_c_keeps_finished_cases_and_a_rerun_continues(fmus, tmp_path):
     assert p.returncode == 0, p.stderr
     assert f"8 cases: {8 - done} run, {done} from the cache, 0 failed" in p.stdout, p.stdout
     assert list(tmpdir.iterdir()) == []
+
+
+@pytest.fixture
+def dask_cluster():
+    """A small LocalCluster in worker processes, as close to a real cluster as one machine gets."""
+    distributed = pytest.importorskip("distributed")
+    import logging
+
+    cluster = distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True, host="127.0.0.1",
+                                       dashboard_address=None, silence_logs=logging.ERROR)
+    client = distributed.Client(cluster)
+    try:
+        yield client
+    finally:
+        client.close()
+        cluster.close()
+
+
+def test_existing_dask_cluster_gets_the_fmus_shipped_and_cleans_up(fmus, tmp_path, dask_cluster):
+    from rover_cosim import sweep
+
+    client = dask_cluster
+    address = client.scheduler.address
+    out = tmp_path / "d"
+    args = ["sweep", *fmus, "--path", "II,III", "--grid", "controller.k_p=0.5,2", "--stop-time", "0.5",
+            "--no-plots", "--dask", address, "--out", out]
+    p = cli(*args)
+    assert p.returncode == 0, p.stderr
+    assert "4 cases: 4 run, 0 from the cache, 0 failed" in p.stdout
+    assert p.stderr == "", p.stderr
+    # The workers deleted the shipped FMUs and unloaded theirs; the cluster stays up.
+    assert set(client.run(lambda: sweep._fmu_store().exists()).values()) == {False}
+    assert len(client.scheduler_info()["workers"]) == 2
+    local = tmp_path / "l"
+    p = cli(*args[:-4], "--workers", "1", "--out", local)
+    assert p.returncode == 0, p.stderr
+    assert _without_wall_time(read_summary(out / "summary.csv")) == \
+        _without_wall_time(read_summary(local / "summary.csv"))
+    p = cli(*args)
+    assert "4 cases: 0 run, 4 from the cache" in p.stdout, p.stdout
