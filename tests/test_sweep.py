@@ -283,3 +283,32 @@ def test_existing_dask_cluster_gets_the_fmus_shipped_and_cleans_up(fmus, tmp_pat
         _without_wall_time(read_summary(local / "summary.csv"))
     p = cli(*args)
     assert "4 cases: 0 run, 4 from the cache" in p.stdout, p.stdout
+
+
+class _Terminal:
+    def __init__(self, tty):
+        self.tty, self.text = tty, ""
+
+    def isatty(self):
+        return self.tty
+
+    def write(self, text):
+        self.text += text
+
+    def flush(self):
+        pass
+
+
+def test_progress_bar_only_on_a_terminal():
+    from rover_cosim.sweep import Progress
+
+    for tty in (True, False):
+        stream = _Terminal(tty)
+        bar = Progress(4, stream=stream)
+        bar.update("complete", cached=True)
+        bar.update("failed")
+        bar.close()
+        if tty:
+            assert "2/4 cases  1 cached  1 failed" in stream.text and stream.text.endswith("\r")
+        else:
+            assert stream.text == ""
