@@ -175,7 +175,7 @@ def plan(base, paths, grid, log=None):
 #: Per process: the FMUs loaded so far, kept across cases.  One case at a time
 #: per process: FMU log routing (components._SINKS) and the cache are per process.
 _STATE = {"cache": None}
-_LOCK = threading.Lock()
+_LOCK = threading.RLock()
 
 
 def _cache():
@@ -266,17 +266,23 @@ def dask_point(case, shipped, keep_results=False, version=__version__):
     if version != __version__:
         return {"status": "failed", "reason": f"the Dask worker runs rover-cosim {__version__}, the sweep {version}",
                 "wall_time_s": 0.0, "metrics": None}
-    try:
-        fmus = {inst: _materialize(digest, name, blob) for inst, (digest, name, blob) in shipped.items()}
-    except (FMUError, OSError) as exc:
-        return {"status": "failed", "reason": str(exc), "wall_time_s": 0.0, "metrics": None}
-    return run_point(replace(case, fmus=fmus), keep_results)
+    with _LOCK:   # not while another sweep's dask_cleanup deletes the store
+        try:
+            fmus = {inst: _materialize(digest, name, blob) for inst, (digest, name, blob) in shipped.items()}
+        except (FMUError, OSError) as exc:
+            return {"status": "failed", "reason": str(exc), "wall_time_s": 0.0, "metrics": None}
+        return run_point(replace(case, fmus=fmus), keep_results)
 
 
 def dask_cleanup():
-    """Run on every Dask worker after a sweep: unload the FMUs, delete the shipped files."""
-    close_cache()
-    shutil.rmtree(_fmu_store(), ignore_errors=True)
+    """Run on every Dask worker after a sweep: unload the FMUs, delete the shipped files.
+
+    A sweep still running on the same cluster loses nothing but time: its next
+    case writes its FMUs again and reloads them.
+    """
+    with _LOCK:
+        close_cache()
+        shutil.rmtree(_fmu_store(), ignore_errors=True)
 
 
 # -- backends: yield (index, outcome) as cases finish ---------------------------------
@@ -300,10 +306,11 @@ def _run_pool(todo, keep, workers):
         else "spawn"
     pool = ProcessPoolExecutor(max_workers=workers, mp_context=multiprocessing.get_context(method),
                                initializer=_pool_init)
-    futures = {}
+    futures, handed = {}, set()
     try:
         futures = {pool.submit(run_point, point.case, keep): point.index for point in todo}
         for future in as_completed(futures):
+            handed.add(future)
             yield futures[future], _outcome(future.exception, future.result)
     except KeyboardInterrupt:
         # Keep what the running workers finish; drop what has not started.
@@ -311,7 +318,7 @@ def _run_pool(todo, keep, workers):
             future.cancel()
         pool.shutdown(wait=True, cancel_futures=True)
         for future, index in futures.items():
-            if future.done() and not future.cancelled():
+            if future not in handed and future.done() and not future.cancelled():
                 yield index, _outcome(future.exception, future.result)
         raise
     finally:
@@ -349,7 +356,7 @@ def _run_dask(todo, keep, plan_, address, workers, client=None):
     cluster = None
     if own:
         client, cluster = _dask_client(address, workers)
-    futures = {}
+    futures, handed = {}, set()
     try:
         from distributed import as_completed
         blobs = {inst: (plan_.digests[inst], path.name, path.read_bytes()) for inst, path in plan_.fmus.items()}
@@ -358,11 +365,12 @@ def _run_dask(todo, keep, plan_, address, workers, client=None):
         futures = {client.submit(dask_point, replace(point.case, fmus={}), shipped, keep, pure=False): point.index
                    for point in todo}
         for future in as_completed(futures):
+            handed.add(future.key)
             yield futures[future], _outcome(future.exception, future.result)
     except KeyboardInterrupt:
         client.cancel([f for f in futures if not f.done()])
         for future, index in futures.items():
-            if future.status == "finished":
+            if future.key not in handed and future.status == "finished":
                 yield index, _outcome(future.exception, future.result)
         raise
     finally:
