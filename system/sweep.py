@@ -515,18 +515,17 @@ def run_sweep(plan_, out_dir, workers=None, dask=None, keep_results=False, clien
             rows[point.index] = _row(point, {"status": "failed", "reason": point.error, "wall_time_s": 0.0})
         else:
             entry = cache_dir / f"{point.case_id}.json"
-            wanted = [entry] + ([results_dir / f"{point.case_id}.csv"] if keep_results else [])
-            if all(p.is_file() for p in wanted):
-                try:
-                    stored = json.loads(entry.read_text())
-                    rows[point.index] = _row(point, stored)
-                    cached += 1
-                except (ValueError, KeyError):
-                    todo.append(point)   # a damaged entry is recomputed
-                    continue
-            else:
+            try:
+                stored = json.loads(entry.read_text())
+                row = _row(point, stored)
+            except (OSError, ValueError, KeyError, TypeError):   # missing or damaged: run it
                 todo.append(point)
                 continue
+            if keep_results and row["status"] == "complete" and not (results_dir / f"{point.case_id}.csv").is_file():
+                todo.append(point)       # cached without its results, which are wanted now
+                continue
+            rows[point.index] = row
+            cached += 1
         if bar:
             bar.update(rows[point.index]["status"], cached=point.case is not None)
 

@@ -312,3 +312,16 @@ def test_progress_bar_only_on_a_terminal():
             assert "2/4 cases  1 cached  1 failed" in stream.text and stream.text.endswith("\r")
         else:
             assert stream.text == ""
+
+
+def test_keep_results_later_reruns_only_cases_without_results(plant_fmu, controller_fmu, tmp_path):
+    base = RunConfig(stop_time=0.2, plant=plant_fmu, controller=controller_fmu)
+    sweep_plan = plan(base, ["I"], {"controller.tau": [-1.0, 0.1]})
+    first = run_sweep(sweep_plan, tmp_path, workers=1, progress=False)
+    assert (first.computed, first.cached) == (2, 0)
+    again = run_sweep(sweep_plan, tmp_path, workers=1, keep_results=True, progress=False)
+    assert (again.computed, again.cached) == (1, 1), "only the complete case lacks its CSV"
+    assert (tmp_path / "results" / f"{sweep_plan.points[1].case_id}.csv").is_file()
+    (tmp_path / "cache" / f"{sweep_plan.points[1].case_id}.json").write_text("{not json")
+    third = run_sweep(sweep_plan, tmp_path, workers=1, keep_results=True, progress=False)
+    assert (third.computed, third.cached) == (1, 1), "a damaged cache entry is recomputed"
