@@ -158,6 +158,7 @@ def test_six_case_grid_local_then_cache_then_dask_same_answers(fmus, tmp_path):
         assert p.returncode == 1 and "6 cases: 6 run" in p.stdout, (what, p.stdout, p.stderr)
         assert "Traceback" not in p.stderr and "distributed" not in p.stderr, (what, p.stderr)
         assert _without_wall_time(read_summary(other / "summary.csv")) == _without_wall_time(rows), what
+        assert not list(tmpdir.glob("rover_cosim_*")), f"{what}: FMU folders left behind"
         _assert_no_leftovers(mark, what)
 
 
