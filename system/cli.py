@@ -242,7 +242,7 @@ def _cmd_sweep(args):
         pngs = plot_summary(result.rows, sweep_plan, args.out)
     else:
         pngs = []
-    print(f"{len(result.rows)} cases: {result.computed} run, {result.cached} from the cache, "
+    print(f"{len(result.rows)} case{'s' if len(result.rows) != 1 else ''}: {result.computed} run, {result.cached} from the cache, "
           f"{len(result.failed)} failed")
     top = best(result.rows)
     if top is not None:

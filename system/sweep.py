@@ -342,8 +342,17 @@ def _dask_client(address, workers):
     if not logging.getLogger().isEnabledFor(logging.DEBUG):   # unless rover-cosim -v
         logging.getLogger("distributed").setLevel(logging.ERROR)
     if address == "local":
-        cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True, host="127.0.0.1",
-                               dashboard_address=None, silence_logs=logging.ERROR)
+        # Ctrl-C is the sweep's to handle (as in the process pool): worker processes
+        # started while SIGINT is ignored keep ignoring it, instead of dying with
+        # a traceback each.
+        previous = signal.signal(signal.SIGINT, signal.SIG_IGN) \
+            if threading.current_thread() is threading.main_thread() else None
+        try:
+            cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True, host="127.0.0.1",
+                                   dashboard_address=None, silence_logs=logging.ERROR)
+        finally:
+            if previous is not None:
+                signal.signal(signal.SIGINT, previous)
         return Client(cluster), cluster
     try:
         return Client(address, timeout=10), None
