@@ -215,6 +215,13 @@ def test_run_still_takes_one_path(fmus):
     assert p.returncode == 2 and "invalid choice: 'I,II'" in p.stderr
 
 
+def _wait_for_a_cached_case(out, proc, timeout=120):
+    deadline = time.monotonic() + timeout
+    while not ((out / "cache").is_dir() and any((out / "cache").glob("*.json"))):
+        assert proc.poll() is None and time.monotonic() < deadline, "sweep ended before any case finished"
+        time.sleep(0.05)
+
+
 def test_ctrl_c_keeps_finished_cases_and_a_rerun_continues(fmus, tmp_path):
     env, tmpdir, mark = _marked_env(tmp_path)
     out = tmp_path / "s"
@@ -223,10 +230,7 @@ def test_ctrl_c_keeps_finished_cases_and_a_rerun_continues(fmus, tmp_path):
     proc = subprocess.Popen([sys.executable, "-m", "rover_cosim.cli", *map(str, args)], env=env,
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     try:
-        deadline = time.monotonic() + 120
-        while not (out / "cache").is_dir() or not any((out / "cache").glob("*.json")):
-            assert proc.poll() is None and time.monotonic() < deadline, "sweep ended before any case finished"
-            time.sleep(0.05)
+        _wait_for_a_cached_case(out, proc)
         proc.send_signal(signal.SIGINT)            # Ctrl-C on the sweep's own process
         stdout, stderr = proc.communicate(timeout=120)
     finally:
@@ -326,3 +330,30 @@ def test_keep_results_later_reruns_only_cases_without_results(plant_fmu, control
     (tmp_path / "cache" / f"{sweep_plan.points[1].case_id}.json").write_text("{not json")
     third = run_sweep(sweep_plan, tmp_path, workers=1, keep_results=True, progress=False)
     assert (third.computed, third.cached) == (1, 1), "a damaged cache entry is recomputed"
+
+
+@pytest.mark.parametrize("backend", [["--workers", "2"], ["--dask", "local", "--workers", "2"]], ids=["pool", "dask"])
+def test_ctrl_c_at_a_terminal_stops_every_process_cleanly(fmus, tmp_path, backend):
+    """A terminal's Ctrl-C goes to the whole foreground process group, workers included."""
+    env, tmpdir, mark = _marked_env(tmp_path)
+    out = tmp_path / "s"
+    args = ["sweep", *fmus, "--path", "II", "--grid", "controller.k_p=0,0.25,0.5,1,2,4,8,16", "--stop-time", "20",
+            *backend, "--no-plots", "--out", out]
+    proc = subprocess.Popen([sys.executable, "-m", "rover_cosim.cli", *map(str, args)], env=env,
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, start_new_session=True)
+    try:
+        _wait_for_a_cached_case(out, proc)
+        os.killpg(proc.pid, signal.SIGINT)
+        stdout, stderr = proc.communicate(timeout=120)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+    assert proc.returncode == 130, stderr
+    assert "Traceback" not in stderr, stderr
+    assert stderr.strip().splitlines()[-1].startswith("rover-cosim: interrupted:"), stderr
+    done = len(list((out / "cache").glob("*.json")))
+    assert 1 <= done < 8 and len(read_summary(out / "summary.csv")) == done
+    for entry in (out / "cache").glob("*.json"):
+        assert json.loads(entry.read_text())["status"] == "complete", "an interrupted run is never cached"
+    _assert_no_leftovers(mark, " ".join(backend))
+    assert not list(tmpdir.glob("rover_cosim_*")), "FMU folders left behind"
