@@ -217,7 +217,9 @@ def run_point(case, keep_results=False):
             status, reason = "failed", str(exc)
         wall, cpu = time.perf_counter() - started, time.process_time() - cpu_started
     out = {"status": status, "reason": reason, "wall_time_s": wall, "cpu_time_s": cpu,
-           "metrics": metrics.as_dict() if status == "complete" else None}
+           "metrics": metrics.as_dict() if status == "complete" else None,
+           # A Python exception inside a pythonfmu FMU: this process should run no more cases.
+           "tainted": status == "failed" and "(Fatal)" in (reason or "")}
     if keep_results and result is not None:
         out.update(columns=list(result.columns), data=result.data, metadata=meta)
     return out
@@ -234,8 +236,6 @@ def _pool_init():
     # finished.  (During a run the master turns SIGINT into a clean "interrupted".)
     signal.signal(signal.SIGINT, signal.SIG_IGN)
     _quiet_fmus()
-    from multiprocessing.util import Finalize
-    Finalize(None, close_cache, exitpriority=10)   # runs when the pool worker exits
 
 
 def _fmu_store():
@@ -288,41 +288,126 @@ def dask_cleanup():
 # -- backends: yield (index, outcome) as cases finish ---------------------------------
 
 
-def _run_inprocess(todo, keep):
+def _worker_loop(conn):
+    """A local worker process: run the cases it is sent until told to stop.
+
+    After a case in which an FMU's Python code raised (status Fatal), the
+    process leaves: pythonfmu 0.7.0's handling of that exception can corrupt
+    the interpreter's heap, and the process was seen to crash later, at a
+    garbage collection in another case.  The parent starts a fresh worker.
+    """
+    _pool_init()
     try:
-        for point in todo:
-            yield point.index, run_point(point.case, keep)
+        while True:
+            task = conn.recv()
+            if task is None:
+                break
+            index, case, keep = task
+            outcome = run_point(case, keep)
+            conn.send((index, outcome))
+            if outcome.get("tainted"):
+                break
+    except (EOFError, OSError):   # the parent went away
+        pass
     finally:
-        close_cache()
+        with _LOCK:   # free and delete the FMUs, without a garbage collection
+            cache, _STATE["cache"] = _STATE["cache"], None
+            if cache is not None:
+                cache.close()
+        conn.close()
+        os._exit(0)   # no interpreter teardown in a process pythonfmu ran in
 
 
 def _run_pool(todo, keep, workers):
+    """Run cases in ``workers`` local processes; yield (index, outcome) as they finish.
+
+    A worker that dies (a crash inside an FMU) is replaced, and the case it was
+    running is tried once more in a fresh process before it counts as failed.
+    """
     import multiprocessing
-    from concurrent.futures import ProcessPoolExecutor, as_completed
+    from collections import deque
+    from multiprocessing.connection import wait
 
     # fork starts a worker in milliseconds, spawn in most of a second (it imports
     # numpy, fmpy, ... again).  Forking is safe only without other threads.
     method = "fork" if threading.active_count() == 1 and "fork" in multiprocessing.get_all_start_methods() \
         else "spawn"
-    pool = ProcessPoolExecutor(max_workers=workers, mp_context=multiprocessing.get_context(method),
-                               initializer=_pool_init)
-    futures, handed = {}, set()
+    ctx = multiprocessing.get_context(method)
+    pending = deque((p.index, p.case) for p in todo)
+    cases = dict(pending)
+    tries = {}
+    busy = {}        # connection -> (process, index or None)
+    stopping = False
+
+    def start():
+        parent, child = ctx.Pipe()
+        proc = ctx.Process(target=_worker_loop, args=(child,), daemon=True, name="rover-cosim-sweep-worker")
+        proc.start()
+        child.close()
+        busy[parent] = (proc, None)
+        return parent
+
+    def feed(conn):
+        proc, _ = busy[conn]
+        if pending and not stopping:
+            index, case = pending.popleft()
+            tries[index] = tries.get(index, 0) + 1
+            conn.send((index, case, keep))
+            busy[conn] = (proc, index)
+        else:
+            busy[conn] = (proc, None)
+
+    def retire(conn):
+        proc, _ = busy.pop(conn)
+        try:
+            conn.send(None)
+        except OSError:
+            pass
+        conn.close()
+        proc.join(timeout=30)
+        if proc.is_alive():
+            proc.kill()
+            proc.join()
+
     try:
-        futures = {pool.submit(run_point, point.case, keep): point.index for point in todo}
-        for future in as_completed(futures):
-            handed.add(future)
-            yield futures[future], _outcome(future.exception, future.result)
-    except KeyboardInterrupt:
-        # Keep what the running workers finish; drop what has not started.
-        for future in futures:
-            future.cancel()
-        pool.shutdown(wait=True, cancel_futures=True)
-        for future, index in futures.items():
-            if future not in handed and future.done() and not future.cancelled():
-                yield index, _outcome(future.exception, future.result)
-        raise
+        for _ in range(min(workers, len(pending))):
+            feed(start())
+        while any(index is not None for _, index in busy.values()):
+            try:
+                ready = wait([c for c, (_, i) in busy.items() if i is not None])
+            except KeyboardInterrupt:
+                # Keep what the running workers finish; start nothing new.
+                stopping = True
+                continue
+            for conn in ready:
+                proc, index = busy[conn]
+                try:
+                    done_index, outcome = conn.recv()
+                except (EOFError, OSError):
+                    proc.join(timeout=5)
+                    busy.pop(conn)
+                    conn.close()
+                    if tries[index] < 2 and not stopping:
+                        pending.appendleft((index, cases[index]))
+                    else:
+                        yield index, {"status": "failed", "transient": True, "wall_time_s": float("nan"),
+                                      "metrics": None, "reason": f"the worker process died running this case "
+                                                                 f"(exit code {proc.exitcode}), twice"}
+                    if pending and not stopping:
+                        feed(start())
+                    continue
+                yield done_index, outcome
+                if outcome.get("tainted"):
+                    retire(conn)
+                    if pending and not stopping:
+                        feed(start())
+                else:
+                    feed(conn)
+        if stopping:
+            raise KeyboardInterrupt
     finally:
-        pool.shutdown(wait=True, cancel_futures=True)
+        for conn in list(busy):
+            retire(conn)
 
 
 def _outcome(exception, result):
@@ -340,7 +425,8 @@ def _dask_client(address, workers):
         raise ConfigError("--dask needs Dask: pip install 'rover-cosim[distributed]'") from None
     import logging
     if not logging.getLogger().isEnabledFor(logging.DEBUG):   # unless rover-cosim -v
-        logging.getLogger("distributed").setLevel(logging.ERROR)
+        # Failures reach the user as failed rows; restarts and lost workers are Dask's business.
+        logging.getLogger("distributed").setLevel(logging.CRITICAL)
     if address == "local":
         # Ctrl-C is the sweep's to handle (as in the process pool): worker processes
         # started while SIGINT is ignored keep ignoring it, instead of dying with
@@ -375,6 +461,8 @@ def _run_dask(todo, keep, plan_, address, workers, client=None):
                    for point in todo}
         for future in as_completed(futures):
             handed.add(future.key)
+            # A worker that ran a Fatal case may crash later (see _worker_loop); Dask then
+            # reruns its cases elsewhere and its nanny starts a fresh process.
             yield futures[future], _outcome(future.exception, future.result)
     except KeyboardInterrupt:
         client.cancel([f for f in futures if not f.done()])
@@ -384,7 +472,7 @@ def _run_dask(todo, keep, plan_, address, workers, client=None):
         raise
     finally:
         try:
-            client.run(dask_cleanup)
+            client.run(dask_cleanup, on_error="ignore")
         except Exception:  # a cluster that went away has nothing left to clean
             pass
         if own:
@@ -561,9 +649,8 @@ def run_sweep(plan_, out_dir, workers=None, dask=None, keep_results=False, clien
         stream = iter(())
     elif dask is not None or client is not None:
         stream = _run_dask(todo, keep_results, plan_, dask, workers, client=client)
-    elif workers == 1 or len(todo) == 1:
-        stream = _run_inprocess(todo, keep_results)
     else:
+        # Even one worker is a child process: a case that crashes it cannot take the sweep along.
         stream = _run_pool(todo, keep_results, min(workers, len(todo)))
 
     def summary():
