@@ -10,7 +10,7 @@ run, not absolute times.
     python benchmarks/bench_sweep.py [--cases N] [--stop-time T] [--repeat R]
 
 Rows:
-  local 1       workers=1: in this process, FMUs loaded once
+  local 1       workers=1: one worker process, FMUs loaded once
   local 2, all  a process pool of 2 and of every core (forked); pool start-up included
   dask 2        a 2-worker LocalCluster (processes, 1 thread each) started beforehand;
                 FMU shipping (scatter) and task round trips included, cluster start-up not

@@ -10,7 +10,7 @@ then
 
 * serves points already under ``DIR/cache/<case id>.json`` from there (a rerun
   recomputes nothing; an interrupted sweep continues where it stopped);
-* runs the rest in-process (``workers=1``), in a process pool (default) or on
+* runs the rest in local worker processes (default: one per core) or on
   a Dask cluster.  Each worker process keeps its FMUs loaded across cases
   (:class:`~rover_cosim.components.FMUCache`); Dask workers get the FMU bytes
   shipped to them and write them to their own local directory;
@@ -579,7 +579,7 @@ def run_sweep(plan_, out_dir, workers=None, dask=None, keep_results=False, clien
     Parameters
     ----------
     workers : int, optional
-        Local processes (default: every core); 1 runs in this process.  With
+        Local processes (default: every core); each a child process.  With
         ``dask="local"``, the number of LocalCluster workers.
     dask : str, optional
         A Dask scheduler address, or "local" for a LocalCluster of ``workers``.

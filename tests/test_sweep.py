@@ -151,7 +151,7 @@ def test_six_case_grid_local_then_cache_then_dask_same_answers(fmus, tmp_path):
     assert {f.name: f.stat().st_mtime_ns for f in (out / "cache").iterdir()} == stamps
     assert (out / "summary.csv").read_bytes() == first, "a cached summary is the same, wall times included"
 
-    # In-process (--workers 1) and on a Dask LocalCluster: identical summaries apart from wall time.
+    # One worker (--workers 1) and on a Dask LocalCluster: identical summaries apart from wall time.
     for what, extra in (("workers 1", ["--workers", "1"]), ("dask", ["--dask", "local", "--workers", "2"])):
         other = tmp_path / what.replace(" ", "")
         p = cli("sweep", *fmus, *GRID6, *extra, "--out", other, env=env)
