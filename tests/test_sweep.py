@@ -190,6 +190,54 @@ def test_keep_results_writes_each_case(fmus, tmp_path):
             assert f.readline().startswith('"time",')
 
 
+def _forking_or_skip():
+    import threading
+    if threading.active_count() > 1:   # the pool then spawns, and a patched run_point does not reach it
+        pytest.skip("needs a single-threaded test process (the pool forks only then)")
+
+
+def test_a_worker_is_replaced_after_a_fatal_case(plant_fmu, controller_fmu, tmp_path, monkeypatch):
+    from rover_cosim import sweep
+
+    _forking_or_skip()
+    log = tmp_path / "pids.txt"
+    real = sweep.run_point
+
+    def run_point(case, keep_results=False):
+        with open(log, "a") as f:
+            f.write(f"{case.parameters['controller']['tau']} {os.getpid()}\n")
+        return real(case, keep_results)
+    monkeypatch.setattr(sweep, "run_point", run_point)
+    base = RunConfig(stop_time=0.2, plant=plant_fmu, controller=controller_fmu)
+    summary = run_sweep(plan(base, ["I"], {"controller.tau": [0.3, -1.0, 0.1, 0.2]}), tmp_path / "s",
+                        workers=1, progress=False)
+    assert [r["status"] for r in summary.rows] == ["complete", "failed", "complete", "complete"]
+    pids = [line.split()[1] for line in log.read_text().splitlines()]
+    assert pids[0] == pids[1] != pids[2] == pids[3], f"a fresh worker after the Fatal case: {pids}"
+
+
+def test_a_dying_worker_is_replaced_and_its_case_retried_once(plant_fmu, controller_fmu, tmp_path, monkeypatch):
+    from rover_cosim import sweep
+
+    _forking_or_skip()
+    real = sweep.run_point
+
+    def run_point(case, keep_results=False):
+        tau = case.parameters["controller"]["tau"]
+        marker = tmp_path / f"died-{tau}"
+        if tau == 0.2 or (tau == 0.1 and not marker.exists()):   # 0.2 always dies, 0.1 once
+            marker.touch()
+            os._exit(3)
+        return real(case, keep_results)
+    monkeypatch.setattr(sweep, "run_point", run_point)
+    base = RunConfig(stop_time=0.2, plant=plant_fmu, controller=controller_fmu)
+    summary = run_sweep(plan(base, ["I"], {"controller.tau": [0.3, 0.1, 0.2, 0.4]}), tmp_path / "s",
+                        workers=2, progress=False)
+    assert [r["status"] for r in summary.rows] == ["complete", "complete", "failed", "complete"]
+    assert "worker process died running this case (exit code 3), twice" in summary.rows[2]["reason"]
+    assert len(list((tmp_path / "s" / "cache").glob("*.json"))) == 3, "a crash is not cached"
+
+
 BAD = [
     (["--grid", "controller.gain=1,2"], ["controller has no parameter 'gain'", "omega_n, zeta, tau"]),
     (["--grid", "robot.b=1,2"], ["unknown instance 'robot'", "plant, controller"]),
