@@ -77,7 +77,7 @@ def _libc_memory():
 _CALLOC, _FREE = _libc_memory()
 
 
-#: instance name -> deque of that instance's recent log messages.
+#: instance name -> the FMUComponent receiving that instance's log messages.
 _SINKS = {}
 
 
@@ -85,9 +85,10 @@ def _logger(env, instance_name, status, category, message):
     name = instance_name.decode("utf-8", "replace") if instance_name else "?"
     text = message.decode("utf-8", "replace") if message else ""
     log.log(_LEVEL.get(status, logging.INFO), "[%s] %s", name, text)
-    sink = _SINKS.get(name)
-    if sink is not None:
-        sink.append(text)
+    component = _SINKS.get(name)
+    if component is not None:
+        component.messages.append(text)
+        component.worst_status = max(component.worst_status, status)
 
 
 def _make_callbacks():
@@ -272,6 +273,8 @@ class FMUComponent:
         self.outputs = [v.name for v in md.modelVariables if v.causality == "output"]
         self.parameters = {v.name: _start(v) for v in md.modelVariables if v.causality == "parameter"}
         self.messages = deque(maxlen=20)
+        #: Worst status the FMU has logged (FMI status codes, 0 = OK).
+        self.worst_status = 0
         self._cache = cache
         self._loaded = None
         self._fmu = None
@@ -286,7 +289,7 @@ class FMUComponent:
         else:
             self._loaded = LoadedFMU(self.path, self.model_description, label=self.name)
         self._fmu = self._loaded.fmu
-        _SINKS[self.name] = self.messages
+        _SINKS[self.name] = self
         try:
             self._fmu.instanceName = self.name
             self._fmu.instantiate(callbacks=_CALLBACKS, loggingOn=True)
@@ -323,6 +326,13 @@ class FMUComponent:
             self._check(status, f"fmi2Set{var.type}({name})", 0.0)
 
     def initialize(self, start_time, stop_time=None):
+        """Set up, enter and exit initialization mode.
+
+        Fails when a call fails, and also when the FMU logged a message with status
+        Error or worse on the way: an FMU that cannot return fmi2Error from these
+        calls (pythonfmu) can still say that it rejects its parameters.
+        """
+        self.worst_status = 0
         try:
             self._fmu.setupExperiment(startTime=start_time, stopTime=stop_time)
             self._fmu.enterInitializationMode()
@@ -332,6 +342,8 @@ class FMUComponent:
             raise StepFailed(self.name, "initialization", start_time,
                              _STATUS.get(status, str(exc)), self.messages) from None
         self._initialized = True
+        if self.worst_status >= 3:
+            raise StepFailed(self.name, "initialization", start_time, _STATUS[self.worst_status], self.messages)
 
     def close(self):
         """Terminate and free the instance; unload and delete the FMU unless cached. Safe to call twice."""
@@ -348,7 +360,7 @@ class FMUComponent:
             except Exception:
                 pass
         self._instantiated = self._initialized = False
-        if _SINKS.get(self.name) is self.messages:
+        if _SINKS.get(self.name) is self:
             del _SINKS[self.name]
         if self._loaded is not None and self._cache is None:
             self._loaded.close()

@@ -1,4 +1,6 @@
 """Shared fixtures: the FMUs are built once per test session, from the sources under test."""
+from pathlib import Path
+
 import pytest
 
 from rover_cosim_build import build_fmus
@@ -19,3 +21,12 @@ def plant_fmu(fmu_dir):
 @pytest.fixture(scope="session")
 def controller_fmu(fmu_dir):
     return fmu_dir / "IntegralController.fmu"
+
+
+@pytest.fixture(scope="session")
+def faulty_fmu(tmp_path_factory):
+    """tests/fmus/faulty_controller.py built with pythonfmu: fails on purpose at t >= fail_time."""
+    from pythonfmu import FmuBuilder
+
+    out = tmp_path_factory.mktemp("faulty")
+    return Path(FmuBuilder.build_FMU(Path(__file__).parent / "fmus" / "faulty_controller.py", dest=out))

@@ -96,8 +96,9 @@ def test_kanayama_slave_rejects_negative_gain():
     c.K_y = -1.0
     c.setup_experiment(0.0)
     c.enter_initialization_mode()
-    with pytest.raises(ValueError, match="K_y = -1.0 is out of range: must be a finite number >= 0"):
-        c.exit_initialization_mode()
+    c.exit_initialization_mode()          # logs with status Error; never raises (see rover_fmi)
+    assert "K_y = -1.0 is out of range: must be a finite number >= 0" in c.log_queue[0].msg
+    assert c.do_step(0.0, 0.001) is False
 
 
 @pytest.mark.parametrize("code", sorted(PATH_CODES))
@@ -116,8 +117,9 @@ def test_trajectory_slave_rejects_unknown_path():
     s.path = 4
     s.setup_experiment(0.0)
     s.enter_initialization_mode()
-    with pytest.raises(ValueError, match="path = 4 is out of range: must be an integer in 1..3"):
-        s.exit_initialization_mode()
+    s.exit_initialization_mode()          # logs with status Error; never raises (see rover_fmi)
+    assert "path = 4 is out of range: must be an integer in 1..3" in s.log_queue[0].msg
+    assert s.do_step(0.0, 0.001) is False
 
 
 # -- layer 3: the built FMUs ---------------------------------------------------------

@@ -11,7 +11,6 @@ import zipfile
 from pathlib import Path
 
 import pytest
-from pythonfmu import FmuBuilder
 
 HERE = Path(__file__).parent
 
@@ -19,12 +18,6 @@ HERE = Path(__file__).parent
 def cli(*args, cwd=None, env=None):
     return subprocess.run([sys.executable, "-m", "rover_cosim.cli", *map(str, args)],
                           capture_output=True, text=True, cwd=cwd, env=env, timeout=300)
-
-
-@pytest.fixture(scope="session")
-def faulty_fmu(tmp_path_factory):
-    out = tmp_path_factory.mktemp("faulty")
-    return Path(FmuBuilder.build_FMU(HERE / "fmus" / "faulty_controller.py", dest=out))
 
 
 def _rows(path):

@@ -3,6 +3,7 @@ import math
 
 import pytest
 from numpy.testing import assert_allclose
+from pythonfmu.enums import Fmi2Status
 
 from rover_fmu_src.integral_controller import IntegralController
 from rover_fmu_src.rover_plant import RoverPlant
@@ -54,15 +55,18 @@ def test_initial_commands_are_clamped():
     (RoverPlant, "v_max", math.inf, "> 0"),
     (RoverPlant, "x0", math.nan, "a finite number"),
 ])
-def test_bad_parameter_is_logged_then_raised(cls, name, value, allowed):
+def test_bad_parameter_is_logged_and_every_step_refused(cls, name, value, allowed):
+    # no exception: pythonfmu's exception path (fmi2Fatal) destabilises the host process
     slave = cls(instance_name="i")
     setattr(slave, name, value)
     slave.setup_experiment(0.0)
-    with pytest.raises(ValueError):
-        slave.exit_initialization_mode()
+    slave.exit_initialization_mode()
     (msg,) = _messages(slave)
     assert msg.startswith(f"parameter {name} = {value!r} is out of range: must be")
     assert allowed in msg
+    assert slave.log_queue[0].status == Fmi2Status.error
+    assert slave.do_step(0.0, 0.001) is False
+    assert _messages(slave)[-1] == f"not initialized: {msg}"
 
 
 def test_non_finite_input_is_refused_with_port_and_time():

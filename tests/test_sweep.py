@@ -196,7 +196,8 @@ def _forking_or_skip():
         pytest.skip("needs a single-threaded test process (the pool forks only then)")
 
 
-def test_a_worker_is_replaced_after_a_fatal_case(plant_fmu, controller_fmu, tmp_path, monkeypatch):
+def test_a_worker_is_replaced_after_a_fatal_case(plant_fmu, faulty_fmu, tmp_path, monkeypatch):
+    """The faulty controller raises in do_step (pythonfmu: Fatal) when fail_time is within the run."""
     from rover_cosim import sweep
 
     _forking_or_skip()
@@ -205,11 +206,11 @@ def test_a_worker_is_replaced_after_a_fatal_case(plant_fmu, controller_fmu, tmp_
 
     def run_point(case, keep_results=False):
         with open(log, "a") as f:
-            f.write(f"{case.parameters['controller']['tau']} {os.getpid()}\n")
+            f.write(f"{case.parameters['controller']['fail_time']} {os.getpid()}\n")
         return real(case, keep_results)
     monkeypatch.setattr(sweep, "run_point", run_point)
-    base = RunConfig(stop_time=0.2, plant=plant_fmu, controller=controller_fmu)
-    summary = run_sweep(plan(base, ["I"], {"controller.tau": [0.3, -1.0, 0.1, 0.2]}), tmp_path / "s",
+    base = RunConfig(stop_time=0.2, plant=plant_fmu, controller=faulty_fmu)
+    summary = run_sweep(plan(base, ["I"], {"controller.fail_time": [10.0, 0.1, 11.0, 12.0]}), tmp_path / "s",
                         workers=1, progress=False)
     assert [r["status"] for r in summary.rows] == ["complete", "failed", "complete", "complete"]
     pids = [line.split()[1] for line in log.read_text().splitlines()]

@@ -13,8 +13,10 @@ then inputs, then outputs: value references follow that order), and implements
   InitialUnknowns there; pythonfmu would report the pre-initialization values);
 * checks every parameter at initialization, and every input and the
   communication point at each step.  On a bad value it logs a message naming
-  the variable, the value and the allowed range *before* failing: pythonfmu
-  turns an exception into fmi2Fatal and drops its text.
+  the variable, the value and the allowed range, with status Error, and fails
+  without raising: pythonfmu turns an exception into fmi2Fatal, drops its text,
+  and leaves the host's interpreter in a state that crashes later.  A rejected
+  parameter makes every ``fmi2DoStep`` return Discard with the reason.
 
 Bundled into each FMU under a build-specific name (see build_scripts/).
 """
@@ -142,6 +144,7 @@ class TableSlave(Fmi2Slave):
                                if not v.integer and v.causality != OUTPUT}
         self._time = 0.0
         self._failed = False
+        self._refusal = None          # why every step is refused, after rejected parameters
         self._initializing = False
 
     # -- fast value access ----------------------------------------------------
@@ -179,16 +182,25 @@ class TableSlave(Fmi2Slave):
         self._initializing = True
 
     def exit_initialization_mode(self):
+        # Never raise here: pythonfmu 0.7.0 turns an exception into fmi2Fatal and, on
+        # that path, leaves the embedded interpreter's thread state unbalanced (seen as
+        # crashes later in the host process).  A rejected parameter is logged with
+        # status Error -- a master reading the log fails the initialization on it -- and
+        # the FMU then refuses every step, saying why.
         self._initializing = False
         problems = [msg for msg in (v.check(getattr(self, v.name)) for v in self._parameters) if msg]
         if problems:
             for msg in problems:
                 self.log(msg, Fmi2Status.error)
-            raise ValueError("; ".join(problems))
+            self._failed = True
+            self._refusal = "not initialized: " + "; ".join(problems)
+            return
         self.initialize()
 
     def do_step(self, current_time, step_size):
         if self._failed:
+            if self._refusal:
+                self.log(self._refusal, Fmi2Status.error)
             return False
         if not step_size > 0.0:
             return self._fail(f"communication step size must be > 0, got {step_size!r} at t = {current_time!r}")
