@@ -213,8 +213,11 @@ def test_a_worker_is_replaced_after_a_fatal_case(plant_fmu, faulty_fmu, tmp_path
     summary = run_sweep(plan(base, ["I"], {"controller.fail_time": [10.0, 0.1, 11.0, 12.0]}), tmp_path / "s",
                         workers=1, progress=False)
     assert [r["status"] for r in summary.rows] == ["complete", "failed", "complete", "complete"]
-    pids = [line.split()[1] for line in log.read_text().splitlines()]
-    assert pids[0] == pids[1] != pids[2] == pids[3], f"a fresh worker after the Fatal case: {pids}"
+    runs = [line.split() for line in log.read_text().splitlines()]
+    fatal = [pid for fail_time, pid in runs if float(fail_time) == 0.1]
+    assert len(fatal) == 1, runs                       # a Fatal case is not retried
+    later = runs[[float(t) for t, _ in runs].index(0.1) + 1:]
+    assert later and all(pid != fatal[0] for _, pid in later), f"a fresh worker after the Fatal case: {runs}"
 
 
 def test_a_dying_worker_is_replaced_and_its_case_retried_once(plant_fmu, controller_fmu, tmp_path, monkeypatch):
