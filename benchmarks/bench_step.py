@@ -197,7 +197,29 @@ def memory(fmus, steps, every):
     return json.loads(proc.stdout)
 
 
+def _in_child(name, fmus, steps, workdir):
+    """Run bench_<name> in a fresh process: libcosim's worker threads and fmpy.ssp's
+    loaded FMUs must not linger in the process that times the other loops."""
+    proc = subprocess.run([sys.executable, __file__, "--child", name, str(Path(fmus["RoverPlant"]).parent),
+                           str(steps), str(workdir)], capture_output=True, text=True)
+    if proc.returncode != 0:
+        return None, f"failed: {proc.stderr.strip().splitlines()[-1] if proc.stderr.strip() else proc.returncode}"
+    t, note = json.loads(proc.stdout.strip().splitlines()[-1])
+    return t, note
+
+
+def _child(name, fmu_dir, steps, workdir):
+    fmus = {n: Path(fmu_dir) / f"{n}.fmu" for n in ("RoverPlant", "IntegralController")}
+    fn = {"libcosim": bench_libcosim, "fmpy.ssp": bench_fmpy_ssp}[name]
+    sub = Path(workdir) / f"{name}-{os.getpid()}"
+    sub.mkdir()
+    print(json.dumps(fn(fmus, int(steps), sub)))
+
+
 def main(argv=None):
+    argv = sys.argv[1:] if argv is None else argv
+    if argv[:1] == ["--child"]:
+        return _child(*argv[1:])
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--steps", type=int, default=20000, help="steps per timed loop (default 20000)")
     parser.add_argument("--repeat", type=int, default=5, help="interleaved repetitions (default 5)")
@@ -214,10 +236,10 @@ def main(argv=None):
         for _ in range(args.repeat):
             for name, fn in loops.items():
                 times[name].append(fn(fmus, args.steps))
-            t, notes["libcosim"] = bench_libcosim(fmus, args.steps, tmp)
+            t, notes["libcosim"] = _in_child("libcosim", fmus, args.steps, tmp)
             if t is not None:
                 times["libcosim"].append(t)
-        t, notes["fmpy.ssp"] = bench_fmpy_ssp(fmus, args.steps, tmp)
+        t, notes["fmpy.ssp"] = _in_child("fmpy.ssp", fmus, args.steps, tmp)
         times["fmpy.ssp"] = [t] if t is not None else []
         med = {k: statistics.median(v) for k, v in times.items() if v}
 
