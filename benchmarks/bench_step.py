@@ -2,7 +2,8 @@
 
 Prints one table.  Every loop runs the same built FMUs (path I, tracking
 guidance, reference start, h = 1 ms) and reports the median over interleaved
-repetitions, so that drift on a shared machine hits all loops alike.  Quote
+repetitions (in a rotating order), so that drift on a shared machine hits all
+loops alike.  Quote
 ratios from one run, not absolute times.
 
     python benchmarks/bench_step.py [--steps N] [--repeat R] [--memory-steps M]
@@ -233,12 +234,16 @@ def main(argv=None):
         times = {name: [] for name in loops}
         times["libcosim"] = []
         notes = {}
-        for _ in range(args.repeat):
-            for name, fn in loops.items():
-                times[name].append(fn(fmus, args.steps))
-            t, notes["libcosim"] = _in_child("libcosim", fmus, args.steps, tmp)
-            if t is not None:
-                times["libcosim"].append(t)
+        order = list(loops) + ["libcosim"]
+        for rep in range(args.repeat):
+            # rotate the order, so that no loop always runs right after the same other one
+            for name in order[rep % len(order):] + order[:rep % len(order)]:
+                if name == "libcosim":
+                    t, notes["libcosim"] = _in_child("libcosim", fmus, args.steps, tmp)
+                    if t is not None:
+                        times["libcosim"].append(t)
+                else:
+                    times[name].append(loops[name](fmus, args.steps))
         t, notes["fmpy.ssp"] = _in_child("fmpy.ssp", fmus, args.steps, tmp)
         times["fmpy.ssp"] = [t] if t is not None else []
         med = {k: statistics.median(v) for k, v in times.items() if v}

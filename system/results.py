@@ -30,41 +30,87 @@ class TrackingMetrics:
     def __init__(self, v_max):
         self.v_max = v_max
         self._limit = v_max * (1.0 - SATURATION_TOL)
-        self.samples = 0
-        self.max_error = 0.0
-        self.max_abs_z1 = 0.0
-        self.max_abs_z2 = 0.0
-        self._sum_e2 = 0.0
-        self.max_wheel = 0.0
-        self.saturated = 0
+        self._state = None
 
     def attach(self, refs):
-        self._refs = [refs[p] for p in self.ports]
+        """Bind to the exchanged values ``{port: (array, index)}``; sets ``self.update``.
 
-    def update(self):
-        (ax, ix), (ay, iy), (axd, ixd), (ayd, iyd), (al, il), (ar, ir) = self._refs
-        z1 = ax[ix] - axd[ixd]
-        z2 = ay[iy] - ayd[iyd]
-        z1 = -z1 if z1 < 0.0 else z1
-        z2 = -z2 if z2 < 0.0 else z2
-        if z1 > self.max_abs_z1:
-            self.max_abs_z1 = z1
-        if z2 > self.max_abs_z2:
-            self.max_abs_z2 = z2
-        e2 = z1 * z1 + z2 * z2
-        self._sum_e2 += e2
-        if e2 > self.max_error * self.max_error:
-            self.max_error = math.sqrt(e2)
-        wheel = max(abs(al[il]), abs(ar[ir]))
-        if wheel > self.max_wheel:
-            self.max_wheel = wheel
-        if wheel >= self._limit:
-            self.saturated += 1
-        self.samples += 1
+        ``update`` is a closure over local variables: it runs after every
+        communication step, so it avoids attribute look-ups (about a third of
+        its cost as a method).
+        """
+        (ax, ix), (ay, iy), (axd, ixd), (ayd, iyd), (al, il), (ar, ir) = [refs[p] for p in self.ports]
+        limit = self._limit
+        samples = saturated = 0
+        max_e2 = max_z1 = max_z2 = sum_e2 = max_wheel = 0.0
+
+        def update():
+            nonlocal samples, saturated, max_e2, max_z1, max_z2, sum_e2, max_wheel
+            z1 = ax[ix] - axd[ixd]
+            z2 = ay[iy] - ayd[iyd]
+            if z1 < 0.0:
+                z1 = -z1
+            if z2 < 0.0:
+                z2 = -z2
+            if z1 > max_z1:
+                max_z1 = z1
+            if z2 > max_z2:
+                max_z2 = z2
+            e2 = z1 * z1 + z2 * z2
+            sum_e2 += e2
+            if e2 > max_e2:
+                max_e2 = e2
+            wl, wr = al[il], ar[ir]
+            if wl < 0.0:
+                wl = -wl
+            if wr < 0.0:
+                wr = -wr
+            wheel = wl if wl > wr else wr
+            if wheel > max_wheel:
+                max_wheel = wheel
+            if wheel >= limit:
+                saturated += 1
+            samples += 1
+
+        def state():
+            return samples, saturated, max_e2, max_z1, max_z2, sum_e2, max_wheel
+
+        self.update = update
+        self._state = state
+
+    def _read(self):
+        if self._state is None:
+            return 0, 0, 0.0, 0.0, 0.0, 0.0, 0.0
+        return self._state()
+
+    @property
+    def samples(self):
+        return self._read()[0]
+
+    @property
+    def saturated(self):
+        return self._read()[1]
+
+    @property
+    def max_error(self):
+        return math.sqrt(self._read()[2])
+
+    @property
+    def max_abs_z1(self):
+        return self._read()[3]
+
+    @property
+    def max_abs_z2(self):
+        return self._read()[4]
+
+    @property
+    def max_wheel(self):
+        return self._read()[6]
 
     @property
     def rms_error(self):
-        return math.sqrt(self._sum_e2 / self.samples) if self.samples else float("nan")
+        samples, _, _, _, _, sum_e2, _ = self._read()
+        return math.sqrt(sum_e2 / samples) if samples else float("nan")
 
     @property
     def saturated_fraction(self):
