@@ -188,3 +188,26 @@ def test_fmu_returning_error_mid_run(tmp_path, plant_fmu):
     header, rows = _rows(out)
     assert rows[-1][0] == pytest.approx(1.0)
     assert json.loads(out.with_suffix(".json").read_text())["status"] == "failed"
+
+
+def test_sidecar_says_how_to_rerun_the_case(tmp_path, plant_fmu, controller_fmu):
+    out = tmp_path / "r.csv"
+    p = cli("run", "--path", "III", "--stop-time", "0.5", "--step", "0.0005", "--output-interval", "0.01",
+            "--algorithm", "jacobi", "--set", "controller.k_p=2", "--plant", plant_fmu, "--controller", controller_fmu,
+            "--out", out)
+    assert p.returncode == 0, p.stderr
+    meta = json.loads(out.with_suffix(".json").read_text())
+    from rover_cosim import __version__
+    from rover_cosim.results import sha256
+    assert meta["rover_cosim_version"] == __version__
+    for inst, path in (("plant", plant_fmu), ("controller", controller_fmu)):
+        assert meta["fmus"][inst]["path"] == str(Path(path).resolve())
+        assert meta["fmus"][inst]["sha256"] == sha256(path)
+        assert meta["fmus"][inst]["guid"].startswith("{")
+    assert meta["parameters"]["controller"]["k_p"] == 2.0
+    assert set(meta["parameters"]["controller"]) >= {"omega_n", "zeta", "tau", "v_des", "b", "v_max", "guidance",
+                                                     "law", "v_L0", "v_R0"}
+    assert set(meta["parameters"]["plant"]) == {"b", "v_max", "x0", "y0", "theta0"}
+    assert (meta["algorithm"], meta["step"], meta["output_interval"]) == ("jacobi", 0.0005, 0.01)
+    assert (meta["start_time"], meta["stop_time"], meta["status"], meta["reason"]) == (0.0, 0.5, "complete", None)
+    assert meta["path"] == "III" and meta["start"] == "reference"
