@@ -121,7 +121,6 @@ def _osp_export(fmus, steps, out):
 
 def bench_libcosim(fmus, steps, workdir):
     try:
-        from libcosimpy.CosimEnums import CosimVariableType  # noqa: F401
         from libcosimpy.CosimExecution import CosimExecution
         from libcosimpy.CosimLogging import CosimLogLevel, log_output_level
         from libcosimpy.CosimSlave import CosimLocalSlave
@@ -264,7 +263,7 @@ def main(argv=None):
 
         if args.memory_steps:
             print()
-            print(f"| run of path I, h = 1 ms | steps | rows | peak RSS (MiB) |")
+            print("| run of path I, h = 1 ms | steps | rows | peak RSS (MiB) |")
             print("| --- | ---: | ---: | ---: |")
             for steps, every, label in ((args.memory_steps // 10, 1000, "output every 1 s"),
                                         (args.memory_steps, 1000, "output every 1 s"),

@@ -13,7 +13,6 @@ Checks what only a long run shows and prints a table:
 """
 import argparse
 import json
-import math
 import subprocess
 import sys
 import tempfile

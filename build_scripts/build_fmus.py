@@ -19,7 +19,6 @@ import argparse
 import hashlib
 import importlib.resources
 import re
-import shutil
 import subprocess
 import sys
 import tempfile

@@ -8,7 +8,7 @@ Maths: ``rover_models.control_law``.
 """
 from pythonfmu import DefaultExperiment
 
-from rover_fmi import INPUT, OUTPUT, PARAMETER, TableSlave, Var
+from rover_fmi import CONTROLLER_INPUTS, OUTPUT, PARAMETER, TableSlave, Var
 from rover_models import control_law, kinematics
 
 _POSE = ("x", "y", "theta")
@@ -40,15 +40,7 @@ class IntegralController(TableSlave):
             integer=True, minimum=0, maximum=1),
         Var("v_L0", PARAMETER, 0.0, "m/s", "initial left wheel command z5(0)"),
         Var("v_R0", PARAMETER, 0.0, "m/s", "initial right wheel command z4(0)"),
-        Var("x_d", INPUT, 0.0, "m", "desired x"),
-        Var("y_d", INPUT, 0.0, "m", "desired y"),
-        Var("xdot_d", INPUT, 0.0, "m/s", "desired x velocity"),
-        Var("ydot_d", INPUT, 0.0, "m/s", "desired y velocity"),
-        Var("xddot_d", INPUT, 0.0, "m/s2", "desired x acceleration"),
-        Var("yddot_d", INPUT, 0.0, "m/s2", "desired y acceleration"),
-        Var("x", INPUT, 0.0, "m", "measured x"),
-        Var("y", INPUT, 0.0, "m", "measured y"),
-        Var("theta", INPUT, 0.0, "rad", "measured heading"),
+    ) + CONTROLLER_INPUTS + (
         Var("v_L_cmd", OUTPUT, unit="m/s", description="left wheel command z5",
             initial_depends=("v_max", "v_L0")),
         Var("v_R_cmd", OUTPUT, unit="m/s", description="right wheel command z4",

@@ -14,7 +14,7 @@ commands are the parameters v_L0, v_R0.  Maths: ``rover_models.kanayama``.
 """
 from pythonfmu import DefaultExperiment
 
-from rover_fmi import INPUT, OUTPUT, PARAMETER, TableSlave, Var
+from rover_fmi import CONTROLLER_INPUTS, OUTPUT, PARAMETER, TableSlave, Var
 from rover_models import kanayama, kinematics
 
 _POSE = ("x", "y", "theta")
@@ -39,15 +39,7 @@ class KanayamaController(TableSlave):
             minimum=0.0, exclusive=True),
         Var("v_L0", PARAMETER, 0.0, "m/s", "left wheel command before the first step"),
         Var("v_R0", PARAMETER, 0.0, "m/s", "right wheel command before the first step"),
-        Var("x_d", INPUT, 0.0, "m", "desired x"),
-        Var("y_d", INPUT, 0.0, "m", "desired y"),
-        Var("xdot_d", INPUT, 0.0, "m/s", "desired x velocity"),
-        Var("ydot_d", INPUT, 0.0, "m/s", "desired y velocity"),
-        Var("xddot_d", INPUT, 0.0, "m/s2", "desired x acceleration"),
-        Var("yddot_d", INPUT, 0.0, "m/s2", "desired y acceleration"),
-        Var("x", INPUT, 0.0, "m", "measured x"),
-        Var("y", INPUT, 0.0, "m", "measured y"),
-        Var("theta", INPUT, 0.0, "rad", "measured heading"),
+    ) + CONTROLLER_INPUTS + (
         Var("v_L_cmd", OUTPUT, unit="m/s", description="left wheel command, held over the step",
             initial_depends=("v_max", "v_L0")),
         Var("v_R_cmd", OUTPUT, unit="m/s", description="right wheel command, held over the step",

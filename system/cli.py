@@ -244,9 +244,31 @@ def _note_unused_guidance(case):
               f"has no parameter guidance", file=sys.stderr)
 
 
-def _cmd_run(args):
+def _run_keeping_results(run, progress):
+    """Call run() -> (result, metrics, metadata); a failed run still returns what it computed.
+
+    Returns (result, metrics, metadata, exit code).
+    """
     from .master import SimulationFailed
+
+    try:
+        return (*run(), EXIT_OK)
+    except SimulationFailed as exc:
+        return exc.result, exc.metrics, exc.metadata, EXIT_FAILED
+    finally:
+        progress.done()
+
+
+def _write_results(out, result, meta):
+    """Write the CSV and its sidecar, if --out was given."""
     from .results import write_csv, write_sidecar
+
+    if out is not None:
+        write_csv(out, result.columns, result.data)
+        write_sidecar(out, meta)
+
+
+def _cmd_run(args):
     from .scenario import prepare, run_case
 
     if args.system is not None:
@@ -261,17 +283,8 @@ def _cmd_run(args):
               f"the wheels will saturate (--time-scale auto gives {case.auto_time_scale:g}). Running anyway.",
               file=sys.stderr)
     progress = _Progress(case.stop_time)
-    try:
-        result, metrics, meta = run_case(case, progress=progress)
-        code = EXIT_OK
-    except SimulationFailed as exc:
-        result, metrics, meta = exc.result, exc.metrics, exc.metadata
-        code = EXIT_FAILED
-    finally:
-        progress.done()
-    if args.out is not None:
-        write_csv(args.out, result.columns, result.data)
-        write_sidecar(args.out, meta)
+    result, metrics, meta, code = _run_keeping_results(lambda: run_case(case, progress=progress), progress)
+    _write_results(args.out, result, meta)
     print(summary(case, metrics, result))
     if args.out is not None:
         print(f"results           {args.out} ({len(result.data)} rows), metadata {Path(args.out).with_suffix('.json')}")
@@ -290,8 +303,6 @@ _SYSTEM_REPLACES = {"path": "I", "time_scale": "auto", "guidance": "tracking", "
 
 
 def _cmd_run_system(args):
-    from .master import SimulationFailed
-    from .results import write_csv, write_sidecar
     from .scenario import parse_set
     from .ssp import load_ssp, run_system
 
@@ -305,20 +316,11 @@ def _cmd_run_system(args):
         sets.setdefault(inst, {})[param] = value
     with load_ssp(args.system) as system:
         progress = _Progress(args.stop_time or system.stop_time or 0.0)
-        try:
-            result, metrics, meta = run_system(system, step=args.step, stop_time=args.stop_time,
-                                               output_interval=args.output_interval, algorithm=args.algorithm,
-                                               sets=sets, progress=progress)
-            code = EXIT_OK
-        except SimulationFailed as exc:
-            result, metrics, meta = exc.result, exc.metrics, exc.metadata
-            code = EXIT_FAILED
-        finally:
-            progress.done()
+        result, metrics, meta, code = _run_keeping_results(
+            lambda: run_system(system, step=args.step, stop_time=args.stop_time, output_interval=args.output_interval,
+                               algorithm=args.algorithm, sets=sets, progress=progress), progress)
     meta["system"] = str(Path(args.system).resolve())
-    if args.out is not None:
-        write_csv(args.out, result.columns, result.data)
-        write_sidecar(args.out, meta)
+    _write_results(args.out, result, meta)
     lines = [f"system {args.system}, {args.algorithm}, h = {meta['step']:g} s, {result.steps} steps "
              f"to t = {result.end_time:.6g} s"]
     if metrics is not None:
@@ -327,7 +329,7 @@ def _cmd_run_system(args):
                   f"(max |z1| {_fmt(m.max_abs_z1, ' m')}, max |z2| {_fmt(m.max_abs_z2, ' m')})",
                   f"wheel speed       max |v| {m.max_wheel:.5f} m/s  (limit {m.v_max:g} m/s), "
                   f"saturated {100 * m.saturated_fraction:.1f} % of the time"]
-    lines.append(f"final             " + ", ".join(f"{c} = {result.data[-1, i]:.17g}" for i, c in
+    lines.append("final             " + ", ".join(f"{c} = {result.data[-1, i]:.17g}" for i, c in
                                                    enumerate(result.columns) if c in ("x", "y", "theta")))
     lines.append(f"wall time         {result.wall_time:.2f} s")
     print("\n".join(lines))

@@ -228,7 +228,7 @@ def _draw_error(ax, run, name, actual, desired, symbol, compact=False):
     t = run["time"]
     z = run[name] if name in run.columns else run[actual] - run[desired]
     peak = float(np.max(np.abs(z)))
-    note = f" (inside the linear band, invisible here)" if peak < 0.05 * ERROR_LINTHRESH else ""
+    note = " (inside the linear band, invisible here)" if peak < 0.05 * ERROR_LINTHRESH else ""
     ax.plot(t, z, color=COLORS["actual"],
             label=f"${symbol} = {actual} - {actual}_d$, max $|{symbol}|$ = {_fmt_m(peak)}{note}")
     # the decade above the peak (at least 10 linthresh)

@@ -7,7 +7,7 @@ is a thin layer over this module, and so are the report and the sweeps.
 import functools
 import math
 import zipfile
-from dataclasses import dataclass, field, asdict
+from dataclasses import dataclass, field
 from pathlib import Path
 
 from rover_models import control_law

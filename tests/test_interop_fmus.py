@@ -1,5 +1,4 @@
 """KanayamaController and TrajectorySource: maths, slave classes, built FMUs, closed loop."""
-import ctypes
 import math
 
 import pytest

@@ -264,3 +264,18 @@ class TableSlave(Fmi2Slave):
                            dependencies=" ".join(str(index[d]) for d in sorted(
                                v.initial_depends, key=index.__getitem__)))
         return root
+
+
+#: The controller contract's inputs (docs/INTERFACE.md): the reference, then the
+#: measured pose.  Every controller FMU lists these, in this order, after its parameters.
+CONTROLLER_INPUTS = (
+    Var("x_d", INPUT, 0.0, "m", "desired x"),
+    Var("y_d", INPUT, 0.0, "m", "desired y"),
+    Var("xdot_d", INPUT, 0.0, "m/s", "desired x velocity"),
+    Var("ydot_d", INPUT, 0.0, "m/s", "desired y velocity"),
+    Var("xddot_d", INPUT, 0.0, "m/s2", "desired x acceleration"),
+    Var("yddot_d", INPUT, 0.0, "m/s2", "desired y acceleration"),
+    Var("x", INPUT, 0.0, "m", "measured x"),
+    Var("y", INPUT, 0.0, "m", "measured y"),
+    Var("theta", INPUT, 0.0, "rad", "measured heading"),
+)
