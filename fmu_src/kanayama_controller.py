@@ -14,11 +14,12 @@ commands are the parameters v_L0, v_R0.  Maths: ``rover_models.kanayama``.
 """
 from pythonfmu import DefaultExperiment
 
-from rover_fmi import CONTROLLER_INPUTS, OUTPUT, PARAMETER, TableSlave, Var
+from rover_fmi import (CONTROLLER_INPUTS, CONTROLLER_POSE, CONTROLLER_REFERENCE, OUTPUT, PARAMETER,
+                       TableSlave, Var)
 from rover_models import kanayama, kinematics
 
-_POSE = ("x", "y", "theta")
-_REFERENCE = ("x_d", "y_d", "xdot_d", "ydot_d", "xddot_d", "yddot_d")
+_POSE = CONTROLLER_POSE
+_REFERENCE = CONTROLLER_REFERENCE
 
 
 class KanayamaController(TableSlave):

@@ -222,16 +222,22 @@ def _fmt(x, unit=""):
     return f"{x:.3e}{unit}" if math.isfinite(x) else "nan"
 
 
+def _metrics_lines(m):
+    return [
+        f"tracking error    max {_fmt(m.max_error, ' m')}   RMS {_fmt(m.rms_error, ' m')}   "
+        f"(max |z1| {_fmt(m.max_abs_z1, ' m')}, max |z2| {_fmt(m.max_abs_z2, ' m')})",
+        f"wheel speed       max |v| {m.max_wheel:.5f} m/s  (limit {m.v_max:g} m/s), "
+        f"saturated {100 * m.saturated_fraction:.1f} % of the time",
+    ]
+
+
 def summary(case, metrics, result):
     m = metrics
     lines = [
         f"path {case.config.path}, guidance {case.config.guidance}, start {case.config.start}, "
         f"{case.config.algorithm}, h = {case.config.step:g} s, {result.steps} steps to t = {result.end_time:.6g} s",
         f"time scale        s = {case.time_scale:g}  (auto: {case.auto_time_scale:g})",
-        f"tracking error    max {_fmt(m.max_error, ' m')}   RMS {_fmt(m.rms_error, ' m')}   "
-        f"(max |z1| {_fmt(m.max_abs_z1, ' m')}, max |z2| {_fmt(m.max_abs_z2, ' m')})",
-        f"wheel speed       max |v| {m.max_wheel:.5f} m/s  (limit {m.v_max:g} m/s), "
-        f"saturated {100 * m.saturated_fraction:.1f} % of the time",
+        *_metrics_lines(m),
         f"wall time         {result.wall_time:.2f} s ({1e6 * result.wall_time / max(result.steps, 1):.1f} us per step)",
     ]
     return "\n".join(lines)
@@ -324,11 +330,7 @@ def _cmd_run_system(args):
     lines = [f"system {args.system}, {args.algorithm}, h = {meta['step']:g} s, {result.steps} steps "
              f"to t = {result.end_time:.6g} s"]
     if metrics is not None:
-        m = metrics
-        lines += [f"tracking error    max {_fmt(m.max_error, ' m')}   RMS {_fmt(m.rms_error, ' m')}   "
-                  f"(max |z1| {_fmt(m.max_abs_z1, ' m')}, max |z2| {_fmt(m.max_abs_z2, ' m')})",
-                  f"wheel speed       max |v| {m.max_wheel:.5f} m/s  (limit {m.v_max:g} m/s), "
-                  f"saturated {100 * m.saturated_fraction:.1f} % of the time"]
+        lines += _metrics_lines(metrics)
     lines.append("final             " + ", ".join(f"{c} = {result.data[-1, i]:.17g}" for i, c in
                                                    enumerate(result.columns) if c in ("x", "y", "theta")))
     lines.append(f"wall time         {result.wall_time:.2f} s")

@@ -131,13 +131,12 @@ def read_fmu(path):
             names = archive.namelist()
     except (zipfile.BadZipFile, OSError) as exc:
         raise FMUError(f"{path} is not an FMU: {exc}") from None
-    if True:
-        if "modelDescription.xml" not in names:
-            raise FMUError(f"{path} is not an FMU: it has no modelDescription.xml")
-        for name in names:
-            parts = name.replace("\\", "/").split("/")
-            if name.startswith(("/", "\\")) or ".." in parts or (parts and ":" in parts[0]):
-                raise FMUError(f"refusing {path}: its entry {name!r} points outside the FMU's folder")
+    if "modelDescription.xml" not in names:
+        raise FMUError(f"{path} is not an FMU: it has no modelDescription.xml")
+    for name in names:
+        parts = name.replace("\\", "/").split("/")
+        if name.startswith(("/", "\\")) or ".." in parts or (parts and ":" in parts[0]):
+            raise FMUError(f"refusing {path}: its entry {name!r} points outside the FMU's folder")
     try:
         md = read_model_description(str(path), validate=False)
     except Exception as exc:
@@ -154,7 +153,7 @@ def slave_module(path):
     try:
         with zipfile.ZipFile(path) as archive:
             return archive.read("resources/slavemodule.txt").decode("utf-8").strip() or None
-    except KeyError:
+    except (KeyError, OSError, zipfile.BadZipFile):
         return None
 
 

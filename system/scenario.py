@@ -6,7 +6,6 @@ is a thin layer over this module, and so are the report and the sweeps.
 """
 import functools
 import math
-import zipfile
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -14,7 +13,7 @@ from rover_models import control_law
 from rover_models.trajectories import PATHS, Trajectory, auto_time_scale, reference_start, peak_wheel_demand
 
 from . import __version__
-from .components import read_fmu
+from .components import read_fmu, slave_module
 from .diagram import Diagram, Instance
 from .master import Master, SimulationFailed, steps_between, interval_steps
 from .results import TrackingMetrics, sha256
@@ -71,10 +70,8 @@ def _time_scale(path, time_scale, b, v_max):
 
 def fmu_build_hash(path):
     """The build hash an FMU built by rover-cosim carries (from resources/slavemodule.txt), or None."""
-    try:
-        with zipfile.ZipFile(path) as archive:
-            module = archive.read("resources/slavemodule.txt").decode().strip()
-    except (KeyError, OSError, zipfile.BadZipFile):
+    module = slave_module(path)
+    if module is None:
         return None
     return module.rpartition("_")[2] or None
 

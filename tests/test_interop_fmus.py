@@ -10,6 +10,7 @@ from rover_models import kanayama
 from rover_models.trajectories import PATH_CODES, Trajectory, reference_start
 from rover_fmu_src.kanayama_controller import KanayamaController
 from rover_fmu_src.trajectory_source import TrajectorySource
+from slave_helpers import init_slave
 
 B, V_MAX = 0.277, 0.27778
 
@@ -71,17 +72,10 @@ def test_standstill_reference_has_no_heading():
 
 # -- layer 2: the slave classes ----------------------------------------------------
 
-def _init(slave, **params):
-    for k, v in params.items():
-        setattr(slave, k, v)
-    slave.setup_experiment(0.0)
-    slave.enter_initialization_mode()
-    slave.exit_initialization_mode()
-    return slave
 
 
 def test_kanayama_slave_samples_and_holds():
-    c = _init(KanayamaController(instance_name="controller"), v_L0=0.1, v_R0=0.2)
+    c = init_slave(KanayamaController(instance_name="controller"), v_L0=0.1, v_R0=0.2)
     assert (c.v_L_cmd, c.v_R_cmd) == (0.1, 0.2), "before the first step: v_L0, v_R0"
     c.x_d, c.xdot_d = 0.005, 0.2          # target 5 mm ahead, moving along +x at 0.2 m/s
     assert (c.v_L_cmd, c.v_R_cmd) == (0.1, 0.2), "inputs do not reach the commands before a step"
@@ -102,7 +96,7 @@ def test_kanayama_slave_rejects_negative_gain():
 
 @pytest.mark.parametrize("code", sorted(PATH_CODES))
 def test_trajectory_slave_has_the_master_blocks_timing(code):
-    s = _init(TrajectorySource(instance_name="trajectory"), path=code, time_scale=3.5)
+    s = init_slave(TrajectorySource(instance_name="trajectory"), path=code, time_scale=3.5)
     ref = Trajectory(PATH_CODES[code], 3.5)
     outs = ("x_d", "y_d", "xdot_d", "ydot_d", "xddot_d", "yddot_d")
     assert tuple(getattr(s, n) for n in outs) == ref.evaluate(0.0), "at t0 after initialization"

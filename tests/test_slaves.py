@@ -7,15 +7,9 @@ from pythonfmu.enums import Fmi2Status
 
 from rover_fmu_src.integral_controller import IntegralController
 from rover_fmu_src.rover_plant import RoverPlant
+from slave_helpers import init_slave
 
 
-def _init(slave, **params):
-    for k, v in params.items():
-        setattr(slave, k, v)
-    slave.setup_experiment(0.0)
-    slave.enter_initialization_mode()
-    slave.exit_initialization_mode()
-    return slave
 
 
 def _messages(slave):
@@ -23,7 +17,7 @@ def _messages(slave):
 
 
 def test_plant_saturates_and_moves_on_an_arc():
-    p = _init(RoverPlant(instance_name="plant"), x0=1.0, y0=-1.0, theta0=0.5)
+    p = init_slave(RoverPlant(instance_name="plant"), x0=1.0, y0=-1.0, theta0=0.5)
     p.v_L_cmd, p.v_R_cmd = 1.0, -0.1          # left command beyond the limit
     assert (p.v_L, p.v_R) == (p.v_max, -0.1)
     assert p.do_step(0.0, 0.5)
@@ -32,7 +26,7 @@ def test_plant_saturates_and_moves_on_an_arc():
 
 
 def test_controller_outputs_are_its_integral_states():
-    c = _init(IntegralController(instance_name="controller"), v_L0=0.1, v_R0=0.2)
+    c = init_slave(IntegralController(instance_name="controller"), v_L0=0.1, v_R0=0.2)
     assert (c.v_L_cmd, c.v_R_cmd) == (0.1, 0.2)
     c.x_d, c.x = 1.0, 0.25
     assert c.z1 == -0.75
@@ -42,7 +36,7 @@ def test_controller_outputs_are_its_integral_states():
 
 
 def test_initial_commands_are_clamped():
-    c = _init(IntegralController(instance_name="controller"), v_L0=-5.0, v_R0=5.0)
+    c = init_slave(IntegralController(instance_name="controller"), v_L0=-5.0, v_R0=5.0)
     assert (c.v_L_cmd, c.v_R_cmd) == (-c.v_max, c.v_max)
 
 
@@ -70,7 +64,7 @@ def test_bad_parameter_is_logged_and_every_step_refused(cls, name, value, allowe
 
 
 def test_non_finite_input_is_refused_with_port_and_time():
-    c = _init(IntegralController(instance_name="controller"))
+    c = init_slave(IntegralController(instance_name="controller"))
     assert c.do_step(0.0, 0.001)
     c.theta = math.nan
     assert c.do_step(0.001, 0.001) is False
@@ -82,6 +76,6 @@ def test_non_finite_input_is_refused_with_port_and_time():
                                             (0.0, -1e-3, "step size must be > 0"),
                                             (0.5, 1e-3, "does not continue")])
 def test_bad_communication_step_is_refused(t, h, fragment):
-    p = _init(RoverPlant(instance_name="plant"))
+    p = init_slave(RoverPlant(instance_name="plant"))
     assert p.do_step(t, h) is False
     assert fragment in _messages(p)[0]

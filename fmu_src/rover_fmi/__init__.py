@@ -279,3 +279,6 @@ CONTROLLER_INPUTS = (
     Var("y", INPUT, 0.0, "m", "measured y"),
     Var("theta", INPUT, 0.0, "rad", "measured heading"),
 )
+#: Names of the reference inputs and of the measured-pose inputs of the contract.
+CONTROLLER_REFERENCE = tuple(v.name for v in CONTROLLER_INPUTS[:6])
+CONTROLLER_POSE = tuple(v.name for v in CONTROLLER_INPUTS[6:])
