@@ -11,6 +11,14 @@ Builds are byte-reproducible: the GUID is derived from the content, the model
 description carries no date, and the zip entries are sorted with fixed
 timestamps and permissions.
 
+pythonfmu's Linux binary does not link libpython, so on its own it loads only
+into a process that already runs Python.  Where a C compiler is available, each
+FMU's ``binaries/linux64/<modelIdentifier>.so`` is rover-cosim's loader
+(``python_loader.c``), with pythonfmu's binary beside it: the loader finds a
+libpython when the host has none, and forwards every FMI call.  Without a
+compiler the FMUs keep pythonfmu's binary alone, and a note says what that
+gives up (hosts that are not Python processes then need ``LD_PRELOAD``).
+
 Usage::
 
     python -m rover_cosim_build.build_fmus --out build/fmus [NAME ...]
@@ -18,9 +26,13 @@ Usage::
 import argparse
 import hashlib
 import importlib.resources
+import os
 import re
+import shlex
+import shutil
 import subprocess
 import sys
+import sysconfig
 import tempfile
 import uuid
 import zipfile
@@ -41,6 +53,15 @@ BUNDLED_PACKAGES = ("rover_models", "rover_fmi")
 
 _ZIP_DATE = (1980, 1, 1, 0, 0, 0)
 
+#: The loader's C source, and the name pythonfmu's own binary gets beside it.
+LOADER_SOURCE = Path(__file__).with_name("python_loader.c")
+PYTHONFMU_BINARY = "libpythonfmu-export.so"
+#: Said when no compiler is found: what the FMUs give up.
+NO_COMPILER_NOTE = ("note: no C compiler found ($CC, cc, gcc): the FMUs' Linux binaries are pythonfmu's own, which "
+                    "load only into a Python process (fmpy, libcosimpy); other hosts (fmusim, fmuCheck, "
+                    "OMSimulator) need LD_PRELOAD=<libpython>. Install gcc and run `rover-cosim build` again "
+                    "for FMUs that load anywhere.")
+
 
 def _source_dir():
     return Path(str(importlib.resources.files("rover_fmu_src")))
@@ -60,6 +81,7 @@ def build_hash(script):
     digest = hashlib.sha256()
     digest.update(f"pythonfmu {pythonfmu.__version__}\n".encode())
     digest.update(Path(__file__).read_bytes())
+    digest.update(LOADER_SOURCE.read_bytes())
     digest.update(script.read_bytes())
     for package in BUNDLED_PACKAGES:
         root = _package_dir(package)
@@ -92,10 +114,85 @@ def _stage(script, stage):
     return staged_script, extras
 
 
-def _normalize(raw, dest):
-    """Rewrite the FMU zip so that the same sources always give the same bytes."""
+def build_libpython():
+    """The shared libpython of the Python running the build, or "" (a static build has none)."""
+    libdir, soname = sysconfig.get_config_var("LIBDIR"), sysconfig.get_config_var("INSTSONAME")
+    if not libdir or not soname or ".so" not in soname:
+        return ""
+    path = Path(libdir) / soname
+    return str(path) if path.is_file() else ""
+
+
+def _compiler():
+    """The C compiler command, as a list, or None."""
+    if os.environ.get("CC"):
+        return shlex.split(os.environ["CC"])
+    for name in ("cc", "gcc"):
+        if shutil.which(name):
+            return [name]
+    return None
+
+
+def compile_loader(out_dir):
+    """Compile python_loader.c into ``out_dir``; return its bytes, or None without a compiler.
+
+    Reproducible: no debug information, stripped, no build id; the build
+    Python's libpython path and version are compiled in as the first guesses.
+    """
+    cc = _compiler()
+    if cc is None:
+        return None
+    out = Path(out_dir) / "loader.so"
+    version = f"{sys.version_info[0]}.{sys.version_info[1]}"
+    command = [*cc, "-std=c99", "-O2", "-shared", "-fPIC", "-fvisibility=hidden", "-s", "-Wall", "-Wextra",
+               "-Wl,--build-id=none", f'-DBUILD_LIBPYTHON="{build_libpython()}"',
+               f'-DBUILD_PYTHON_VERSION="{version}"', "-o", str(out), str(LOADER_SOURCE), "-ldl", "-lpthread"]
+    proc = subprocess.run(command, capture_output=True, text=True)
+    if proc.returncode != 0:
+        raise RuntimeError(f"compiling {LOADER_SOURCE.name} failed ({' '.join(command)}):\n{proc.stderr.strip()}")
+    return out.read_bytes()
+
+
+def _swap_in_loader(entries, model_identifier, loader):
+    """Zip entries (name -> bytes): the loader becomes the Linux binary, pythonfmu's moves beside it."""
+    binary = f"binaries/linux64/{model_identifier}.so"
+    entries[f"binaries/linux64/{PYTHONFMU_BINARY}"] = entries.pop(binary)
+    entries[binary] = loader
+
+
+def install_loader(fmu, dest):
+    """Copy the pythonfmu FMU ``fmu`` to ``dest`` with the loader as its Linux binary; return ``dest``.
+
+    For pythonfmu FMUs built elsewhere (rover-cosim's own get it at build time).
+    Raises RuntimeError without a C compiler.
+    """
+    with zipfile.ZipFile(fmu) as zin:
+        infos = [i for i in zin.infolist() if not i.filename.endswith("/")]
+        entries = {i.filename: zin.read(i) for i in infos}
+    match = re.search(r'<CoSimulation[^>]*modelIdentifier="([^"]+)"', entries["modelDescription.xml"].decode("utf-8"))
+    if match is None:
+        raise ValueError(f"{fmu} has no co-simulation modelIdentifier")
+    with tempfile.TemporaryDirectory(prefix="rover_cosim_loader_") as tmp:
+        loader = compile_loader(tmp)
+    if loader is None:
+        raise RuntimeError(NO_COMPILER_NOTE)
+    _swap_in_loader(entries, match.group(1), loader)
+    with zipfile.ZipFile(dest, "w", zipfile.ZIP_DEFLATED) as zout:
+        for name in sorted(entries):
+            zout.writestr(name, entries[name])
+    return Path(dest)
+
+
+def _normalize(raw, dest, model_identifier, loader=None):
+    """Rewrite the FMU zip so that the same sources always give the same bytes.
+
+    With ``loader`` (the compiled python_loader.c) the Linux binary becomes the
+    loader, and pythonfmu's binary moves beside it as PYTHONFMU_BINARY.
+    """
     with zipfile.ZipFile(raw) as zin:
         entries = {name: zin.read(name) for name in zin.namelist() if not name.endswith("/")}
+    if loader is not None:
+        _swap_in_loader(entries, model_identifier, loader)
     xml = entries["modelDescription.xml"].decode("utf-8")
     blank = re.sub(r'guid="[^"]*"', 'guid=""', xml, count=1)
     digest = hashlib.sha256(blank.encode())
@@ -115,8 +212,12 @@ def _normalize(raw, dest):
     return guid
 
 
-def build_one(model_identifier, out_dir):
-    """Build one FMU into ``out_dir`` in this process; return its path."""
+def build_one(model_identifier, out_dir, loader=None):
+    """Build one FMU into ``out_dir`` in this process; return its path.
+
+    ``loader``: the compiled loader's bytes (see :func:`compile_loader`), or None
+    to keep pythonfmu's binary alone.
+    """
     script = _source_dir() / FMUS[model_identifier]
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
@@ -127,15 +228,16 @@ def build_one(model_identifier, out_dir):
         staged_script, extras = _stage(script, stage)
         raw = pythonfmu.FmuBuilder.build_FMU(staged_script, dest=tmp / "raw", project_files=extras)
         dest = out_dir / f"{model_identifier}.fmu"
-        _normalize(raw, dest)
+        _normalize(raw, dest, model_identifier, loader)
     return dest
 
 
-def build(out_dir, names=None):
+def build(out_dir, names=None, log=None):
     """Build FMUs into ``out_dir`` in a child process; return their paths.
 
     pythonfmu imports the model script to write its model description; a child
     process keeps those imports (and pythonfmu's sys.path changes) out of the caller.
+    ``log(line)`` receives the build's notes (e.g. that no C compiler was found).
     """
     names = list(FMUS) if names is None else list(names)
     unknown = [n for n in names if n not in FMUS]
@@ -146,6 +248,10 @@ def build(out_dir, names=None):
                           capture_output=True, text=True)
     if proc.returncode != 0:
         raise RuntimeError(f"building {', '.join(names)} failed:\n{proc.stderr.strip()}")
+    if log is not None:
+        for line in proc.stderr.splitlines():
+            if line.startswith("note: "):
+                log(line)
     return [out_dir / f"{n}.fmu" for n in names]
 
 
@@ -158,8 +264,12 @@ def main(argv=None):
     unknown = [n for n in args.names if n not in FMUS]
     if unknown:
         parser.error(f"unknown FMU {', '.join(unknown)}; known: {', '.join(FMUS)}")
+    with tempfile.TemporaryDirectory(prefix="rover_cosim_loader_") as tmp:
+        loader = compile_loader(tmp)
+    if loader is None:
+        print(NO_COMPILER_NOTE, file=sys.stderr)
     for name in args.names or FMUS:
-        print(build_one(name, args.out))
+        print(build_one(name, args.out, loader))
 
 
 if __name__ == "__main__":

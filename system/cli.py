@@ -50,7 +50,7 @@ def _paths(text):
         raise argparse.ArgumentTypeError(str(exc).partition(": ")[2]) from None
 
 
-def _add_run_options(p, several_paths=False):
+def _add_run_options(p, several_paths=False, export=False):
     from rover_models.trajectories import PATHS
 
     g = p.add_argument_group("case")
@@ -73,10 +73,17 @@ def _add_run_options(p, several_paths=False):
     g.add_argument("--stop-time", type=_float, metavar="T", help="stop time, s (default: one period of the scaled path)")
     # default None, read as 0.001, so that `run --system` can tell an explicit --step
     g.add_argument("--step", type=_float, metavar="H", help="communication step, s (default: 0.001)")
-    g.add_argument("--output-interval", type=_float, metavar="DT",
-                   help="recording interval, s; a whole multiple of --step (default: about 2000 rows)")
-    g.add_argument("--algorithm", default="gauss-seidel", choices=["gauss-seidel", "jacobi"],
-                   help="master algorithm (default: gauss-seidel)")
+    if export:
+        g.add_argument("--output-interval", type=_float, metavar="DT",
+                       help="refused: neither OSP nor SSP has a place for an output interval")
+        g.add_argument("--algorithm", default=None, choices=["gauss-seidel", "jacobi"],
+                       help="jacobi (default): the files describe a fixed-step Jacobi co-simulation; "
+                            "gauss-seidel is refused")
+    else:
+        g.add_argument("--output-interval", type=_float, metavar="DT",
+                       help="recording interval, s; a whole multiple of --step (default: about 2000 rows)")
+        g.add_argument("--algorithm", default="gauss-seidel", choices=["gauss-seidel", "jacobi"],
+                       help="master algorithm (default: gauss-seidel)")
     g = p.add_argument_group("FMUs")
     g.add_argument("--plant", type=Path, metavar="FMU", help="plant FMU (default: build/fmus/RoverPlant.fmu, built if missing)")
     g.add_argument("--controller", type=Path, metavar="FMU",
@@ -109,7 +116,7 @@ def build_parser():
                        description="Write trajectory, controller and plant FMUs with every resolved parameter "
                                    "and the connections as an Open Simulation Platform folder "
                                    "(OspSystemStructure.xml beside the FMUs) or an SSP 1.0 archive.")
-    _add_run_options(p)
+    _add_run_options(p, export=True)
     p.add_argument("--format", required=True, choices=["osp", "ssp"], help="osp: a folder; ssp: a .ssp file")
     p.add_argument("--out", type=Path, required=True, metavar="DIR|FILE.ssp",
                    help="folder for --format osp, .ssp file for --format ssp")
@@ -185,7 +192,7 @@ def _add_report_parser(sub):
 def _cmd_build(args):
     from rover_cosim_build import build_fmus
 
-    for path in build_fmus.build(args.out):
+    for path in build_fmus.build(args.out, log=lambda msg: print(msg, file=sys.stderr)):
         print(path)
     return EXIT_OK
 
@@ -346,6 +353,14 @@ def _cmd_export(args):
     from .export import export
     from .scenario import prepare
 
+    if args.algorithm == "gauss-seidel":
+        raise UsageError("rover-cosim export: --algorithm gauss-seidel cannot be written: OSP and SSP describe a "
+                         "fixed-step Jacobi co-simulation (libcosim's fixedStep, OMSimulator's oms-ma); omit "
+                         "--algorithm, or give jacobi")
+    if args.output_interval is not None:
+        raise UsageError("rover-cosim export: --output-interval cannot be written: neither OSP nor SSP has a place "
+                         "for it (the tool that runs the file chooses what it records); omit it")
+    args.algorithm = "jacobi"
     if args.format == "ssp" and args.out.suffix != ".ssp":
         raise UsageError(f"rover-cosim export: --out {args.out} must be a FILE.ssp for --format ssp")
     if args.format == "osp" and args.out.exists() and not args.out.is_dir():

@@ -10,7 +10,13 @@ speeds), so that the file does not depend on the FMUs' defaults.
   copies of the three FMUs.  libcosim's ``fixedStep`` algorithm is Jacobi.
 * SSP 1.0: ``FILE.ssp``, a zip holding ``SystemStructure.ssd`` (parameters as
   inline ParameterBindings, the step in libcosim's ``com.opensimulationplatform``
-  DefaultExperiment annotation) and the FMUs under ``resources/``.
+  DefaultExperiment annotation and in OMSimulator's ``org.openmodelica`` system
+  annotation) and the FMUs under ``resources/``.  Its model name is an
+  identifier, as OMSimulator requires.
+
+Both formats describe a fixed-step Jacobi co-simulation (libcosim's
+``fixedStep``, OMSimulator's ``oms-ma`` fixed-step master); neither has a place
+for an output interval.
 
 libcosim counts time in integer nanoseconds, so the step and the stop time must
 be whole numbers of nanoseconds; :func:`system_for` refuses anything else.
@@ -38,6 +44,12 @@ SSV_NS = "http://ssp-standard.org/SSP1/SystemStructureParameterValues"
 OSPA_NS = "http://opensimulationplatform.com/SSP/OSPAnnotations"
 #: The annotation type libcosim reads for the fixed step of an SSP.
 OSP_ANNOTATION = "com.opensimulationplatform"
+OMS_NS = "https://raw.githubusercontent.com/OpenModelica/OMSimulator/master/schema/oms.xsd"
+#: The system annotation without which OMSimulator takes the system for a TLM system.
+OMS_ANNOTATION = "org.openmodelica"
+#: The SSD's model name: OMSimulator requires an identifier, ^[a-zA-Z][a-zA-Z0-9_]*$.
+MODEL_NAME = "rover_cosim_figure3"
+SYSTEM_NAME = "figure3"
 
 
 @dataclass
@@ -165,15 +177,15 @@ def _q(ns, tag):
     return f"{{{ns}}}{tag}"
 
 
-def ssd_xml(spec, sources, name="rover-cosim Figure 3"):
+def ssd_xml(spec, sources, name=MODEL_NAME):
     """SystemStructure.ssd (SSP 1.0) as bytes; ``sources`` maps instance -> path inside the archive.
 
-    The prefixes are the conventional ssd/ssc/ssv/osp: libcosim's parser looks
-    elements up by prefixed name.
+    The prefixes are the conventional ssd/ssc/ssv/osp/oms: libcosim's parser
+    looks elements up by prefixed name.
     """
     from xml.etree.ElementTree import register_namespace
 
-    for prefix, ns in (("ssd", SSD_NS), ("ssc", SSC_NS), ("ssv", SSV_NS), ("osp", OSPA_NS)):
+    for prefix, ns in (("ssd", SSD_NS), ("ssc", SSC_NS), ("ssv", SSV_NS), ("osp", OSPA_NS), ("oms", OMS_NS)):
         register_namespace(prefix, ns)
     ssd, ssc, ssv = (lambda t: _q(SSD_NS, t)), (lambda t: _q(SSC_NS, t)), (lambda t: _q(SSV_NS, t))
 
@@ -186,7 +198,7 @@ def ssd_xml(spec, sources, name="rover-cosim Figure 3"):
     units = set()
 
     root = Element(ssd("SystemStructureDescription"), version="1.0", name=name)
-    system = SubElement(root, ssd("System"), name="figure3")
+    system = SubElement(root, ssd("System"), name=SYSTEM_NAME)
     elements = SubElement(system, ssd("Elements"))
     for inst, (fmu, params) in spec.instances.items():
         md = read_fmu(fmu)
@@ -215,6 +227,11 @@ def ssd_xml(spec, sources, name="rover-cosim Figure 3"):
         si, sp = split_port(src)
         di, dp = split_port(dst)
         SubElement(conns, ssd("Connection"), startElement=si, startConnector=sp, endElement=di, endConnector=dp)
+    # OMSimulator: a weakly coupled (co-simulation) system with its fixed-step master
+    oms = SubElement(SubElement(system, ssd("Annotations")), ssc("Annotation"), type=OMS_ANNOTATION)
+    info = SubElement(SubElement(oms, _q(OMS_NS, "Annotations")), _q(OMS_NS, "SimulationInformation"))
+    SubElement(info, _q(OMS_NS, "FixedStepMaster"), description="oms-ma", stepSize=repr(spec.step),
+               absoluteTolerance="0.0001", relativeTolerance="0.0001")
 
     if units:
         from rover_fmi import UNITS

@@ -90,7 +90,7 @@ def ensure_fmus(out_dir=DEFAULT_FMU_DIR, names=("RoverPlant", "IntegralControlle
     if stale:
         if log:
             log(f"building {', '.join(stale)} into {out_dir}/ ...")
-        build_fmus.build(out_dir, stale)
+        build_fmus.build(out_dir, stale, log=log)
     return {name: out_dir / f"{name}.fmu" for name in names}
 
 

@@ -30,3 +30,13 @@ def faulty_fmu(tmp_path_factory):
 
     out = tmp_path_factory.mktemp("faulty")
     return Path(FmuBuilder.build_FMU(Path(__file__).parent / "fmus" / "faulty_controller.py", dest=out))
+
+
+@pytest.fixture(scope="session")
+def faulty_fmu_with_loader(faulty_fmu, tmp_path_factory):
+    """The faulty controller with rover-cosim's loader as its Linux binary (needs a C compiler)."""
+    import shutil
+
+    if shutil.which("gcc") is None and shutil.which("cc") is None:
+        pytest.skip("no C compiler: FMUs carry no loader")
+    return build_fmus.install_loader(faulty_fmu, tmp_path_factory.mktemp("faulty_loader") / "FaultyController.fmu")

@@ -155,3 +155,48 @@ def test_export_refuses_two_fmus_with_one_file_name(fmu_dir, tmp_path, capsys):
     args[args.index("--controller") + 1] = str(other)
     assert main(args) == 2
     assert "FMU file names must differ" in capsys.readouterr().err
+
+
+def test_the_ssd_is_what_omsimulator_needs(fmu_dir, tmp_path, capsys):
+    """An identifier as model name, and OMSimulator's fixed-step master annotation on the system.
+
+    OMSimulator 2.1.3 refuses a model name that is not ^[a-zA-Z][a-zA-Z0-9_]*$, and without
+    its org.openmodelica annotation takes the system for a TLM system ("internal error").
+    """
+    import re
+    from xml.etree import ElementTree
+
+    from rover_cosim.export import OMS_NS, SSC_NS, SSD_NS
+
+    ssp = tmp_path / "fig3.ssp"
+    assert main(_export_args(fmu_dir, "IntegralController", "ssp", ssp)) == 0
+    capsys.readouterr()
+    with zipfile.ZipFile(ssp) as archive:
+        text = archive.read("SystemStructure.ssd").decode()
+    root = ElementTree.fromstring(text)
+    assert re.fullmatch(r"[a-zA-Z][a-zA-Z0-9_]*", root.get("name"))
+    annotation = root.find(f"{{{SSD_NS}}}System/{{{SSD_NS}}}Annotations/{{{SSC_NS}}}Annotation")
+    assert annotation.get("type") == "org.openmodelica"
+    master = annotation.find(f"{{{OMS_NS}}}Annotations/{{{OMS_NS}}}SimulationInformation/{{{OMS_NS}}}FixedStepMaster")
+    assert master.attrib == {"description": "oms-ma", "stepSize": repr(STEP), "absoluteTolerance": "0.0001",
+                             "relativeTolerance": "0.0001"}
+    assert f'xmlns:oms="{OMS_NS}"' in text.splitlines()[1]   # declared on the root, as OMSimulator writes it
+    read_ssd(str(ssp), validate=True)
+
+
+@pytest.mark.parametrize("option, fragment", [
+    (["--algorithm", "gauss-seidel"], "--algorithm gauss-seidel cannot be written: OSP and SSP describe a fixed-step "
+                                      "Jacobi co-simulation"),
+    (["--output-interval", "0.01"], "--output-interval cannot be written: neither OSP nor SSP has a place for it"),
+])
+@pytest.mark.parametrize("fmt, out", [("osp", "osp"), ("ssp", "x.ssp")])
+def test_export_refuses_what_the_files_cannot_hold(fmu_dir, tmp_path, capsys, option, fragment, fmt, out):
+    assert main(_export_args(fmu_dir, "IntegralController", fmt, tmp_path / out) + option) == 2
+    err = capsys.readouterr().err
+    assert fragment in err and len(err.strip().splitlines()) == 1
+    assert not (tmp_path / out).exists()
+
+
+def test_export_takes_algorithm_jacobi(fmu_dir, tmp_path, capsys):
+    assert main(_export_args(fmu_dir, "IntegralController", "osp", tmp_path / "osp") + ["--algorithm", "jacobi"]) == 0
+    assert (tmp_path / "osp" / "OspSystemStructure.xml").is_file()

@@ -1,16 +1,18 @@
 /*
  * A minimal FMI 2.0 co-simulation host in C, with no Python of its own.
  *
- * It proves that a rover-cosim FMU runs outside a Python process once libpython
- * is preloaded (pythonfmu's binary does not link it):
+ * It proves that a rover-cosim FMU runs outside a Python process, with a clean
+ * environment (rover-cosim's loader finds a libpython for pythonfmu's binary):
  *
- *   LD_PRELOAD=<LIBDIR>/libpython3.11.so.1.0 PYTHONPATH=<venv site-packages> \
- *     ./fmi2_host BINARY.so file:///.../resources GUID STEP N "vr=value,..." "vr,vr,..."
+ *   env -i ./fmi2_host BINARY.so file:///.../resources GUID STEP N "vr=value,..." "vr,vr,..." [nologger]
  *
  * dlopen()s the FMU binary, then fmi2Instantiate, fmi2SetupExperiment,
- * fmi2Enter/ExitInitializationMode (the "vr=value" pairs are set in between),
+ * fmi2Enter/ExitInitializationMode (the "vr=value" pairs are set in between, with
+ * fmi2SetReal, or fmi2SetInteger for "ivr=value"),
  * N x fmi2DoStep(t_k = k*STEP), fmi2GetReal of the listed value references,
  * fmi2Terminate, fmi2FreeInstance.  Prints the values, one per line, %.17g.
+ * FMU log messages go to stderr, formatted as the FMI standard says (the message
+ * is a printf format).  With "nologger" the callbacks carry no logger.
  * Exit status: 0 ok, 1 an FMI call failed, 2 bad arguments.
  */
 #include <dlfcn.h>
@@ -37,6 +39,7 @@ typedef fmi2Status (*SetupExperiment)(fmi2Component, int, double, double, int, d
 typedef fmi2Status (*Simple)(fmi2Component);
 typedef fmi2Status (*DoStep)(fmi2Component, double, double, int);
 typedef fmi2Status (*RealIO)(fmi2Component, const fmi2ValueReference *, size_t, double *);
+typedef fmi2Status (*IntegerIO)(fmi2Component, const fmi2ValueReference *, size_t, int *);
 typedef void (*FreeInstance)(fmi2Component);
 
 static void logger(void *env, const char *instance, fmi2Status status, const char *category,
@@ -67,8 +70,8 @@ static void check(fmi2Status status, const char *what) {
 }
 
 int main(int argc, char **argv) {
-    if (argc != 8) {
-        fprintf(stderr, "usage: %s BINARY.so RESOURCE_URI GUID STEP N SETS GETS\n", argv[0]);
+    if (argc != 8 && !(argc == 9 && strcmp(argv[8], "nologger") == 0)) {
+        fprintf(stderr, "usage: %s BINARY.so RESOURCE_URI GUID STEP N SETS GETS [nologger]\n", argv[0]);
         return 2;
     }
     const double h = atof(argv[4]);
@@ -86,10 +89,11 @@ int main(int argc, char **argv) {
     DoStep do_step = (DoStep)symbol(lib, "fmi2DoStep");
     RealIO set_real = (RealIO)symbol(lib, "fmi2SetReal");
     RealIO get_real = (RealIO)symbol(lib, "fmi2GetReal");
+    IntegerIO set_integer = (IntegerIO)symbol(lib, "fmi2SetInteger");
     FreeInstance free_instance = (FreeInstance)symbol(lib, "fmi2FreeInstance");
 
-    fmi2CallbackFunctions callbacks = {logger, calloc, free, NULL, NULL};
-    fmi2Component c = instantiate("host", 1 /* fmi2CoSimulation */, argv[3], argv[2], &callbacks, 0, 0);
+    fmi2CallbackFunctions callbacks = {argc == 9 ? NULL : logger, calloc, free, NULL, NULL};
+    fmi2Component c = instantiate("host", 1 /* fmi2CoSimulation */, argv[3], argv[2], &callbacks, 0, 1 /* loggingOn */);
     if (!c) {
         fprintf(stderr, "fmi2_host: fmi2Instantiate failed\n");
         return 1;
@@ -98,14 +102,20 @@ int main(int argc, char **argv) {
     check(enter(c), "fmi2EnterInitializationMode");
     char *sets = strdup(argv[6]);
     for (char *item = strtok(sets, ","); item; item = strtok(NULL, ",")) {
-        fmi2ValueReference vr = (fmi2ValueReference)strtoul(item, NULL, 10);
+        const int integer = item[0] == 'i';
+        fmi2ValueReference vr = (fmi2ValueReference)strtoul(item + integer, NULL, 10);
         char *eq = strchr(item, '=');
         if (!eq) {
-            fprintf(stderr, "fmi2_host: bad set %s (want vr=value)\n", item);
+            fprintf(stderr, "fmi2_host: bad set %s (want vr=value or ivr=value)\n", item);
             return 2;
         }
-        double value = atof(eq + 1);
-        check(set_real(c, &vr, 1, &value), "fmi2SetReal");
+        if (integer) {
+            int value = atoi(eq + 1);
+            check(set_integer(c, &vr, 1, &value), "fmi2SetInteger");
+        } else {
+            double value = atof(eq + 1);
+            check(set_real(c, &vr, 1, &value), "fmi2SetReal");
+        }
     }
     check(exit_init(c), "fmi2ExitInitializationMode");
     for (long k = 0; k < n; ++k)

@@ -5,7 +5,9 @@ at ``fail_time``:
 
 * mode 0: raises in do_step (pythonfmu returns fmi2Fatal);
 * mode 1: returns False from do_step (fmi2Discard);
-* mode 2: outputs NaN on v_L_cmd (the plant must refuse it).
+* mode 2: outputs NaN on v_L_cmd (the plant must refuse it);
+* mode 3: logs a warning whose text holds printf conversions ("%s%s%s %n") and goes on
+  (a host that reads the message as a format string crashes);
 
 pythonfmu 0.7.0 cannot return fmi2Error from do_step: only OK, Discard (a falsy
 return) and Fatal (an exception).  Each failure is logged before it happens.
@@ -29,6 +31,7 @@ class FaultyController(Fmi2Slave):
             setattr(self, name, 0.0)
             self.register_variable(Real(name, causality=Fmi2Causality.input))
         self.v_L_cmd = self.v_R_cmd = 0.1
+        self._warned = False
         self.register_variable(Real("v_L_cmd", causality=Fmi2Causality.output))
         self.register_variable(Real("v_R_cmd", causality=Fmi2Causality.output))
 
@@ -40,5 +43,9 @@ class FaultyController(Fmi2Slave):
             if self.mode == 1:
                 self.log(f"deliberate discard at t = {current_time:g}", Fmi2Status.error)
                 return False
-            self.v_L_cmd = math.nan
+            if self.mode == 2:
+                self.v_L_cmd = math.nan
+            if self.mode == 3 and not self._warned:
+                self._warned = True
+                self.log("bad %s%s%s value %n at t = 100%", Fmi2Status.warning)
         return True

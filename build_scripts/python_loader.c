@@ -1,0 +1,463 @@
+/*
+ * rover-cosim's FMI 2.0 loader for pythonfmu FMUs (Linux).
+ *
+ * pythonfmu's binary calls the Python C API but does not link libpython: it
+ * loads only into a process that already has Python (fmpy, libcosimpy).  This
+ * library sits in its place as binaries/linux64/<modelIdentifier>.so, with
+ * pythonfmu's own binary beside it as libpythonfmu-export.so, and makes the FMU
+ * loadable by any host:
+ *
+ *   1. At fmi2Instantiate it checks whether the process already has the Python
+ *      C API (a Python executable, static or dynamic, or a libpython loaded by
+ *      the host).  Only if it has none, it dlopens one with RTLD_GLOBAL: the one
+ *      named by $ROVER_COSIM_LIBPYTHON, else the build machine's, else
+ *      libpython3.X.so.1.0 from the library search path.  A second libpython
+ *      is never loaded into a process that has one.
+ *   2. It dlopens pythonfmu's binary and forwards every FMI call to it.
+ *   3. It hands pythonfmu a resource location that pythonfmu's naive parsing
+ *      reads correctly (the URI percent-decoded), and a logger that passes
+ *      pythonfmu's messages to the host as data: pythonfmu hands its text to
+ *      the host as the printf format, so a '%' in it would be read as a
+ *      conversion; here every '%' is escaped as "%%".
+ *
+ * Failing to find a Python is one line through the host's FMI logger (stderr
+ * when there is none) saying what was looked for and how to point the FMU at
+ * a Python, and fmi2Instantiate returns NULL.
+ *
+ * Built by build_scripts/build_fmus.py with BUILD_LIBPYTHON (the build
+ * Python's shared library, or "") and BUILD_PYTHON_VERSION ("3.11") defined.
+ */
+#define _GNU_SOURCE
+#include <dlfcn.h>
+#include <limits.h>
+#include <link.h>
+#include <pthread.h>
+#include <stdarg.h>
+#include <stddef.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+
+#ifndef BUILD_LIBPYTHON
+#define BUILD_LIBPYTHON ""
+#endif
+#ifndef BUILD_PYTHON_VERSION
+#define BUILD_PYTHON_VERSION "3.11"
+#endif
+
+#define ENV_LIBPYTHON "ROVER_COSIM_LIBPYTHON"
+#define REAL_LIBRARY "libpythonfmu-export.so"
+#define EXPORT __attribute__((visibility("default")))
+
+/* ---- FMI 2.0 types (as the standard defines them) ---------------------- */
+
+typedef void *fmi2Component;
+typedef void *fmi2ComponentEnvironment;
+typedef void *fmi2FMUstate;
+typedef unsigned int fmi2ValueReference;
+typedef double fmi2Real;
+typedef int fmi2Integer;
+typedef int fmi2Boolean;
+typedef char fmi2Char;
+typedef const fmi2Char *fmi2String;
+typedef char fmi2Byte;
+typedef int fmi2Status; /* fmi2OK .. fmi2Pending */
+typedef int fmi2Type;
+typedef int fmi2StatusKind;
+
+enum { fmi2OK = 0, fmi2Warning = 1, fmi2Discard = 2, fmi2Error = 3, fmi2Fatal = 4 };
+
+typedef void (*fmi2CallbackLogger)(fmi2ComponentEnvironment, fmi2String, fmi2Status, fmi2String, fmi2String, ...);
+typedef void *(*fmi2CallbackAllocateMemory)(size_t, size_t);
+typedef void (*fmi2CallbackFreeMemory)(void *);
+typedef void (*fmi2StepFinished)(fmi2ComponentEnvironment, fmi2Status);
+
+typedef struct {
+    fmi2CallbackLogger logger;
+    fmi2CallbackAllocateMemory allocateMemory;
+    fmi2CallbackFreeMemory freeMemory;
+    fmi2StepFinished stepFinished;
+    fmi2ComponentEnvironment componentEnvironment;
+} fmi2CallbackFunctions;
+
+/* ---- one instance: the host's callbacks, ours for pythonfmu, its component --- */
+
+typedef struct {
+    fmi2CallbackFunctions host;     /* what the host gave us */
+    fmi2CallbackFunctions inner;    /* what pythonfmu gets: it keeps a pointer to this */
+    fmi2Component real;             /* pythonfmu's component */
+} Instance;
+
+#define REAL(c) (((Instance *)(c))->real)
+
+/* ---- pythonfmu's functions, looked up once ------------------------------ */
+
+#define FMI_FUNCTIONS(X)                                                                               \
+    X(fmi2Component, fmi2Instantiate, (fmi2String, fmi2Type, fmi2String, fmi2String,                    \
+                                       const fmi2CallbackFunctions *, fmi2Boolean, fmi2Boolean))        \
+    X(void, fmi2FreeInstance, (fmi2Component))                                                         \
+    X(fmi2Status, fmi2SetDebugLogging, (fmi2Component, fmi2Boolean, size_t, const fmi2String[]))       \
+    X(fmi2Status, fmi2SetupExperiment, (fmi2Component, fmi2Boolean, fmi2Real, fmi2Real, fmi2Boolean,   \
+                                        fmi2Real))                                                     \
+    X(fmi2Status, fmi2EnterInitializationMode, (fmi2Component))                                        \
+    X(fmi2Status, fmi2ExitInitializationMode, (fmi2Component))                                         \
+    X(fmi2Status, fmi2Terminate, (fmi2Component))                                                      \
+    X(fmi2Status, fmi2Reset, (fmi2Component))                                                          \
+    X(fmi2Status, fmi2GetReal, (fmi2Component, const fmi2ValueReference[], size_t, fmi2Real[]))       \
+    X(fmi2Status, fmi2GetInteger, (fmi2Component, const fmi2ValueReference[], size_t, fmi2Integer[]))  \
+    X(fmi2Status, fmi2GetBoolean, (fmi2Component, const fmi2ValueReference[], size_t, fmi2Boolean[]))  \
+    X(fmi2Status, fmi2GetString, (fmi2Component, const fmi2ValueReference[], size_t, fmi2String[]))    \
+    X(fmi2Status, fmi2SetReal, (fmi2Component, const fmi2ValueReference[], size_t, const fmi2Real[]))  \
+    X(fmi2Status, fmi2SetInteger, (fmi2Component, const fmi2ValueReference[], size_t,                  \
+                                   const fmi2Integer[]))                                               \
+    X(fmi2Status, fmi2SetBoolean, (fmi2Component, const fmi2ValueReference[], size_t,                  \
+                                   const fmi2Boolean[]))                                               \
+    X(fmi2Status, fmi2SetString, (fmi2Component, const fmi2ValueReference[], size_t, const fmi2String[])) \
+    X(fmi2Status, fmi2GetFMUstate, (fmi2Component, fmi2FMUstate *))                                    \
+    X(fmi2Status, fmi2SetFMUstate, (fmi2Component, fmi2FMUstate))                                      \
+    X(fmi2Status, fmi2FreeFMUstate, (fmi2Component, fmi2FMUstate *))                                   \
+    X(fmi2Status, fmi2SerializedFMUstateSize, (fmi2Component, fmi2FMUstate, size_t *))                 \
+    X(fmi2Status, fmi2SerializeFMUstate, (fmi2Component, fmi2FMUstate, fmi2Byte[], size_t))            \
+    X(fmi2Status, fmi2DeSerializeFMUstate, (fmi2Component, const fmi2Byte[], size_t, fmi2FMUstate *))  \
+    X(fmi2Status, fmi2GetDirectionalDerivative, (fmi2Component, const fmi2ValueReference[], size_t,    \
+                                                 const fmi2ValueReference[], size_t, const fmi2Real[], \
+                                                 fmi2Real[]))                                          \
+    X(fmi2Status, fmi2SetRealInputDerivatives, (fmi2Component, const fmi2ValueReference[], size_t,     \
+                                                const fmi2Integer[], const fmi2Real[]))                \
+    X(fmi2Status, fmi2GetRealOutputDerivatives, (fmi2Component, const fmi2ValueReference[], size_t,    \
+                                                 const fmi2Integer[], fmi2Real[]))                     \
+    X(fmi2Status, fmi2DoStep, (fmi2Component, fmi2Real, fmi2Real, fmi2Boolean))                        \
+    X(fmi2Status, fmi2CancelStep, (fmi2Component))                                                     \
+    X(fmi2Status, fmi2GetStatus, (fmi2Component, const fmi2StatusKind, fmi2Status *))                  \
+    X(fmi2Status, fmi2GetRealStatus, (fmi2Component, const fmi2StatusKind, fmi2Real *))                \
+    X(fmi2Status, fmi2GetIntegerStatus, (fmi2Component, const fmi2StatusKind, fmi2Integer *))          \
+    X(fmi2Status, fmi2GetBooleanStatus, (fmi2Component, const fmi2StatusKind, fmi2Boolean *))          \
+    X(fmi2Status, fmi2GetStringStatus, (fmi2Component, const fmi2StatusKind, fmi2String *))
+
+#define DECLARE(ret, name, args) static ret(*real_##name) args;
+FMI_FUNCTIONS(DECLARE)
+
+static pthread_mutex_t load_lock = PTHREAD_MUTEX_INITIALIZER;
+static void *real_library; /* pythonfmu's binary, once loaded */
+
+/* ---- messages ------------------------------------------------------------- */
+
+/* The FMU's name, from this library's own file name (binaries/linux64/<id>.so). */
+static void own_path(char *out, size_t size) {
+    Dl_info info;
+    out[0] = '\0';
+    if (dladdr((void *)&own_path, &info) && info.dli_fname)
+        snprintf(out, size, "%s", info.dli_fname);
+}
+
+/* Hand `text` to the host's logger as data: FMI loggers read the message as a printf
+ * format, so every '%' is escaped as "%%" (a host that prints the message as it is
+ * shows "%%" for a literal '%'; one that formats it shows '%'). */
+static void host_log(const fmi2CallbackFunctions *host, fmi2String instance, fmi2Status status,
+                     fmi2String category, const char *text) {
+    size_t n = strlen(text), percents = 0;
+    for (size_t i = 0; i < n; ++i)
+        percents += text[i] == '%';
+    if (percents == 0) {
+        host->logger(host->componentEnvironment, instance, status, category, text);
+        return;
+    }
+    char *escaped = malloc(n + percents + 1);
+    if (!escaped)
+        return;
+    char *p = escaped;
+    for (size_t i = 0; i < n; ++i) {
+        *p++ = text[i];
+        if (text[i] == '%')
+            *p++ = '%';
+    }
+    *p = '\0';
+    host->logger(host->componentEnvironment, instance, status, category, escaped);
+    free(escaped);
+}
+
+/* One line about why the FMU cannot be instantiated: to the host's logger, or stderr. */
+static void report(const fmi2CallbackFunctions *cb, fmi2String instance, const char *fmt, ...) {
+    char text[4096];
+    va_list args;
+    va_start(args, fmt);
+    vsnprintf(text, sizeof text, fmt, args);
+    va_end(args);
+    if (cb && cb->logger)
+        host_log(cb, instance ? instance : "", fmi2Fatal, "logStatusFatal", text);
+    else
+        fprintf(stderr, "%s\n", text);
+}
+
+/* pythonfmu passes its text as the format string, with no arguments: pass it on as data. */
+static void inner_logger(fmi2ComponentEnvironment env, fmi2String instance, fmi2Status status,
+                         fmi2String category, fmi2String message, ...) {
+    const Instance *self = (const Instance *)env;
+    if (self && self->host.logger)
+        host_log(&self->host, instance, status, category ? category : "", message ? message : "");
+}
+
+/* ---- finding Python -------------------------------------------------------- */
+
+static int find_loaded_libpython(struct dl_phdr_info *info, size_t size, void *data) {
+    (void)size;
+    const char *name = info->dlpi_name;
+    const char *base = name ? strrchr(name, '/') : NULL;
+    base = base ? base + 1 : name;
+    if (base && strncmp(base, "libpython3", 10) == 0) {
+        snprintf((char *)data, PATH_MAX, "%s", name);
+        return 1;
+    }
+    return 0;
+}
+
+/* After loading a libpython into a process that had none: pythonfmu will initialize
+ * it with Py_Initialize, which takes the file-system encoding from the locale, ASCII
+ * under the "C" locale of a bare host, and then cannot import from a resource folder
+ * whose path is not ASCII.  The path comes from a URI, so it is UTF-8: ask for
+ * Python's UTF-8 mode (the legacy global Py_UTF8Mode, still read by Py_Initialize). */
+static int loaded_python(void) {
+    int (*is_initialized)(void) = (int (*)(void))dlsym(RTLD_DEFAULT, "Py_IsInitialized");
+    if (!is_initialized)
+        return 0;
+    int *utf8_mode = (int *)dlsym(RTLD_DEFAULT, "Py_UTF8Mode");
+    if (utf8_mode && !is_initialized())
+        *utf8_mode = 1;
+    return 1;
+}
+
+/* 1 when the process has the C API now (it had it, or we loaded it), else 0 with `looked` filled. */
+static int ensure_python(char *looked, size_t size, char *error, size_t esize) {
+    looked[0] = error[0] = '\0';
+    if (dlsym(RTLD_DEFAULT, "Py_IsInitialized"))
+        return 1; /* a Python process (static or dynamic), or libpython already global */
+
+    char loaded[PATH_MAX] = "";
+    if (dl_iterate_phdr(find_loaded_libpython, loaded) && loaded[0]) {
+        /* the host loaded a libpython privately: make that same one global, load nothing new */
+        if (dlopen(loaded, RTLD_NOW | RTLD_GLOBAL | RTLD_NOLOAD) && dlsym(RTLD_DEFAULT, "Py_IsInitialized"))
+            return 1;
+    }
+
+    const char *chosen = getenv(ENV_LIBPYTHON);
+    if (chosen && chosen[0]) {
+        snprintf(looked, size, "$%s=%s", ENV_LIBPYTHON, chosen);
+        if (dlopen(chosen, RTLD_NOW | RTLD_GLOBAL) && loaded_python())
+            return 1;
+        const char *why = dlerror();
+        snprintf(error, esize, "%s", why ? why : "it does not export the Python C API");
+        return 0;
+    }
+
+    /* the build machine's Python, then this version and others by soname on the library search path */
+    const char *versions[] = {BUILD_PYTHON_VERSION, "3.14", "3.13", "3.12", "3.11", "3.10"};
+    char candidates[8][64 + PATH_MAX];
+    size_t count = 0;
+    if (BUILD_LIBPYTHON[0])
+        snprintf(candidates[count++], sizeof candidates[0], "%s", BUILD_LIBPYTHON);
+    for (size_t i = 0; i < sizeof versions / sizeof versions[0]; ++i) {
+        if (i > 0 && strcmp(versions[i], BUILD_PYTHON_VERSION) == 0)
+            continue;
+        snprintf(candidates[count++], sizeof candidates[0], "libpython%s.so.1.0", versions[i]);
+    }
+    size_t used = 0;
+    for (size_t i = 0; i < count; ++i) {
+        used += snprintf(looked + used, used < size ? size - used : 0, "%s%s", i ? ", " : "", candidates[i]);
+        if (dlopen(candidates[i], RTLD_NOW | RTLD_GLOBAL) && loaded_python())
+            return 1;
+    }
+    return 0;
+}
+
+static int load_real(char *error, size_t esize) {
+    if (real_library)
+        return 1;
+    char path[PATH_MAX];
+    own_path(path, sizeof path);
+    char *slash = strrchr(path, '/');
+    if (!slash) {
+        snprintf(error, esize, "cannot tell where this library is (dladdr gave %s)", path);
+        return 0;
+    }
+    snprintf(slash + 1, sizeof path - (size_t)(slash + 1 - path), "%s", REAL_LIBRARY);
+    void *lib = dlopen(path, RTLD_NOW | RTLD_LOCAL);
+    if (!lib) {
+        const char *why = dlerror();
+        snprintf(error, esize, "%s", why ? why : path);
+        return 0;
+    }
+#define LOOKUP(ret, name, args)                                                  \
+    real_##name = (ret(*) args)dlsym(lib, #name);                                \
+    if (!real_##name) {                                                          \
+        snprintf(error, esize, "%s has no %s", path, #name);                     \
+        dlclose(lib);                                                            \
+        return 0;                                                                \
+    }
+    FMI_FUNCTIONS(LOOKUP)
+    real_library = lib;
+    return 1;
+}
+
+__attribute__((destructor)) static void unload_real(void) {
+    if (real_library)
+        dlclose(real_library);
+    real_library = NULL;
+}
+
+/* "file:///a%20b/res" -> "/a b/res"; also file:/path and file://localhost/path.  NULL if not a file URI. */
+static char *uri_to_path(const char *uri) {
+    const char *p;
+    if (strncmp(uri, "file://localhost/", 17) == 0)
+        p = uri + 16;
+    else if (strncmp(uri, "file:///", 8) == 0)
+        p = uri + 7;
+    else if (strncmp(uri, "file:/", 6) == 0 && uri[6] != '/')
+        p = uri + 5;
+    else
+        return NULL;
+    char *out = malloc(strlen(p) + 1), *o = out;
+    if (!out)
+        return NULL;
+    for (; *p; ++p) {
+        if (p[0] == '%' && p[1] && p[2] && strchr("0123456789abcdefABCDEF", p[1]) &&
+            strchr("0123456789abcdefABCDEF", p[2])) {
+            char hex[3] = {p[1], p[2], 0};
+            *o++ = (char)strtol(hex, NULL, 16);
+            p += 2;
+        } else {
+            *o++ = *p;
+        }
+    }
+    *o = '\0';
+    return out;
+}
+
+/* ---- the FMI API ------------------------------------------------------------- */
+
+EXPORT const char *fmi2GetTypesPlatform(void) { return "default"; }
+
+EXPORT const char *fmi2GetVersion(void) { return "2.0"; }
+
+EXPORT fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType, fmi2String fmuGUID,
+                                     fmi2String fmuResourceLocation, const fmi2CallbackFunctions *functions,
+                                     fmi2Boolean visible, fmi2Boolean loggingOn) {
+    char looked[2048], error[1024], self_path[PATH_MAX];
+    own_path(self_path, sizeof self_path);
+    const char *base = strrchr(self_path, '/');
+    base = base ? base + 1 : self_path;
+
+    pthread_mutex_lock(&load_lock);
+    int have_python = ensure_python(looked, sizeof looked, error, sizeof error);
+    int have_real = have_python && load_real(error, sizeof error);
+    pthread_mutex_unlock(&load_lock);
+    if (!have_python) {
+        if (error[0])
+            report(functions, instanceName,
+                   "%s: cannot load the Python that %s names (%s); set %s to the path of a Python 3 shared "
+                   "library, e.g. the output of: python3 -c \"import sysconfig as s; "
+                   "print(s.get_config_var('LIBDIR') + '/' + s.get_config_var('INSTSONAME'))\"",
+                   base, ENV_LIBPYTHON, error, ENV_LIBPYTHON);
+        else
+            report(functions, instanceName,
+                   "%s: this pythonfmu FMU needs a Python 3 shared library (libpython) and found none "
+                   "(looked for: %s); set %s to its path, e.g. the output of: python3 -c \"import sysconfig "
+                   "as s; print(s.get_config_var('LIBDIR') + '/' + s.get_config_var('INSTSONAME'))\"",
+                   base, looked, ENV_LIBPYTHON);
+        return NULL;
+    }
+    if (!have_real) {
+        report(functions, instanceName, "%s: cannot load pythonfmu's binary: %s", base, error);
+        return NULL;
+    }
+
+    char *path = fmuResourceLocation ? uri_to_path(fmuResourceLocation) : NULL;
+    if (!path) {
+        report(functions, instanceName, "%s: fmuResourceLocation %s is not a file: URI", base,
+               fmuResourceLocation ? fmuResourceLocation : "(null)");
+        return NULL;
+    }
+    if (strstr(path, "%20")) { /* pythonfmu would turn it into a space */
+        report(functions, instanceName, "%s: the FMU's folder %s contains \"%%20\", which pythonfmu cannot read; "
+               "extract it elsewhere", base, path);
+        free(path);
+        return NULL;
+    }
+    Instance *self = calloc(1, sizeof *self);
+    size_t n = strlen(path);
+    char *location = malloc(n + 8);
+    if (!self || !location) {
+        free(self);
+        free(location);
+        free(path);
+        return NULL;
+    }
+    memcpy(location, "file://", 7);
+    memcpy(location + 7, path, n + 1);
+    free(path);
+    if (functions)
+        self->host = *functions;
+    self->inner = self->host;
+    self->inner.logger = inner_logger;
+    self->inner.componentEnvironment = self;
+    self->real = real_fmi2Instantiate(instanceName, fmuType, fmuGUID, location, &self->inner, visible, loggingOn);
+    free(location);
+    if (!self->real) {
+        free(self);
+        return NULL;
+    }
+    return self;
+}
+
+EXPORT void fmi2FreeInstance(fmi2Component c) {
+    if (!c)
+        return;
+    real_fmi2FreeInstance(REAL(c));
+    free(c);
+}
+
+/* Every other function: unwrap the component and forward. */
+#define FORWARD(ret, name, params, ...) \
+    EXPORT ret name params { return c ? real_##name(REAL(c), __VA_ARGS__) : fmi2Error; }
+#define FORWARD0(ret, name) \
+    EXPORT ret name(fmi2Component c) { return c ? real_##name(REAL(c)) : fmi2Error; }
+
+FORWARD(fmi2Status, fmi2SetDebugLogging, (fmi2Component c, fmi2Boolean on, size_t n, const fmi2String cat[]), on, n, cat)
+FORWARD(fmi2Status, fmi2SetupExperiment,
+        (fmi2Component c, fmi2Boolean tol_defined, fmi2Real tol, fmi2Real start, fmi2Boolean stop_defined,
+         fmi2Real stop),
+        tol_defined, tol, start, stop_defined, stop)
+FORWARD0(fmi2Status, fmi2EnterInitializationMode)
+FORWARD0(fmi2Status, fmi2ExitInitializationMode)
+FORWARD0(fmi2Status, fmi2Terminate)
+FORWARD0(fmi2Status, fmi2Reset)
+FORWARD0(fmi2Status, fmi2CancelStep)
+FORWARD(fmi2Status, fmi2GetReal, (fmi2Component c, const fmi2ValueReference vr[], size_t n, fmi2Real v[]), vr, n, v)
+FORWARD(fmi2Status, fmi2GetInteger, (fmi2Component c, const fmi2ValueReference vr[], size_t n, fmi2Integer v[]), vr, n, v)
+FORWARD(fmi2Status, fmi2GetBoolean, (fmi2Component c, const fmi2ValueReference vr[], size_t n, fmi2Boolean v[]), vr, n, v)
+FORWARD(fmi2Status, fmi2GetString, (fmi2Component c, const fmi2ValueReference vr[], size_t n, fmi2String v[]), vr, n, v)
+FORWARD(fmi2Status, fmi2SetReal, (fmi2Component c, const fmi2ValueReference vr[], size_t n, const fmi2Real v[]), vr, n, v)
+FORWARD(fmi2Status, fmi2SetInteger, (fmi2Component c, const fmi2ValueReference vr[], size_t n, const fmi2Integer v[]), vr, n, v)
+FORWARD(fmi2Status, fmi2SetBoolean, (fmi2Component c, const fmi2ValueReference vr[], size_t n, const fmi2Boolean v[]), vr, n, v)
+FORWARD(fmi2Status, fmi2SetString, (fmi2Component c, const fmi2ValueReference vr[], size_t n, const fmi2String v[]), vr, n, v)
+FORWARD(fmi2Status, fmi2GetFMUstate, (fmi2Component c, fmi2FMUstate *s), s)
+FORWARD(fmi2Status, fmi2SetFMUstate, (fmi2Component c, fmi2FMUstate s), s)
+FORWARD(fmi2Status, fmi2FreeFMUstate, (fmi2Component c, fmi2FMUstate *s), s)
+FORWARD(fmi2Status, fmi2SerializedFMUstateSize, (fmi2Component c, fmi2FMUstate s, size_t *n), s, n)
+FORWARD(fmi2Status, fmi2SerializeFMUstate, (fmi2Component c, fmi2FMUstate s, fmi2Byte b[], size_t n), s, b, n)
+FORWARD(fmi2Status, fmi2DeSerializeFMUstate, (fmi2Component c, const fmi2Byte b[], size_t n, fmi2FMUstate *s), b, n, s)
+FORWARD(fmi2Status, fmi2GetDirectionalDerivative,
+        (fmi2Component c, const fmi2ValueReference u[], size_t nu, const fmi2ValueReference k[], size_t nk,
+         const fmi2Real dk[], fmi2Real du[]),
+        u, nu, k, nk, dk, du)
+FORWARD(fmi2Status, fmi2SetRealInputDerivatives,
+        (fmi2Component c, const fmi2ValueReference vr[], size_t n, const fmi2Integer order[], const fmi2Real v[]),
+        vr, n, order, v)
+FORWARD(fmi2Status, fmi2GetRealOutputDerivatives,
+        (fmi2Component c, const fmi2ValueReference vr[], size_t n, const fmi2Integer order[], fmi2Real v[]),
+        vr, n, order, v)
+FORWARD(fmi2Status, fmi2DoStep, (fmi2Component c, fmi2Real t, fmi2Real h, fmi2Boolean no_prior), t, h, no_prior)
+FORWARD(fmi2Status, fmi2GetStatus, (fmi2Component c, const fmi2StatusKind k, fmi2Status *v), k, v)
+FORWARD(fmi2Status, fmi2GetRealStatus, (fmi2Component c, const fmi2StatusKind k, fmi2Real *v), k, v)
+FORWARD(fmi2Status, fmi2GetIntegerStatus, (fmi2Component c, const fmi2StatusKind k, fmi2Integer *v), k, v)
+FORWARD(fmi2Status, fmi2GetBooleanStatus, (fmi2Component c, const fmi2StatusKind k, fmi2Boolean *v), k, v)
+FORWARD(fmi2Status, fmi2GetStringStatus, (fmi2Component c, const fmi2StatusKind k, fmi2String *v), k, v)
