@@ -38,8 +38,6 @@ import uuid
 import zipfile
 from pathlib import Path
 
-import pythonfmu
-
 #: modelIdentifier -> slave script in fmu_src/.
 FMUS = {
     "RoverPlant": "rover_plant.py",
@@ -78,6 +76,8 @@ def _package_files(name):
 
 def build_hash(script):
     """Content hash of everything that goes into one FMU's Python code."""
+    import pythonfmu
+
     digest = hashlib.sha256()
     digest.update(f"pythonfmu {pythonfmu.__version__}\n".encode())
     digest.update(Path(__file__).read_bytes())
@@ -123,10 +123,18 @@ def build_libpython():
     return str(path) if path.is_file() else ""
 
 
+class BuildError(RuntimeError):
+    """A build that cannot be done: one line (or the compiler's own output) saying why."""
+
+
 def _compiler():
     """The C compiler command, as a list, or None."""
     if os.environ.get("CC"):
-        return shlex.split(os.environ["CC"])
+        command = shlex.split(os.environ["CC"])
+        if not command or shutil.which(command[0]) is None:
+            raise BuildError(f"$CC is {os.environ['CC']!r}, which is not a command found on PATH; "
+                             f"unset it or name a C compiler")
+        return command
     for name in ("cc", "gcc"):
         if shutil.which(name):
             return [name]
@@ -149,7 +157,7 @@ def compile_loader(out_dir):
                f'-DBUILD_PYTHON_VERSION="{version}"', "-o", str(out), str(LOADER_SOURCE), "-ldl", "-lpthread"]
     proc = subprocess.run(command, capture_output=True, text=True)
     if proc.returncode != 0:
-        raise RuntimeError(f"compiling {LOADER_SOURCE.name} failed ({' '.join(command)}):\n{proc.stderr.strip()}")
+        raise BuildError(f"compiling {LOADER_SOURCE.name} failed ({' '.join(command)}):\n{proc.stderr.strip()}")
     return out.read_bytes()
 
 
@@ -164,7 +172,7 @@ def install_loader(fmu, dest):
     """Copy the pythonfmu FMU ``fmu`` to ``dest`` with the loader as its Linux binary; return ``dest``.
 
     For pythonfmu FMUs built elsewhere (rover-cosim's own get it at build time).
-    Raises RuntimeError without a C compiler.
+    Raises BuildError without a C compiler.
     """
     with zipfile.ZipFile(fmu) as zin:
         infos = [i for i in zin.infolist() if not i.filename.endswith("/")]
@@ -175,7 +183,7 @@ def install_loader(fmu, dest):
     with tempfile.TemporaryDirectory(prefix="rover_cosim_loader_") as tmp:
         loader = compile_loader(tmp)
     if loader is None:
-        raise RuntimeError(NO_COMPILER_NOTE)
+        raise BuildError(NO_COMPILER_NOTE)
     _swap_in_loader(entries, match.group(1), loader)
     with zipfile.ZipFile(dest, "w", zipfile.ZIP_DEFLATED) as zout:
         for name in sorted(entries):
@@ -218,6 +226,8 @@ def build_one(model_identifier, out_dir, loader=None):
     ``loader``: the compiled loader's bytes (see :func:`compile_loader`), or None
     to keep pythonfmu's binary alone.
     """
+    import pythonfmu
+
     script = _source_dir() / FMUS[model_identifier]
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
@@ -247,7 +257,7 @@ def build(out_dir, names=None, log=None):
     proc = subprocess.run([sys.executable, "-m", "rover_cosim_build.build_fmus", "--out", str(out_dir), *names],
                           capture_output=True, text=True)
     if proc.returncode != 0:
-        raise RuntimeError(f"building {', '.join(names)} failed:\n{proc.stderr.strip()}")
+        raise BuildError(f"building {', '.join(names)} failed: {proc.stderr.strip()}")
     if log is not None:
         for line in proc.stderr.splitlines():
             if line.startswith("note: "):
@@ -264,8 +274,11 @@ def main(argv=None):
     unknown = [n for n in args.names if n not in FMUS]
     if unknown:
         parser.error(f"unknown FMU {', '.join(unknown)}; known: {', '.join(FMUS)}")
-    with tempfile.TemporaryDirectory(prefix="rover_cosim_loader_") as tmp:
-        loader = compile_loader(tmp)
+    try:
+        with tempfile.TemporaryDirectory(prefix="rover_cosim_loader_") as tmp:
+            loader = compile_loader(tmp)
+    except BuildError as exc:
+        parser.exit(1, f"{exc}\n")
     if loader is None:
         print(NO_COMPILER_NOTE, file=sys.stderr)
     for name in args.names or FMUS:

@@ -454,6 +454,8 @@ COMMANDS = {"build": _cmd_build, "run": _cmd_run, "export": _cmd_export, "plot":
 
 
 def main(argv=None):
+    from rover_cosim_build.build_fmus import BuildError
+
     from .components import FMUError, StepFailed
     from .scenario import ConfigError
 
@@ -474,6 +476,9 @@ def main(argv=None):
     except StepFailed as exc:  # during initialization: the FMU rejected a parameter
         print(f"rover-cosim: {exc}", file=sys.stderr)
         return EXIT_USAGE if exc.function == "initialization" else EXIT_FAILED
+    except BuildError as exc:
+        print(f"rover-cosim: {exc}", file=sys.stderr)
+        return EXIT_FAILED
     except KeyboardInterrupt:
         print("rover-cosim: interrupted", file=sys.stderr)
         return EXIT_INTERRUPTED

@@ -77,3 +77,45 @@ def test_controller_fmu_in_plain_fmpy(controller_fmu):
     assert_allclose(res["z1"], -1.0)
     assert_allclose(res["theta_des"], 0.0, atol=1e-12)
     assert res["v_L_cmd"][-1] > 0.1 and abs(res["v_L_cmd"][-1] - res["v_R_cmd"][-1]) < 1e-12
+
+
+def test_without_a_c_compiler_the_build_works_and_says_what_it_gave_up(tmp_path, plant_fmu):
+    """No cc/gcc on PATH and no $CC: pythonfmu's binary alone, a note on stderr, still a valid FMU."""
+    import os
+    import subprocess
+
+    empty = tmp_path / "no-compiler-here"
+    empty.mkdir()
+    env = {k: v for k, v in os.environ.items() if k != "CC"}
+    env["PATH"] = str(empty)
+    out = tmp_path / "fmus"
+    p = subprocess.run([sys.executable, "-m", "rover_cosim_build.build_fmus", "--out", str(out), "RoverPlant"],
+                       capture_output=True, text=True, env=env, timeout=120)
+    assert p.returncode == 0, p.stderr
+    assert p.stderr.strip() == build_fmus.NO_COMPILER_NOTE
+    fmu = out / "RoverPlant.fmu"
+    with zipfile.ZipFile(fmu) as plain, zipfile.ZipFile(plant_fmu) as loaded:
+        assert f"binaries/linux64/{build_fmus.PYTHONFMU_BINARY}" not in plain.namelist()
+        # the loader-less FMU's binary is pythonfmu's, the one that sits beside the loader
+        assert plain.read("binaries/linux64/RoverPlant.so") == \
+            loaded.read(f"binaries/linux64/{build_fmus.PYTHONFMU_BINARY}")
+    assert validate_fmu(str(fmu)) == []
+    check = subprocess.run([sys.executable, "-c", "import sys; from fmpy import simulate_fmu; "
+                            "r = simulate_fmu(sys.argv[1], stop_time=1, output_interval=0.1, "
+                            "start_values={'v_L_cmd': 0.1, 'v_R_cmd': 0.1}, output=['x']); print(r['x'][-1])",
+                            str(fmu)], capture_output=True, text=True, timeout=120)
+    assert check.returncode == 0, check.stderr
+    assert abs(float(check.stdout) - 0.1) < 1e-12
+
+
+def test_a_compiler_named_by_cc_that_does_not_exist_is_one_line(tmp_path):
+    import os
+    import subprocess
+
+    env = dict(os.environ, CC="no-such-cc")
+    p = subprocess.run([sys.executable, "-m", "rover_cosim.cli", "build", "--out", str(tmp_path)],
+                       capture_output=True, text=True, env=env, timeout=120)
+    assert p.returncode == 1
+    assert p.stderr.strip().endswith("$CC is 'no-such-cc', which is not a command found on PATH; "
+                                     "unset it or name a C compiler")
+    assert len(p.stderr.strip().splitlines()) == 1 and "Traceback" not in p.stderr
