@@ -81,9 +81,34 @@ _CALLOC, _FREE = _libc_memory()
 _SINKS = {}
 
 
-def _logger(env, instance_name, status, category, message):
+def message_text(raw, first_argument=None):
+    """An FMU's log message as text.  It is data, never formatted with arguments.
+
+    FMI calls the message a printf format, but formatting an FMU's text with
+    arguments it may not have passed crashes the host (pythonfmu passes its
+    messages as the format, and one holding "%s" is enough).  So the message is
+    read as printf would with no arguments: "%%" is a '%', and any other
+    conversion stays as it is written (rover-cosim's loader escapes the '%' of
+    pythonfmu's messages this way).  One exception: the common idiom
+    ``logger(..., "%s", text)``, a message that is exactly "%s", is the string
+    passed as the first variadic argument, ``first_argument``.
+    """
+    if raw == b"%s" and first_argument:
+        raw = ctypes.string_at(first_argument)
+    text = raw.decode("utf-8", "replace") if raw else ""
+    return text.replace("%%", "%") if "%" in text else text
+
+
+#: The FMI 2.0 logger as rover-cosim receives it: the five fixed arguments and the
+#: first variadic one (on x86-64 and AArch64 Linux a variadic call passes it where a
+#: sixth integer or pointer parameter goes; it is read only for a message of "%s").
+_LOGGER_TYPE = ctypes.CFUNCTYPE(None, ctypes.c_void_p, ctypes.c_char_p, ctypes.c_int, ctypes.c_char_p,
+                                ctypes.c_char_p, ctypes.c_void_p)
+
+
+def _logger(env, instance_name, status, category, message, first_argument):
     name = instance_name.decode("utf-8", "replace") if instance_name else "?"
-    text = message.decode("utf-8", "replace") if message else ""
+    text = message_text(message, first_argument)
     log.log(_LEVEL.get(status, logging.INFO), "[%s] %s", name, text)
     component = _SINKS.get(name)
     if component is not None:
@@ -91,22 +116,22 @@ def _logger(env, instance_name, status, category, message):
         component.worst_status = max(component.worst_status, status)
 
 
+_LOGGER = _LOGGER_TYPE(_logger)
+
+
 def _make_callbacks():
     """One FMI 2.0 callback structure for every instance.
 
-    fmpy's logger proxy (which formats printf-style messages in C, since
-    variadic arguments cannot reach ctypes) keeps a single Python logger
-    globally, so messages are routed to their instance by instance name.
+    The logger is called as a variadic C function; on the platforms FMI 2.0 binaries
+    exist for, a callback that takes the five fixed arguments receives them
+    correctly.  fmpy's logger proxy is not used: it formats the message with
+    vsnprintf and arguments the FMU may not have passed (see :func:`message_text`).
+    Messages are routed to their instance by instance name.
     """
     callbacks = fmi2CallbackFunctions()
-    callbacks.logger = fmi2CallbackLoggerTYPE(_logger)
+    callbacks.logger = ctypes.cast(_LOGGER, fmi2CallbackLoggerTYPE)
     callbacks.allocateMemory = fmi2CallbackAllocateMemoryTYPE(_CALLOC)
     callbacks.freeMemory = fmi2CallbackFreeMemoryTYPE(_FREE)
-    try:
-        from fmpy.logging import addLoggerProxy
-        addLoggerProxy(ctypes.byref(callbacks))
-    except Exception:  # pragma: no cover - platform without the proxy library
-        pass
     return callbacks
 
 

@@ -219,3 +219,32 @@ def test_sidecar_says_how_to_rerun_the_case(tmp_path, plant_fmu, controller_fmu)
     assert (meta["algorithm"], meta["step"], meta["output_interval"]) == ("jacobi", 0.0005, 0.01)
     assert (meta["start_time"], meta["stop_time"], meta["status"], meta["reason"]) == (0.0, 0.5, "complete", None)
     assert meta["path"] == "III" and meta["start"] == "reference"
+
+
+@pytest.mark.parametrize("verbose", [[], ["-v"]], ids=["quiet", "verbose"])
+@pytest.mark.parametrize("loader", [False, True], ids=["pythonfmu binary", "rover-cosim loader"])
+def test_a_log_message_with_printf_conversions_is_text(tmp_path, request, plant_fmu, verbose, loader):
+    """A pythonfmu FMU logging "bad %s%s%s value %n at t = 100%": the master shows it, never formats it.
+
+    fmpy's logger proxy would vsnprintf it with arguments that are not there, and crash.
+    """
+    fmu = request.getfixturevalue("faulty_fmu_with_loader" if loader else "faulty_fmu")
+    p = cli(*verbose, "run", "--plant", plant_fmu, "--controller", fmu, "--set", "controller.mode=3",
+            "--stop-time", "1.5")
+    assert p.returncode == 0, p.stderr
+    if verbose:
+        assert "bad %s%s%s value %n at t = 100%" in p.stderr
+    assert "tracking error" in p.stdout
+
+
+def test_message_text_is_printf_with_no_arguments():
+    import ctypes
+
+    from rover_cosim.components import message_text
+
+    assert message_text(b"plain") == "plain"
+    assert message_text(b"100%% done, %s left %d") == "100% done, %s left %d"
+    text = ctypes.create_string_buffer(b"the string argument")
+    assert message_text(b"%s", ctypes.addressof(text)) == "the string argument"
+    assert message_text(b"%s", None) == "%s"
+    assert message_text(None) == ""

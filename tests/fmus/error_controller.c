@@ -3,6 +3,7 @@
  * OK, Discard and Fatal).  It has IntegralController's ports: inputs vr 0..8
  * (x_d, y_d, xdot_d, ydot_d, xddot_d, yddot_d, x, y, theta), outputs vr 9, 10
  * (v_L_cmd, v_R_cmd = 0.1 m/s).  Functions it does not need return fmi2Error. */
+#include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
 
@@ -68,8 +69,9 @@ EXPORT fmi2Status fmi2SetReal(fmi2Component c, const fmi2ValueReference vr[], si
 EXPORT fmi2Status fmi2DoStep(fmi2Component c, fmi2Real t, fmi2Real h, fmi2Boolean noSetPrior) {
     Instance *inst = c;
     if (t + h > 1.0 + 1e-12) {
-        inst->cb->logger(inst->cb->componentEnvironment, inst->name, fmi2Error, "logStatusError",
-                         "deliberate error at t = %g", t);
+        char text[64];   /* formatted here, handed over with the common "%s" idiom */
+        snprintf(text, sizeof text, "deliberate error at t = %g", t);
+        inst->cb->logger(inst->cb->componentEnvironment, inst->name, fmi2Error, "logStatusError", "%s", text);
         return fmi2Error;
     }
     return fmi2OK;
