@@ -19,6 +19,20 @@ class UsageError(Exception):
     pass
 
 
+#: The stop-signal watch of the running command (run and sweep), see rover_cosim.signals.
+_STOP = {}
+#: Commands that supervise simulation processes: they record signals instead of raising them.
+_SUPERVISING = ("run", "sweep")
+
+
+class Terminated(BaseException):
+    """SIGTERM or SIGHUP in a command that does not supervise runs: stop like Ctrl-C does."""
+
+    def __init__(self, signum):
+        super().__init__(signum)
+        self.signum = signum
+
+
 class _Parser(argparse.ArgumentParser):
     def error(self, message):
         raise UsageError(f"{self.prog}: {message}")
@@ -29,6 +43,16 @@ def _float(text):
         return float(text)
     except ValueError:
         raise argparse.ArgumentTypeError(f"{text!r} is not a number") from None
+
+
+def _seconds(text):
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} is not a number") from None
+    if not (math.isfinite(value) and value > 0):
+        raise argparse.ArgumentTypeError(f"{text} is out of range: must be a finite number of seconds > 0")
+    return value
 
 
 def _time_scale(text):
@@ -106,7 +130,11 @@ def build_parser():
                        description="Run trajectory source -> controller FMU -> plant FMU -> controller, "
                                    "print a summary and optionally write a CSV with a JSON sidecar.")
     _add_run_options(p)
-    p.add_argument("--out", type=Path, metavar="FILE.csv", help="write the results here (and FILE.json beside it)")
+    p.add_argument("--out", type=Path, metavar="FILE.csv",
+                   help="stream the results here (and write FILE.json beside it); its folder is created if "
+                        "missing, but not that folder's parents")
+    p.add_argument("--timeout", type=_seconds, metavar="SECONDS",
+                   help="stop the run when it has taken this long (wall clock): it fails, keeping its rows")
     p.add_argument("--system", type=Path, metavar="FILE.ssp",
                    help="run this SSP (e.g. from `rover-cosim export --format ssp`) instead of --path/--plant/...: "
                         "FMUs, parameters, connections, step and stop time come from the file; "
@@ -260,32 +288,58 @@ def _note_unused_guidance(case):
 def _run_keeping_results(run, progress):
     """Call run() -> (result, metrics, metadata); a failed run still returns what it computed.
 
-    Returns (result, metrics, metadata, exit code).
+    Returns (result, metrics, metadata, exit code): 1 for a failed run, 128 + the
+    signal number for an interrupted one.
     """
     from .master import SimulationFailed
+    from .signals import exit_status
 
     try:
         return (*run(), EXIT_OK)
     except SimulationFailed as exc:
-        return exc.result, exc.metrics, exc.metadata, EXIT_FAILED
+        signum = getattr(exc, "stop_signal", None)
+        code = exit_status(signum) if exc.result.status == "interrupted" and signum else \
+            EXIT_INTERRUPTED if exc.result.status == "interrupted" else EXIT_FAILED
+        return exc.result, exc.metrics, exc.metadata, code
     finally:
         progress.done()
 
 
-def _write_results(out, result, meta):
-    """Write the CSV and its sidecar, if --out was given."""
-    from .results import write_csv, write_sidecar
+def _check_results_out(args):
+    """--out of run: checked (and its folder made) before anything runs."""
+    from .outputs import results_file
 
-    if out is not None:
-        write_csv(out, result.columns, result.data)
-        write_sidecar(out, meta)
+    if args.out is not None:
+        args.out = results_file(args.out)
+
+
+def _supervised(job, args, progress):
+    from .supervise import run_supervised
+
+    return lambda: run_supervised(job, csv_path=args.out, timeout=args.timeout, progress=progress,
+                                  stop_signals=_STOP.get("signals"))
+
+
+def _report_outcome(args, result, meta, code):
+    """Write the sidecar (the CSV is in place already), say where the results are and how the run ended."""
+    from .results import sidecar_path, write_sidecar
+
+    if args.out is not None:
+        write_sidecar(args.out, meta)
+        print(f"results           {args.out} ({result.rows} rows), metadata {sidecar_path(args.out)}")
+    if code != EXIT_OK:
+        kept = f"; {result.rows} rows up to t = {result.last_row[0]:.6g} s kept in {args.out}" \
+            if args.out is not None and result.rows and result.last_row else ""
+        print(f"rover-cosim: simulation {result.status}: {result.reason}{kept}", file=sys.stderr)
 
 
 def _cmd_run(args):
-    from .scenario import prepare, run_case
+    from .scenario import prepare
+    from .supervise import CaseJob
 
     if args.system is not None:
         return _cmd_run_system(args)
+    _check_results_out(args)
     config = _config_from(args)
     case = prepare(config, log=lambda msg: print(msg, file=sys.stderr))
     _note_unused_guidance(case)
@@ -296,17 +350,9 @@ def _cmd_run(args):
               f"the wheels will saturate (--time-scale auto gives {case.auto_time_scale:g}). Running anyway.",
               file=sys.stderr)
     progress = _Progress(case.stop_time)
-    result, metrics, meta, code = _run_keeping_results(lambda: run_case(case, progress=progress), progress)
-    _write_results(args.out, result, meta)
+    result, metrics, meta, code = _run_keeping_results(_supervised(CaseJob(case), args, progress), progress)
     print(summary(case, metrics, result))
-    if args.out is not None:
-        print(f"results           {args.out} ({len(result.data)} rows), metadata {Path(args.out).with_suffix('.json')}")
-    if result.status == "interrupted":
-        code = EXIT_INTERRUPTED
-    if code != EXIT_OK:
-        kept = f"; {len(result.data)} rows up to t = {result.data[-1, 0]:.6g} s kept in {args.out}" \
-            if args.out is not None and len(result.data) else ""
-        print(f"rover-cosim: simulation {result.status}: {result.reason}{kept}", file=sys.stderr)
+    _report_outcome(args, result, meta, code)
     return code
 
 
@@ -317,35 +363,34 @@ _SYSTEM_REPLACES = {"path": "I", "time_scale": "auto", "guidance": "tracking", "
 
 def _cmd_run_system(args):
     from .scenario import parse_set
-    from .ssp import load_ssp, run_system
+    from .ssp import load_ssp, resolve_system
+    from .supervise import SystemJob
 
     given = [f"--{k.replace('_', '-')}" for k, d in _SYSTEM_REPLACES.items() if getattr(args, k) != d]
     if given:
         raise UsageError(f"rover-cosim run: {', '.join(given)} cannot be combined with --system "
                          f"(the SSP file defines the FMUs and their parameters)")
+    _check_results_out(args)
     sets = {}
     for text in args.set:
         inst, param, value = parse_set(text)
         sets.setdefault(inst, {})[param] = value
     with load_ssp(args.system) as system:
-        progress = _Progress(args.stop_time or system.stop_time or 0.0)
-        result, metrics, meta, code = _run_keeping_results(
-            lambda: run_system(system, step=args.step, stop_time=args.stop_time, output_interval=args.output_interval,
-                               algorithm=args.algorithm, sets=sets, progress=progress), progress)
+        run = resolve_system(system, step=args.step, stop_time=args.stop_time, output_interval=args.output_interval,
+                             algorithm=args.algorithm, sets=sets)
+        progress = _Progress(run.stop_time)
+        result, metrics, meta, code = _run_keeping_results(_supervised(SystemJob(run), args, progress), progress)
     meta["system"] = str(Path(args.system).resolve())
-    _write_results(args.out, result, meta)
     lines = [f"system {args.system}, {args.algorithm}, h = {meta['step']:g} s, {result.steps} steps "
              f"to t = {result.end_time:.6g} s"]
     if metrics is not None:
         lines += _metrics_lines(metrics)
-    lines.append("final             " + ", ".join(f"{c} = {result.data[-1, i]:.17g}" for i, c in
-                                                   enumerate(result.columns) if c in ("x", "y", "theta")))
+    if result.last_row is not None:
+        lines.append("final             " + ", ".join(f"{c} = {result.last_row[i]:.17g}" for i, c in
+                                                       enumerate(result.columns) if c in ("x", "y", "theta")))
     lines.append(f"wall time         {result.wall_time:.2f} s")
     print("\n".join(lines))
-    if args.out is not None:
-        print(f"results           {args.out} ({len(result.data)} rows), metadata {Path(args.out).with_suffix('.json')}")
-    if code != EXIT_OK:
-        print(f"rover-cosim: simulation {result.status}: {result.reason}", file=sys.stderr)
+    _report_outcome(args, result, meta, code)
     return code
 
 
@@ -453,11 +498,50 @@ COMMANDS = {"build": _cmd_build, "run": _cmd_run, "export": _cmd_export, "plot":
             "report": _cmd_report, "sweep": _cmd_sweep}
 
 
+def _raise_terminated(signum, frame):
+    raise Terminated(signum)
+
+
+def _dispatch(args):
+    """Run the command with its signal handling.
+
+    run and sweep record SIGINT, SIGTERM and SIGHUP (rover_cosim.signals) and stop
+    their simulation processes themselves; the other commands stop where they
+    are, as on Ctrl-C.  Either way the handlers are set here, whatever this
+    process inherited (a parent that ignores SIGINT must not make Ctrl-C do nothing).
+    """
+    import signal
+    import threading
+
+    from .signals import StopSignals
+
+    if threading.current_thread() is not threading.main_thread():
+        return COMMANDS[args.command](args)
+    if args.command in _SUPERVISING:
+        with StopSignals() as stop:
+            _STOP["signals"] = stop
+            try:
+                return COMMANDS[args.command](args)
+            finally:
+                _STOP.pop("signals", None)
+    previous = {s: signal.signal(s, h) for s, h in ((signal.SIGINT, signal.default_int_handler),
+                                                     (signal.SIGTERM, _raise_terminated),
+                                                     (signal.SIGHUP, _raise_terminated))}
+    try:
+        return COMMANDS[args.command](args)
+    finally:
+        for s, h in previous.items():
+            signal.signal(s, h)
+
+
 def main(argv=None):
     from rover_cosim_build.build_fmus import BuildError
 
     from .components import FMUError, StepFailed
+    from .outputs import OutputPathError
     from .scenario import ConfigError
+    from .signals import exit_status
+    from .supervise import SimulationError, UnsafeTempDir
 
     parser = build_parser()
     try:
@@ -469,8 +553,8 @@ def main(argv=None):
         if args.command is None:
             parser.print_help()
             return EXIT_USAGE
-        return COMMANDS[args.command](args)
-    except (UsageError, ConfigError, FMUError) as exc:
+        return _dispatch(args)
+    except (UsageError, ConfigError, FMUError, OutputPathError, UnsafeTempDir) as exc:
         print(f"rover-cosim: {exc}" if not str(exc).startswith("rover-cosim") else str(exc), file=sys.stderr)
         return EXIT_USAGE
     except StepFailed as exc:  # during initialization: the FMU rejected a parameter
@@ -479,9 +563,16 @@ def main(argv=None):
     except BuildError as exc:
         print(f"rover-cosim: {exc}", file=sys.stderr)
         return EXIT_FAILED
+    except SimulationError as exc:
+        print(f"rover-cosim: {exc}", file=sys.stderr)
+        return EXIT_FAILED
     except KeyboardInterrupt:
-        print("rover-cosim: interrupted", file=sys.stderr)
+        print("rover-cosim: interrupted (Ctrl-C)", file=sys.stderr)
         return EXIT_INTERRUPTED
+    except Terminated as exc:
+        from .signals import describe
+        print(f"rover-cosim: interrupted ({describe(exc.signum)})", file=sys.stderr)
+        return exit_status(exc.signum)
     except OSError as exc:
         print(f"rover-cosim: {exc.strerror or exc}: {exc.filename or ''}".rstrip(": "), file=sys.stderr)
         return EXIT_FAILED

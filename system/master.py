@@ -10,7 +10,10 @@ own current time.
 
 At every output point the master first gives every component its inputs from
 the current outputs (so that outputs with direct feed-through are consistent),
-then records one row of all outputs at t_k.
+then records one row of all outputs at t_k into a *sink*: rows in memory
+(:class:`ArraySink`, the default) or streamed to a CSV file
+(:class:`rover_cosim.results.CsvSink`), written out at least every chunk of at
+most :data:`CHUNK` steps.
 
 The master knows no robot: the ports it exchanges come from the connections,
 and per-step statistics are left to a ``monitor``.
@@ -27,17 +30,28 @@ from .components import FMUComponent, FMUError, StepFailed, check_module_names
 from .diagram import split_port
 
 ALGORITHMS = ("gauss-seidel", "jacobi")
-#: At most this many steps between checks for Ctrl-C.
+#: At most this many steps between checks for a stop request, and between writes of recorded rows.
 CHUNK = 1000
+#: At most this many communication steps in one run (about 230 days of stepping at 20 us per step).
+MAX_STEPS = 10 ** 12
+
+
+#: What a stop request says, by signal.
+SIGNAL_NAMES = {signal.SIGINT: "Ctrl-C", signal.SIGTERM: "SIGTERM", signal.SIGHUP: "SIGHUP"}
+
+
+def stop_reason(signum):
+    return f"interrupted ({SIGNAL_NAMES.get(signum, signal.Signals(signum).name)})"
 
 
 def _catch_sigint(flag):
-    """Turn the first Ctrl-C into a flag the loop checks between chunks.
+    """In-process runs: turn the first Ctrl-C into a stop request the loop checks between chunks.
 
     A KeyboardInterrupt raised inside an FMU's Python code would make pythonfmu
     return fmi2Fatal and kill the instance; a flag lets the run stop cleanly,
     with every instance still able to terminate.  A second Ctrl-C interrupts at once.
     Returns a function restoring the previous handler.  No-op off the main thread.
+    (Supervised runs, see :mod:`rover_cosim.supervise`, own their signals and pass ``stop``.)
     """
     if threading.current_thread() is not threading.main_thread():
         return lambda: None
@@ -58,7 +72,12 @@ class RunResult:
     columns : list of str
         ``time`` first, then every output, named by port (``instance.port``
         where a port name is not unique).
-    data : numpy.ndarray, shape (rows, len(columns))
+    data : numpy.ndarray, shape (rows, len(columns)), or None
+        The rows, when they were kept in memory (None when streamed to a file).
+    rows : int
+        Rows recorded.
+    last_row : list of float, or None
+        The last row recorded.
     status : {"complete", "failed", "interrupted"}
     reason : str or None
     steps : int
@@ -69,9 +88,12 @@ class RunResult:
         Seconds spent stepping (initialization excluded).
     """
 
-    def __init__(self, columns, data, status, reason, steps, end_time, wall_time, sources):
+    def __init__(self, columns, data, status, reason, steps, end_time, wall_time, sources, rows=None,
+                 last_row=None):
         self.columns = columns
         self.data = data
+        self.rows = len(data) if rows is None else rows
+        self.last_row = (list(data[-1]) if data is not None and len(data) else None) if last_row is None else last_row
         self.status = status
         self.reason = reason
         self.steps = steps
@@ -96,9 +118,22 @@ class SimulationFailed(Exception):
         self.result = result
 
 
+class TooManySteps(ValueError):
+    """A run or an output interval that needs more steps than a run may have."""
+
+
+def _whole_count(ratio, what):
+    if not math.isfinite(ratio) or abs(ratio) > MAX_STEPS:
+        raise TooManySteps(f"{what} would need {ratio:.3g} steps; a run has at most {MAX_STEPS:.0e}")
+    return round(ratio)
+
+
 def steps_between(start, stop, h):
-    """Number of steps of size h from start to stop; stop must be a whole number of steps (1e-9 slack)."""
-    n = round((stop - start) / h)
+    """Number of steps of size h from start to stop; stop must be a whole number of steps (1e-9 slack).
+
+    Raises ValueError (:class:`TooManySteps` beyond :data:`MAX_STEPS`).
+    """
+    n = _whole_count((stop - start) / h, f"stop time {stop!r} with step {h!r}")
     if n < 1 or abs(start + n * h - stop) > 1e-9 * max(1.0, abs(stop)):
         raise ValueError(f"stop time {stop!r} is not a whole number of steps of {h!r} from {start!r}")
     return n
@@ -106,21 +141,55 @@ def steps_between(start, stop, h):
 
 def interval_steps(output_interval, h):
     """The output interval as a whole number of steps."""
-    m = round(output_interval / h)
+    m = _whole_count(output_interval / h, f"output interval {output_interval!r} with step {h!r}")
     if m < 1 or abs(m * h - output_interval) > 1e-9 * max(output_interval, h):
         raise ValueError(f"output interval {output_interval!r} is not a whole multiple of the step {h!r}")
     return m
 
 
+class ArraySink:
+    """Recorded rows kept in memory, in blocks (nothing is allocated for rows not yet recorded)."""
+
+    BLOCK = 4096
+
+    def __init__(self):
+        self._blocks, self._block, self._n, self.rows, self.last = [], None, 0, 0, None
+
+    def open(self, columns):
+        self._width = len(columns)
+
+    def append(self, values):
+        if self._block is None or self._n == len(self._block):
+            self._block = np.empty((self.BLOCK, self._width))
+            self._blocks.append(self._block)
+            self._n = 0
+        self._block[self._n] = values
+        self._n += 1
+        self.rows += 1
+        self.last = values
+
+    def flush(self):
+        pass
+
+    def close(self):
+        pass
+
+    def data(self):
+        if not self._blocks:
+            return np.empty((0, getattr(self, "_width", 0)))
+        full = self._blocks[:-1] + [self._blocks[-1][:self._n]]
+        return full[0] if len(full) == 1 else np.concatenate(full)
+
+
 class _Recorder:
-    """Rows of every output of every component, in a preallocated array.
+    """Rows of every output of every component, handed to a sink.
 
     Columns are named by port, or ``instance.port`` where a port name is not
     unique.  ``before(t)`` runs first at each sample: it hands every component
     its inputs, so that outputs with direct feed-through match the time.
     """
 
-    def __init__(self, comps, rows, before):
+    def __init__(self, comps, sink, before):
         counts = {}
         for comp in comps.values():
             for p in comp.outputs:
@@ -134,8 +203,8 @@ class _Recorder:
                 col = p if counts[p] == 1 else f"{name}.{p}"
                 self.columns.append(col)
                 self.sources[col] = f"{name}.{p}"
-        self._data = np.empty((rows, len(self.columns)))
-        self._row = 0
+        self.sink = sink
+        sink.open(self.columns)
         self._before = before
 
     def record(self, t):
@@ -143,11 +212,7 @@ class _Recorder:
         values = [t]
         for read in self._readers:
             values.extend(read(t))
-        self._data[self._row] = values
-        self._row += 1
-
-    def rows(self):
-        return self._data[:self._row]
+        self.sink.append(values)
 
 
 class Master:
@@ -199,7 +264,7 @@ class Master:
         return comps
 
     def run(self, stop_time, step, start_time=0.0, output_interval=None, algorithm="gauss-seidel",
-            monitor=None, progress=None):
+            monitor=None, progress=None, sink=None, stop=None, on_chunk=None):
         """Run from ``start_time`` to ``stop_time`` with communication step ``step``.
 
         Parameters
@@ -213,6 +278,16 @@ class Master:
             t0 and after every step.
         progress : callable, optional
             ``progress(k, n)`` about a hundred times per run.
+        sink : optional
+            Where recorded rows go (default: an :class:`ArraySink`, kept in
+            ``RunResult.data``); ``flush()`` is called after every chunk.
+        stop : list, optional
+            A stop request: the run ends, status ``interrupted``, at the end of
+            the chunk in which a signal number is appended to it.  Without it, an
+            in-process run on the main thread takes the first Ctrl-C as one.
+        on_chunk : callable, optional
+            ``on_chunk(k)`` whenever the recorded rows have been flushed, at least
+            every CHUNK steps (k: steps done).
 
         Returns
         -------
@@ -232,12 +307,13 @@ class Master:
         m = interval_steps(output_interval if output_interval is not None else step, step)
         comps = self._create()
         try:
-            return self._run(comps, n, m, start_time, stop_time, step, algorithm, monitor, progress)
+            return self._run(comps, n, m, start_time, stop_time, step, algorithm, monitor, progress,
+                             sink if sink is not None else ArraySink(), stop, on_chunk)
         finally:
             for comp in reversed(list(comps.values())):
                 comp.close()
 
-    def _run(self, comps, n, m, t0, stop_time, h, algorithm, monitor, progress):
+    def _run(self, comps, n, m, t0, stop_time, h, algorithm, monitor, progress, sink, stop, on_chunk):
         diagram = self.diagram
         for comp in comps.values():
             comp.initialize(t0, stop_time)
@@ -256,7 +332,7 @@ class Master:
                     inputs[di] = sa[si]
                 comp.push(t)
 
-        recorder = _Recorder(comps, rows=n // m + 2, before=transfer_all)
+        recorder = _Recorder(comps, sink, before=transfer_all)
         record = recorder.record
 
         for comp in order:
@@ -282,13 +358,17 @@ class Master:
         pulls = [comp.pull for comp in order]
         k = 0
         status, reason = "complete", None
-        interrupted = []
-        restore = _catch_sigint(interrupted)
+        if stop is None:
+            interrupted = []
+            restore = _catch_sigint(interrupted)
+        else:
+            interrupted, restore = stop, (lambda: None)
+        flushed = 0
         started = _time.perf_counter()
         try:
-            for stop in chunk_ends():
+            for end in chunk_ends():
                 if algorithm == "gauss-seidel":
-                    for k in range(k, stop):
+                    for k in range(k, end):
                         t = t0 + k * h
                         for advance, inputs, mv in steppers:
                             for di, sa, si in mv:
@@ -297,7 +377,7 @@ class Master:
                         if monitor is not None:
                             update()
                 else:
-                    for k in range(k, stop):
+                    for k in range(k, end):
                         t = t0 + k * h
                         for push, inputs, mv in pushes:
                             for di, sa, si in mv:
@@ -309,25 +389,33 @@ class Master:
                             pull(t)
                         if monitor is not None:
                             update()
-                k = stop
-                recorded = stop % m == 0 or stop == n
+                k = end
+                recorded = end % m == 0 or end == n
                 if recorded:
-                    record(t0 + stop * h)
+                    record(t0 + end * h)
                 if interrupted:
                     if not recorded:  # every component finished step k: a consistent last row
-                        record(t0 + stop * h)
+                        record(t0 + end * h)
                     raise KeyboardInterrupt
+                if end - flushed >= CHUNK or end == n:
+                    sink.flush()
+                    flushed = end
+                    if on_chunk is not None:
+                        on_chunk(end)
                 if progress is not None:
-                    progress(stop, n)
+                    progress(end, n)
         except StepFailed as exc:
             status, reason = "failed", str(exc)
         except KeyboardInterrupt:
-            status, reason = "interrupted", f"interrupted (Ctrl-C) at t = {t0 + k * h:.9g} s"
+            signum = interrupted[0] if interrupted else signal.SIGINT
+            status, reason = "interrupted", f"{stop_reason(signum)} at t = {t0 + k * h:.9g} s"
         finally:
             restore()
+            sink.flush()
         wall = _time.perf_counter() - started
-        result = RunResult(recorder.columns, recorder.rows(), status, reason, k, t0 + k * h, wall,
-                           recorder.sources)
+        data = sink.data() if isinstance(sink, ArraySink) else None
+        result = RunResult(recorder.columns, data, status, reason, k, t0 + k * h, wall, recorder.sources,
+                           rows=sink.rows, last_row=sink.last)
         if status != "complete":
             raise SimulationFailed(reason, result)
         return result

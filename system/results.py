@@ -31,6 +31,7 @@ class TrackingMetrics:
         self.v_max = v_max
         self._limit = v_max * (1.0 - SATURATION_TOL)
         self._state = None
+        self._restored = None
 
     def attach(self, refs):
         """Bind to the exchanged values ``{port: (array, index)}``; sets ``self.update``.
@@ -80,8 +81,19 @@ class TrackingMetrics:
 
     def _read(self):
         if self._state is None:
-            return 0, 0, 0.0, 0.0, 0.0, 0.0, 0.0
+            return self._restored or (0, 0, 0.0, 0.0, 0.0, 0.0, 0.0)
         return self._state()
+
+    def state(self):
+        """The running sums and maxima, as a tuple of plain numbers (see :meth:`from_state`)."""
+        return tuple(self._read())
+
+    @classmethod
+    def from_state(cls, v_max, state):
+        """Metrics as they were when ``state()`` was taken (e.g. in another process)."""
+        metrics = cls(v_max)
+        metrics._restored = tuple(state)
+        return metrics
 
     @property
     def samples(self):
@@ -127,6 +139,43 @@ class TrackingMetrics:
             "saturated_fraction": self.saturated_fraction,
             "samples": self.samples,
         }
+
+
+def csv_header(columns):
+    """The header line of a results CSV: quoted names."""
+    return ",".join('"' + c.replace('"', '""') + '"' for c in columns) + "\n"
+
+
+class CsvSink:
+    """A master sink (see :class:`rover_cosim.master.ArraySink`): rows streamed to a results CSV.
+
+    ``file`` is an open text file.  The header is written at ``open``; rows are
+    formatted as they are recorded and written, whole lines only, at every
+    ``flush()`` (the master flushes at least every CHUNK steps), so the rows in
+    memory never exceed one chunk's.  Same bytes as :func:`write_csv`.
+    """
+
+    def __init__(self, file):
+        self.file = file
+        self.rows = 0
+        self.last = None
+        self._pending = []
+
+    def open(self, columns):
+        self._format = ",".join(["%.17g"] * len(columns)) + "\n"
+        self.file.write(csv_header(columns))
+        self.file.flush()
+
+    def append(self, values):
+        self._pending.append(self._format % tuple(values))
+        self.rows += 1
+        self.last = values
+
+    def flush(self):
+        if self._pending:
+            self.file.write("".join(self._pending))
+            self._pending.clear()
+        self.file.flush()
 
 
 def write_csv(path, columns, data):

@@ -140,27 +140,65 @@ def load_ssp(path):
         raise
 
 
-def run_system(system, step=None, stop_time=None, output_interval=None, algorithm="gauss-seidel",
-               sets=None, progress=None):
-    """Run an :class:`SSPSystem` with our master.
+@dataclass
+class SystemRun:
+    """An SSP system with its step, stop time, output interval and algorithm resolved (see :func:`resolve_system`)."""
+
+    diagram: Diagram
+    start_time: float
+    stop_time: float
+    step: float
+    output_interval: float
+    algorithm: str
+    v_max: float            # of the plant, when the system has Figure 3's plant and trajectory; else None
+    meta: dict
+
+    @property
+    def steps(self):
+        return round((self.stop_time - self.start_time) / self.step)
+
+    def make_metrics(self):
+        from .results import TrackingMetrics
+        return TrackingMetrics(self.v_max) if self.v_max is not None else None
+
+    def metadata(self, result, metrics):
+        meta = dict(self.meta, status=result.status, reason=result.reason, steps=result.steps,
+                    end_time=result.end_time)
+        if metrics is not None:
+            meta["metrics"] = metrics.as_dict()
+        return meta
+
+    def run(self, progress=None, sink=None, stop=None, on_chunk=None, metrics=None):
+        """Run in this process; return (RunResult, metrics or None, metadata).  Raises SimulationFailed."""
+        from .master import Master, SimulationFailed
+
+        if metrics is None:
+            metrics = self.make_metrics()
+        try:
+            result = Master(self.diagram).run(self.stop_time, self.step, start_time=self.start_time,
+                                              output_interval=self.output_interval, algorithm=self.algorithm,
+                                              monitor=metrics, progress=progress, sink=sink, stop=stop,
+                                              on_chunk=on_chunk)
+        except SimulationFailed as exc:
+            exc.metrics = metrics
+            exc.metadata = self.metadata(exc.result, metrics)
+            raise
+        return result, metrics, self.metadata(result, metrics)
+
+
+def resolve_system(system, step=None, stop_time=None, output_interval=None, algorithm="gauss-seidel", sets=None):
+    """Check an :class:`SSPSystem`'s run settings against the options; return a :class:`SystemRun`.
 
     ``step`` and ``stop_time`` default to the file's; ``sets`` ({instance: {param: value}})
     overrides its parameter bindings.  Tracking metrics are kept when the system has
     ``plant`` and ``trajectory`` instances with Figure 3's ports.
 
-    Returns
-    -------
-    (RunResult, TrackingMetrics or None, metadata dict)
-
     Raises
     ------
     ConfigError
         Step or stop time missing or inconsistent.
-    SimulationFailed
-        With ``.metrics`` and ``.metadata`` attached.
     """
-    from .master import Master, SimulationFailed, interval_steps, steps_between
-    from .results import TrackingMetrics
+    from .master import interval_steps, steps_between
     from .scenario import DEFAULT_ROWS, ConfigError, parameter_defaults
 
     diagram = system.diagram
@@ -175,14 +213,15 @@ def run_system(system, step=None, stop_time=None, output_interval=None, algorith
             raise ConfigError(f"{name} = {value!r} is out of range: must be a finite number > 0")
     try:
         n = steps_between(system.start_time, stop, step)
-    except ValueError:
+    except ValueError as exc:
         raise ConfigError(f"stop time {stop!r} is not a whole number of steps of {step!r} "
-                          f"from {system.start_time!r}") from None
+                          f"from {system.start_time!r}" if "whole number" in str(exc) else str(exc)) from None
     interval = max(1, round(n / DEFAULT_ROWS)) * step if output_interval is None else output_interval
     try:
         interval_steps(interval, step)
-    except ValueError:
-        raise ConfigError(f"output interval {interval!r} is not a whole multiple of the step {step!r}") from None
+    except ValueError as exc:
+        raise ConfigError(f"output interval {interval!r} is not a whole multiple of the step {step!r}"
+                          if "whole multiple" in str(exc) else str(exc)) from None
     for inst, values in (sets or {}).items():
         try:
             diagram.instance(inst).parameters.update(values)
@@ -190,25 +229,33 @@ def run_system(system, step=None, stop_time=None, output_interval=None, algorith
             raise ConfigError(f"--set {inst}.*: the system has no instance {inst!r}; it has "
                               f"{', '.join(i.name for i in diagram.instances)}") from None
 
-    metrics = None
+    v_max = None
     names = {i.name for i in diagram.instances}
     if {"plant", "trajectory"} <= names:
         plant = diagram.instance("plant")
         v_max = plant.parameters.get("v_max", parameter_defaults(plant.fmu).get("v_max"))
-        if v_max is not None:
-            metrics = TrackingMetrics(v_max)
     meta = {"start_time": system.start_time, "stop_time": stop, "step": step, "output_interval": interval,
             "algorithm": algorithm,
             "parameters": {i.name: dict(i.parameters) for i in diagram.instances},
             "connections": [list(c) for c in diagram.connections]}
-    try:
-        result = Master(diagram).run(stop, step, start_time=system.start_time, output_interval=interval,
-                                     algorithm=algorithm, monitor=metrics, progress=progress)
-    except SimulationFailed as exc:
-        exc.metrics = metrics
-        exc.metadata = dict(meta, status=exc.result.status, reason=exc.result.reason)
-        raise
-    meta.update(status=result.status, reason=result.reason, steps=result.steps, end_time=result.end_time)
-    if metrics is not None:
-        meta["metrics"] = metrics.as_dict()
-    return result, metrics, meta
+    return SystemRun(diagram, system.start_time, stop, step, interval, algorithm, v_max, meta)
+
+
+def run_system(system, step=None, stop_time=None, output_interval=None, algorithm="gauss-seidel",
+               sets=None, progress=None):
+    """Run an :class:`SSPSystem` with our master, in this process (see :func:`resolve_system`).
+
+    Returns
+    -------
+    (RunResult, TrackingMetrics or None, metadata dict)
+
+    Raises
+    ------
+    ConfigError
+        Step or stop time missing or inconsistent.
+    SimulationFailed
+        With ``.metrics`` and ``.metadata`` attached.
+    """
+    run = resolve_system(system, step=step, stop_time=stop_time, output_interval=output_interval,
+                         algorithm=algorithm, sets=sets)
+    return run.run(progress=progress)

@@ -53,18 +53,15 @@ def test_fault_mid_run_keeps_rows_and_frees_everything(tmp_path, plant_fmu, faul
 
 
 def test_ctrl_c_keeps_partial_results(tmp_path, plant_fmu, controller_fmu):
+    from processes import lines_in, part_file, start, wait_until
+
     out = tmp_path / "r.csv"
     tmpdir = tmp_path / "tmp"
     tmpdir.mkdir()
-    proc = subprocess.Popen([sys.executable, "-m", "rover_cosim.cli", "run", "--plant", str(plant_fmu),
-                             "--controller", str(controller_fmu), "--stop-time", "2000", "--out", str(out)],
-                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
-                            env={**os.environ, "TMPDIR": str(tmpdir)})
-    # wait until both FMUs are extracted (the run is about to step), then let it step a while
-    deadline = time.monotonic() + 60
-    while len(list(tmpdir.glob("rover_cosim_*"))) < 2 and time.monotonic() < deadline and proc.poll() is None:
-        time.sleep(0.1)
-    time.sleep(2.0)
+    proc = start("run", "--plant", plant_fmu, "--controller", controller_fmu, "--stop-time", "2000",
+                 "--output-interval", "0.01", "--out", out, env={**os.environ, "TMPDIR": str(tmpdir)})
+    # the run is stepping once rows reach its results file
+    wait_until(lambda: lines_in(part_file(out, proc.pid)) > 3, "rows in the results file", proc)
     proc.send_signal(signal.SIGINT)
     stdout, stderr = proc.communicate(timeout=60)
     assert proc.returncode == 130, stderr

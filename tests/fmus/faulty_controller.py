@@ -8,11 +8,19 @@ at ``fail_time``:
 * mode 2: outputs NaN on v_L_cmd (the plant must refuse it);
 * mode 3: logs a warning whose text holds printf conversions ("%s%s%s %n") and goes on
   (a host that reads the message as a format string crashes);
+* mode 4: ends its process with os._exit(3);
+* mode 5: crashes its process (reads address 0: SIGSEGV);
+* mode 6: never returns from do_step (sleeps for ever);
+* mode 7: kills its process with SIGKILL.
 
 pythonfmu 0.7.0 cannot return fmi2Error from do_step: only OK, Discard (a falsy
 return) and Fatal (an exception).  Each failure is logged before it happens.
 """
+import ctypes
 import math
+import os
+import signal
+import time
 
 from pythonfmu import Fmi2Causality, Fmi2Slave, Fmi2Variability, Integer, Real
 from pythonfmu.enums import Fmi2Status
@@ -48,4 +56,13 @@ class FaultyController(Fmi2Slave):
             if self.mode == 3 and not self._warned:
                 self._warned = True
                 self.log("bad %s%s%s value %n at t = 100%", Fmi2Status.warning)
+            if self.mode == 4:
+                os._exit(3)
+            if self.mode == 5:
+                ctypes.string_at(0)
+            if self.mode == 6:
+                while True:
+                    time.sleep(60)
+            if self.mode == 7:
+                os.kill(os.getpid(), signal.SIGKILL)
         return True
