@@ -17,7 +17,12 @@ never simulate.
 Conventions, the same in every figure:
 
 - the error axes are symmetric-log, linear within +/- ``ERROR_LINTHRESH`` m,
-  so that 1e-7 m and 4 m errors read on one kind of axis;
+  so that 1e-7 m and 4 m errors read on one kind of axis; an error of one sign
+  gets that side only;
+- maxima quoted in legends are the run's per-step metrics from the sidecar
+  (``TrackingMetrics``, every communication step), not maxima of the recorded
+  rows; without a sidecar they are the rows' maxima, and say so;
+- errors below ``ROUND_OFF_M`` are labelled round-off;
 - theta is the plant's continuous (unwrapped) heading; theta_des, which the
   controller computes with atan2 in (-pi, pi], is unwrapped and shifted by a
   whole number of turns to start within pi of theta.  The controller itself
@@ -48,6 +53,13 @@ PANELS = (
 FORMATS = ("png", "svg", "pdf")
 #: Symlog error axes are linear within +/- this, m.
 ERROR_LINTHRESH = 1e-7
+#: Position errors below this are labelled round-off, m.  The paths are 2 m in
+#: amplitude, where doubles are spaced 4.4e-16 m apart; a lap of 5e4-1e5 steps
+#: on an exact equilibrium (path I, tracking) ends at 6e-15 m.  1e-12 m is over
+#: 2000 such spacings.
+ROUND_OFF_M = 1e-12
+#: Sidecar metric of each error panel (TrackingMetrics, every step).
+PEAK_METRIC = {"z1": "max_abs_z1_m", "z2": "max_abs_z2_m", "error": "max_error_m"}
 REQUIRED_COLUMNS = ("time", "x_d", "y_d", "theta_des", "x", "y", "theta", "v_L", "v_R")
 
 COLORS = {"desired": "0.15", "actual": "#1f5fbf", "v_L": "#1f5fbf", "v_R": "#c0392b", "limit": "0.45"}
@@ -128,6 +140,29 @@ class Run:
     @property
     def path(self):
         return self.metadata.get("path")
+
+    @property
+    def row_stride(self):
+        """Communication steps between recorded rows, from the sidecar (None without one)."""
+        step, interval = self.metadata.get("step"), self.metadata.get("output_interval")
+        if not step or not interval:
+            return None
+        return max(1, round(interval / step))
+
+    def sampling(self):
+        """How the rows sample the run, for a label: 'every step', 'rows every 27 steps' or 'recorded rows'."""
+        stride = self.row_stride
+        if stride == 1:
+            return "every step"
+        return f"rows every {stride} steps" if stride else "recorded rows"
+
+    def peak(self, key, values):
+        """(max |values|, over what) for a label: the per-step metric if the sidecar has it, else the rows'."""
+        metrics = self.metadata.get("metrics") or {}
+        metric = PEAK_METRIC.get(key)
+        if metric in metrics and metrics[metric] is not None and math.isfinite(metrics[metric]):
+            return float(metrics[metric]), "every step"
+        return float(np.max(np.abs(values))), self.sampling()
 
     @property
     def v_max(self):
@@ -222,31 +257,65 @@ def draw_y(ax, run, compact=False):
     _draw_signal(ax, run, "y", "y_d", "y")
 
 
-def _draw_error(ax, run, name, actual, desired, symbol, compact=False):
-    from matplotlib.ticker import SymmetricalLogLocator, NullFormatter
+def _error_limits(z, peak):
+    """Symlog limits and labelled ticks of an error axis: the decade above the peak, one side if z has one sign.
 
-    t = run["time"]
-    z = run[name] if name in run.columns else run[actual] - run[desired]
-    peak = float(np.max(np.abs(z)))
-    note = " (inside the linear band, invisible here)" if peak < 0.05 * ERROR_LINTHRESH else ""
-    ax.plot(t, z, color=COLORS["actual"],
-            label=f"${symbol} = {actual} - {actual}_d$, max $|{symbol}|$ = {_fmt_m(peak)}{note}")
-    # the decade above the peak (at least 10 linthresh)
+    The top is the decade above ``peak`` (at least 10 linthresh).  When the drawn
+    values stay on one side of the linear band (nothing beyond it on the other
+    side), the axis shows that side and the band only.
+    """
     top = 10.0 ** math.ceil(math.log10(max(peak, 10 * ERROR_LINTHRESH)) - 1e-12)
-    ax.set_yscale("symlog", linthresh=ERROR_LINTHRESH, linscale=0.6)
-    ax.set_ylim(-top, top)
     decades = int(round(math.log10(top / ERROR_LINTHRESH)))
     # a labelled tick every decade up to 4 decades, else every other one, counted down
     # from the top; +/- linthresh itself is left unlabelled (it would collide with 0)
     stride = 1 if decades <= 4 else 2
     ticks = sorted(ERROR_LINTHRESH * 10.0 ** k for k in range(decades, 0, -stride))
-    ax.set_yticks([-v for v in reversed(ticks)] + [0.0] + ticks)
+    lo, hi = float(np.min(z)), float(np.max(z))
+    beyond_band = peak >= ERROR_LINTHRESH
+    if beyond_band and lo >= -ERROR_LINTHRESH:
+        return (-ERROR_LINTHRESH, top), [0.0] + ticks, "positive"
+    if beyond_band and hi <= ERROR_LINTHRESH:
+        return (-top, ERROR_LINTHRESH), [-v for v in reversed(ticks)] + [0.0], "negative"
+    return (-top, top), [-v for v in reversed(ticks)] + [0.0] + ticks, None
+
+
+def _draw_error(ax, run, name, actual, desired, symbol, compact=False):
+    from matplotlib.ticker import SymmetricalLogLocator, NullFormatter
+
+    t = run["time"]
+    z = run[name] if name in run.columns else run[actual] - run[desired]
+    peak, over = run.peak(name, z)
+    drawn = run.sampling()
+    (bottom, top), ticks, side = _error_limits(z, peak)
+    label = (f"${symbol} = {actual} - {actual}_d$ ({drawn}): max $|{symbol}|$ = {_fmt_m(peak)}"
+             + ("" if over == drawn else f" over {over}"))
+    if side:
+        label += f"\n${symbol}$ {'≥' if side == 'positive' else '≤'} 0 throughout: the {side} side of the axis only"
+    ax.plot(t, z, color=COLORS["actual"], label=label)
+    ax.set_yscale("symlog", linthresh=ERROR_LINTHRESH, linscale=0.6)
+    ax.set_ylim(bottom, top)
+    ax.set_yticks(ticks)
     ax.yaxis.set_minor_locator(SymmetricalLogLocator(linthresh=ERROR_LINTHRESH, base=10, subs=[1.0]))
     ax.yaxis.set_minor_formatter(NullFormatter())
     ax.axhspan(-ERROR_LINTHRESH, ERROR_LINTHRESH, color="0.92", zorder=0, lw=0)
     ax.set_xlabel("t (s)")
     ax.set_ylabel(f"${symbol}$ (m)\nsymlog, linear within ±{ERROR_LINTHRESH:.0e} (shaded)")
     ax.set_xlim(t[0], t[-1])
+    note = None
+    if peak < ROUND_OFF_M:
+        scale = float(np.max(np.abs(run[desired])))
+        if scale > 0:
+            spacing = float(np.spacing(scale))
+            ulps = f"; {peak / spacing:.0f} × {spacing:.1e} m, the spacing of doubles at {scale:.3g} m"
+        else:
+            ulps = ""
+        note = (f"max $|{symbol}|$ = {_fmt_m(peak)} over {over}:\nround-off (below {ROUND_OFF_M:.0e} m{ulps}).\n"
+                f"At this scale the curve lies on 0.")
+    elif peak < 0.05 * ERROR_LINTHRESH:
+        note = f"max $|{symbol}|$ = {_fmt_m(peak)} over {over}:\ninside the linear band, the curve lies on 0"
+    if note:
+        ax.text(0.5, 0.95, note, transform=ax.transAxes, ha="center", va="top", fontsize=7 if compact else 8,
+                bbox=dict(boxstyle="round,pad=0.3", fc="white", ec="0.7", alpha=0.95), zorder=5)
     # below the axes: an error curve can fill the whole plot
     ax.legend(loc="upper center", bbox_to_anchor=(0.5, -0.2 if compact else -0.17))
 
@@ -418,14 +487,23 @@ def plot_overview(run, out, fmt, path, v_max, dpi):
 
 #: Decades below the top that the reference-comparison axis shows.
 DECADES_SHOWN = 5
+#: Decades above the data kept free for the legend.
+LEGEND_DECADES = 2
+REFERENCE_SIZE = (6.0, 5.2)
 
 
 def plot_reference(run, reference, out, fmt="png", dpi=DEFAULT_DPI, floor=1e-17):
-    """Co-simulation against the continuous-time loop: both tracking errors and their distance, log axis.
+    """Co-simulation against the continuous-time loop, log axes, two panels.
 
-    ``reference`` is the dict of :func:`rover_cosim.reference.simulate_reference`,
-    sampled at ``run["time"]``.  The axis shows DECADES_SHOWN decades (not below
-    ``floor``); smaller values, such as the exact zero at t = 0, are drawn at its bottom edge.
+    Above: the tracking error of the co-simulation and of the continuous-time
+    loop; below: the distance between the two robots (on paths II and III it
+    nearly equals the co-simulation's error, so one panel would hide one curve
+    under the other).  ``reference`` is the dict of
+    :func:`rover_cosim.reference.simulate_reference`, sampled at ``run["time"]``,
+    so the continuous loop and the distance are known at the recorded rows only;
+    the co-simulation's maximum is the per-step metric when the sidecar has it.
+    Both panels show DECADES_SHOWN decades (not below ``floor``); smaller values,
+    such as the exact zero at t = 0, are drawn at the bottom edge.
     """
     import matplotlib
     matplotlib.use("Agg")
@@ -435,29 +513,41 @@ def plot_reference(run, reference, out, fmt="png", dpi=DEFAULT_DPI, floor=1e-17)
     cosim = np.hypot(run["x"] - run["x_d"], run["y"] - run["y_d"])
     cont = np.hypot(reference["x"] - run["x_d"], reference["y"] - run["y_d"])
     gap = np.hypot(run["x"] - reference["x"], run["y"] - reference["y"])
+    drawn = run.sampling()
+    peak, over = run.peak("error", cosim)
+    h = run.metadata.get("step")
+    cosim_label = ("co-simulation $|p - p_d|$" + (f", h = {1e3 * h:g} ms" if h else "")
+                   + f": max {_fmt_m(peak)} over {over}"
+                   + ("" if over == drawn else f" ({_fmt_m(float(cosim.max()))} at the rows drawn)"))
+    at_rows = "" if drawn == "every step" else f" ({drawn})"
+    panels = (
+        ((cosim, dict(color=COLORS["actual"], lw=ACTUAL_LW, alpha=0.75), cosim_label),
+         (cont, dict(color=COLORS["desired"], ls="--", lw=1.0),
+          f"continuous-time loop $|p_{{ref}} - p_d|$: max {_fmt_m(float(cont.max()))} at the rows{at_rows}")),
+        ((gap, dict(color=COLORS["v_R"], lw=1.0),
+          f"distance $|p - p_{{ref}}|$: max {_fmt_m(float(gap.max()))} at the rows{at_rows}"),),
+    )
+    top = max(peak, float(cont.max()), float(gap.max()), 10 * floor)
+    top = 10.0 ** math.ceil(math.log10(top) - 1e-12)
+    bottom = max(floor, top * 10.0 ** -DECADES_SHOWN)   # lower values are drawn at the bottom edge
+    round_off = f": all below {ROUND_OFF_M:.0e} m, round-off" if top <= ROUND_OFF_M else ""
+    titles = (f"tracking error of each loop{round_off}", f"distance between the two robots{round_off}")
     with plt.rc_context(STYLE):
-        fig, ax = plt.subplots(figsize=SINGLE_SIZE)
-        h = run.metadata.get("step")
-        series = []
-        for values, style, label in (
-                (cosim, dict(color=COLORS["actual"], lw=ACTUAL_LW, alpha=0.75),
-                 "co-simulation $|p - p_d|$" + (f", h = {1e3 * h:g} ms" if h else "")),
-                (cont, dict(color=COLORS["desired"], ls="--", lw=1.0), "continuous-time loop $|p_{ref} - p_d|$"),
-                (gap, dict(color=COLORS["v_R"], lw=1.0), "distance $|p - p_{ref}|$")):
-            series.append((values, style, label))
-        top = max(float(cosim.max()), float(cont.max()), float(gap.max()), 10 * floor)
-        top = 10.0 ** math.ceil(math.log10(top) - 1e-12)
-        bottom = max(floor, top * 10.0 ** -DECADES_SHOWN)   # lower values are drawn at the bottom edge
-        for values, style, label in series:
-            ax.plot(t, np.maximum(values, bottom), label=f"{label}, max {_fmt_m(float(values.max()))}", **style)
-        ax.set_yscale("log")
-        ax.set_ylim(bottom, top)
-        ax.set_xlim(t[0], t[-1])
-        ax.set_xlabel("t (s)")
-        ax.set_ylabel("distance (m), log scale")
-        path = run.path
-        ax.set_title(_title(path, None, "co-simulation against the continuous-time loop", run.metadata))
-        ax.legend(loc="upper center", bbox_to_anchor=(0.5, -0.17), ncol=1)
+        fig, axes = plt.subplots(2, 1, figsize=REFERENCE_SIZE, sharex=True, layout="constrained")
+        for ax, series, ylabel, title in zip(axes, panels, ("tracking error (m)", "distance (m)"), titles):
+            for values, style, label in series:
+                ax.plot(t, np.maximum(values, bottom), label=label, **style)
+            ax.set_yscale("log")
+            # two decades of headroom above the data for the legend
+            ax.set_ylim(bottom, top * 10.0 ** LEGEND_DECADES)
+            ax.set_yticks([10.0 ** k for k in range(round(math.log10(bottom)), round(math.log10(top)) + 1)])
+            ax.set_xlim(t[0], t[-1])
+            ax.set_ylabel(f"{ylabel}, log scale")
+            ax.set_title(title, fontsize=8.5)
+            ax.legend(loc="upper center", ncol=1, fontsize=7.5)
+        axes[1].set_xlabel("t (s)")
+        fig.suptitle(_title(run.path, None, "co-simulation against the continuous-time loop", run.metadata),
+                     fontsize=9)
         _save(fig, out, fmt, dpi)
         plt.close(fig)
     return Path(out)
