@@ -91,6 +91,7 @@ def run_one(path, config, step=0.001, fmus=None, log=None):
     ref_distance = float(np.max(np.hypot(result["x"] - ref["x"], result["y"] - ref["y"])))
     ref_error = float(np.max(np.hypot(ref["x"] - result["x_d"], ref["y"] - result["y_d"])))
     m = metrics.as_dict()
+    stride = max(1, round(case.output_interval / step))
     row = {
         "path": path,
         "configuration": config.key,
@@ -114,7 +115,15 @@ def run_one(path, config, step=0.001, fmus=None, log=None):
         "reference_max_error_m": ref_error,
         "robot_travel_m": _travel(result["x"], result["y"]),
         "target_travel_m": _travel(result["x_d"], result["y_d"]),
+        "row_stride": stride,
+        "wheel_speed_spread_m_s": _spread(result["v_L"], result["v_R"]),
     }
+    if stride == 1:   # quantities that need every step
+        row["heading_reversals"] = heading_reversals(result["time"], result["theta"], result["theta_des"],
+                                                     result["omega"])
+        row["gap_sign_changes_s"] = [float(result["time"][j])
+                                     for j, _ in gap_sign_changes(result["theta"], result["theta_des"])]
+        row["spin_fraction"] = spin_fraction(result["v_L"], result["v_R"], m["v_max_m_s"])
     row["claim_holds"] = claim_holds(row)
     # The plots need only what a sidecar carries; leave out machine-specific paths.
     meta = {k: v for k, v in meta.items() if k != "fmus"}
@@ -126,6 +135,57 @@ def run_one(path, config, step=0.001, fmus=None, log=None):
 def _travel(x, y):
     """Length of a recorded path, m (sum of the chords between samples)."""
     return float(np.sum(np.hypot(np.diff(x), np.diff(y))))
+
+
+def _spread(*columns):
+    """Largest max - min over the recorded rows of the given columns."""
+    return float(max(np.ptp(c) for c in columns))
+
+
+def gap_sign_changes(theta, theta_des):
+    """Rows at which wrap(theta_des - theta) has just changed sign: [(row, |gap| on the row before)]."""
+    gap = [control_law.wrap(float(a)) for a in np.asarray(theta_des) - np.asarray(theta)]
+    return [(j + 1, abs(gap[j])) for j in range(len(gap) - 1)
+            if gap[j] != 0 and gap[j + 1] != 0 and (gap[j] > 0) != (gap[j + 1] > 0)]
+
+
+def heading_reversals(t, theta, theta_des, omega):
+    """Where the turn of the robot reverses, each with the sign change of wrap(theta_des - theta) before it.
+
+    The law steers by wrap(theta_des - theta), the short way round, so with the
+    wheels at their limits the turn reverses when that changes sign: where theta_des
+    sweeps through theta (the gap passes 0) or where the gap passes +/- pi.  Needs
+    rows at every step.  A reversal is a row k with omega_k and omega_k+1 non-zero
+    and of opposite sign (theta has an extremum at t_k); it is paired with the
+    last sign change of the gap at or before row k + 1.
+
+    Returns a list of dicts: ``time_s`` (t_k), ``gap_sign_change_s`` (first row
+    with the new sign of the gap, or None), ``through`` ("0" or "pi": |gap| before
+    the change below or above pi/2, or None), ``lag_s``.
+    """
+    changes = gap_sign_changes(theta, theta_des)
+    events = []
+    for k in range(len(omega) - 1):
+        if omega[k] != 0 and omega[k + 1] != 0 and (omega[k] > 0) != (omega[k + 1] > 0):
+            before = [c for c in changes if c[0] <= k + 1]
+            j, size = before[-1] if before else (None, None)
+            events.append({
+                "time_s": float(t[k]),
+                "gap_sign_change_s": None if j is None else float(t[j]),
+                "through": None if j is None else ("0" if size < math.pi / 2 else "pi"),
+                "lag_s": None if j is None else float(t[k] - t[j]),
+            })
+    return events
+
+
+def spin_fraction(v_L, v_R, v_max):
+    """Share of the recorded rows with both wheels at their limits, in opposite directions (turning on the spot)."""
+    from .results import SATURATION_TOL
+
+    limit = v_max * (1.0 - SATURATION_TOL)
+    v_L, v_R = np.asarray(v_L), np.asarray(v_R)
+    spinning = (np.abs(v_L) >= limit) & (np.abs(v_R) >= limit) & (v_L * v_R < 0)
+    return float(np.count_nonzero(spinning) / len(v_L))
 
 
 def claim_holds(row):
@@ -144,6 +204,8 @@ def paper_facts(b, v_max, samples=200000):
         t = np.linspace(0.0, traj.period, samples, endpoint=False)
         x_d, y_d, xd, yd = (np.array(v) for v in zip(*(traj.evaluate(tk)[:4] for tk in t)))
         speed = np.hypot(xd, yd)
+        # turn rate of the bearing atan2(y_d, x_d) that guidance paper steers by
+        bearing_rate = np.abs(x_d * yd - y_d * xd) / (x_d ** 2 + y_d ** 2)
         # eq. (25) as printed, tan^-1(y_d / x_d): count its jumps over one period
         with np.errstate(divide="ignore", invalid="ignore"):
             printed = np.arctan(y_d / x_d)
@@ -155,6 +217,9 @@ def paper_facts(b, v_max, samples=200000):
             "mean_path_speed_m_s": float(speed.mean()),
             "peak_wheel_demand_m_s": peak,
             "peak_wheel_demand_over_v_max": peak / v_max,
+            "max_bearing_rate_rad_s": float(bearing_rate.max()),
+            "robot_max_turn_rate_rad_s": 2 * v_max / b,
+            "bearing_faster_than_robot_fraction": float(np.mean(bearing_rate > 2 * v_max / b)),
             "auto_time_scale": auto_time_scale(name, b, v_max),
             "x_d_zero_crossings_per_period": int(np.count_nonzero(np.diff(np.signbit(np.append(x_d, x_d[0]))))),
             "printed_atan_jumps_per_period": int(np.count_nonzero(jumps > 0.5 * math.pi)),
@@ -256,6 +321,29 @@ def _yes(flag):
     return "**yes**" if flag else "no"
 
 
+def _strides(results):
+    """How the recorded rows sample each configuration, e.g. 'every step for (a) and (b); ...'."""
+    parts = []
+    for key in CONFIG_BY_KEY:
+        strides = {}
+        for r in rows_for(results, key=key):
+            strides.setdefault(r.get("row_stride"), []).append(r["path"])
+        for stride, paths in strides.items():
+            what = "every step" if stride == 1 else (f"every {stride}th step" if stride else "rows")
+            parts.append((key, what, paths))
+    # merge configurations that are sampled alike on the same paths
+    merged = {}
+    for key, what, paths in parts:
+        merged.setdefault((what, tuple(paths)), []).append(key)
+    out = []
+    for (what, paths), keys in merged.items():
+        names = " and ".join(f"({k})" for k in keys)
+        on = "" if list(paths) == list(results["paths"]) else " on path" + ("s " if len(paths) > 1 else " ") + \
+            " and ".join(paths)
+        out.append(f"{what} for {names}{on}")
+    return "; ".join(out)
+
+
 def rows_for(results, path=None, key=None):
     return [r for r in results["cases"] if (path is None or r["path"] == path) and (key is None or r["configuration"] == key)]
 
@@ -321,7 +409,7 @@ def render_markdown(results):
     add("## Every case, measured")
     add("")
     add("| path | config | time scale s | max \\|z1\\| | max \\|z2\\| | max \\|p − p_d\\| | RMS \\|p − p_d\\| | "
-        "max \\|wheel\\| / limit | saturated | max distance to continuous reference |")
+        "max \\|wheel\\| / limit | saturated | max distance to continuous reference, at the rows |")
     add("| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |")
     for r in results["cases"]:
         add(f"| {r['path']} | ({r['configuration']}) {CONFIG_BY_KEY[r['configuration']].title} | {r['time_scale']:g} | "
@@ -337,8 +425,9 @@ def render_markdown(results):
         add(f"{r['command']}")
     add("```")
     add("")
-    add("*Saturated* counts the steps at which either wheel is at its limit. The last column is the largest "
-        "distance, over the recorded samples, between the co-simulated robot and the continuous-time model of "
+    add("*Saturated* counts the steps at which either wheel is at its limit. The error columns and the wheel "
+        "speeds are taken at every communication step. The last column is the largest distance, over the "
+        f"recorded rows ({_strides(results)}), between the co-simulated robot and the continuous-time model of "
         "the same loop (`rover_cosim.reference`, scipy DOP853 at rtol 1e-11): it shows how much of each result "
         "is co-simulation artefact.")
     add("")
@@ -360,13 +449,68 @@ def render_markdown(results):
                 f"{r['robot_travel_m']:.3g} m; a wheel is at its limit {_pct(r['saturated_fraction'])} of the time; "
                 f"max |p − p_d| = {_m(r['max_error_m'])}.")
         add("")
-        add("The robot turns on the spot, its wheels at ±v_max in opposite directions, chasing a bearing that "
-            "turns faster than it can (Figs. 9-10, 16-17, 23-24). With both wheels pinned at opposite limits, the "
-            f"{t1['v_des']:g} m/s the speed loop asks for is lost: the robot travels at most "
-            f"{_m(max(r['robot_travel_m'] for r in a_rows))} in a period. It reverses "
-            "whenever the gap θ_des − θ passes π, "
-            "because the law acts on wrap(θ_des − θ) and turns the short way round. The errors are the size of the paths "
-            f"(up to {_m(worst['max_error_m'])}), not 1e-5 m.")
+        pf = results["paper"]
+        turn = pf[a_rows[0]["path"]]["robot_max_turn_rate_rad_s"]
+        faster = [pf[r["path"]]["bearing_faster_than_robot_fraction"] for r in a_rows]
+
+        def bearing(r):
+            f = pf[r["path"]]
+            if f["bearing_faster_than_robot_fraction"] == 1.0:
+                return f"{f['max_bearing_rate_rad_s']:.3g} rad/s throughout on path {r['path']}"
+            return (f"up to {f['max_bearing_rate_rad_s']:.3g} rad/s on path {r['path']} (faster than the robot for "
+                    f"{_pct(f['bearing_faster_than_robot_fraction'])} of the period)")
+        how = ("faster than it can" if min(faster) == 1.0 else
+               "faster than it can for most of the period" if min(faster) > 0.5 else "at times faster than it can")
+        add(f"The robot turns on the spot, chasing a bearing that turns {how} (Figs. 9-10, 16-17, 23-24): its "
+            f"wheels allow a turn rate of at most 2 v_max / b = {turn:.4g} rad/s, and the bearing atan2(y_d, x_d) "
+            f"turns at {', '.join(bearing(r) for r in a_rows)}.")
+        add("")
+        spin = [r for r in a_rows if r.get("spin_fraction") is not None]
+        if spin:
+            same = all(r["spin_fraction"] == r["saturated_fraction"] for r in spin)
+            shares = ", ".join(f"{_pct(r['spin_fraction'])} (path {r['path']})" for r in spin)
+            add(f"Both wheels are at their limits in opposite directions at {shares} of the steps"
+                + (", which are all the steps counted as saturated" if same else "")
+                + f". There v = (v_L + v_R)/2 = 0: the {t1['v_des']:g} m/s the speed loop asks for is lost, and the "
+                f"robot travels at most {_m(max(r['robot_travel_m'] for r in a_rows))} in a period.")
+            add("")
+        rev = [r for r in a_rows if r.get("heading_reversals") is not None]
+        if rev:
+            events = [e for r in rev for e in r["heading_reversals"]]
+            # one reversal after each sign change of the gap, and none without one
+            paired = all(sorted(e["gap_sign_change_s"] for e in r["heading_reversals"]
+                                if e["gap_sign_change_s"] is not None) == r["gap_sign_changes_s"]
+                         and all(e["through"] is not None for e in r["heading_reversals"]) for r in rev)
+
+            def where(kind):
+                parts = []
+                for r in rev:
+                    ts = [e["time_s"] for e in r["heading_reversals"] if e["through"] == kind]
+                    if ts:
+                        first = f"path {r['path']} at t = " if not parts else f"path {r['path']} at "
+                        note = " (its first reversal, Fig. 9)" if r["path"] == "I" and \
+                            r["heading_reversals"][0]["through"] == kind else ""
+                        parts.append(first + " and ".join(f"{t:.3f} s" for t in ts) + note)
+                return ", ".join(parts) if parts else "never in these runs"
+
+            def when(kind):
+                lag = max((e["lag_s"] for e in events if e["through"] == kind), default=None)
+                if lag is None:
+                    return ""
+                return "at once (the next step turns the other way)" if lag == 0 else f"up to {1e3 * lag:.0f} ms later"
+            if paired and events:
+                add("The law steers by wrap(θ_des − θ), the short way round, so with its wheels pinned the robot turns "
+                    "one way until that changes sign, then the other: it reverses (θ has an extremum) after each sign "
+                    "change of wrap(θ_des − θ), and at no other time. The gap changes sign in two ways. Where θ_des "
+                    f"sweeps through θ, the gap passes 0 smoothly and the robot reverses {when('0')}: {where('0')}. "
+                    "Where the gap passes ±π, wrap(θ_des − θ) jumps from one end of (−π, π] to the other, the short "
+                    f"way round changes side, and the robot reverses {when('pi')}: {where('pi')}.")
+            else:
+                add("The law steers by wrap(θ_des − θ), the short way round; the reversals of the turn do not "
+                    "pair one to one with the sign changes of wrap(θ_des − θ) "
+                    f"(reversals where the gap passed 0: {where('0')}; where it passed ±π: {where('pi')}).")
+            add("")
+        add(f"The errors are the size of the paths (up to {_m(worst['max_error_m'])}), not 1e-5 m.")
         add("")
     b_rows = rows_for(results, key="b")
     if a_rows and b_rows:
@@ -450,15 +594,23 @@ def render_markdown(results):
             add(f"- path {r['path']}, s = {r['time_scale']:g}: max |z1| = {_m(r['max_abs_z1_m'])}, max |z2| = "
                 f"{_m(r['max_abs_z2_m'])}, RMS |p − p_d| = {_m(r['rms_error_m'])}; max |wheel| = "
                 f"{r['max_wheel_speed_m_s']:.5f} m/s of {r['v_max_m_s']:g} m/s, saturated {_pct(r['saturated_fraction'])}; "
-                f"max distance to the continuous-time loop {_m(r['max_distance_to_reference_m'])}; "
+                f"max distance to the continuous-time loop {_m(r['max_distance_to_reference_m'])} (at the rows); "
                 f"claim holds: {_yes(r['claim_holds'])}.")
         add("")
         refs = ", ".join(f"{_m(r['reference_max_error_m'])} (path {r['path']})" for r in c_rows)
-        add("On path I the start is an exact equilibrium of the loop (constant speed and turn rate on a circle), so "
-            "what remains is round-off. On paths II and III the error is mostly the co-simulation's sampled-data "
+        circle = [r for r in c_rows if r["path"] == "I"]
+        if circle:
+            r = circle[0]
+            add("On path I the start is an exact equilibrium of the loop (constant speed and turn rate on a circle): "
+                f"both wheel speeds stay constant to within {r['wheel_speed_spread_m_s']:.2g} m/s over the recorded "
+                f"rows, and the error, {_m(r['max_error_m'])} at most, is round-off (below "
+                f"{plots.ROUND_OFF_M:.0e} m).")
+            add("")
+        add("On paths II and III the error is mostly the co-simulation's sampled-data "
             "coupling (each input held over a communication step), not the control law: the continuous-time model of "
-            f"the same loop tracks to a max |p − p_d| of {refs}, and the co-simulation's distance to it halves with h "
-            "(`pytest tests/test_closed_loop.py` checks h = 2, 1 and 0.5 ms).")
+            f"the same loop tracks to a max |p − p_d| of {refs} at the recorded rows, and the co-simulation's "
+            "distance to it halves with h (`python -m rover_cosim.convergence` prints it for h = 2, 1 and 0.5 ms; "
+            "`tests/test_closed_loop.py` checks it on path II).")
         add("")
 
     refs = [(p, f) for p in paths for f in results["figures"].get(f"{p}/c", [])
@@ -466,8 +618,10 @@ def render_markdown(results):
     if refs:
         add("### Co-simulation against the continuous-time loop")
         add("")
-        add("For each path in (c): the tracking error of the co-simulation, the tracking error of the continuous-time "
-            "model of the same loop (no sampling, no hold), and the distance between the two robots, on a log axis.")
+        add("For each path in (c), on log axes: above, the tracking error of the co-simulation and that of the "
+            "continuous-time model of the same loop (no sampling, no hold); below, the distance between the two "
+            "robots. The continuous loop is known at the recorded rows only, so its error and the distance are "
+            "maxima over the rows; the co-simulation's maximum is over every step.")
         add("")
         for p, f in refs:
             add(f"![Path {p}, tracking: co-simulation against the continuous-time loop]({f})")
@@ -476,8 +630,12 @@ def render_markdown(results):
     # ---- figures
     add("## Figures")
     add("")
-    add("Every figure is drawn from the run in the table. Errors are on a symmetric-log axis, linear within "
-        f"±{plots.ERROR_LINTHRESH:.0e} m (shaded), so that 1e-7 m and 4 m read on the same kind of axis. θ is the "
+    add("Every figure is drawn from the run in the table, from its recorded rows "
+        f"({_strides(results)}). The maxima in the legends of the error figures are the table's, taken at every "
+        "step. Errors are on a symmetric-log axis, linear within "
+        f"±{plots.ERROR_LINTHRESH:.0e} m (shaded), so that 1e-7 m and 4 m read on the same kind of axis; an error "
+        "of one sign (Figs. 13 and 22 as printed) gets that side of the axis only, and an error below "
+        f"{plots.ROUND_OFF_M:.0e} m (Figs. 6 and 8, tracking) is marked as round-off in the axes. θ is the "
         "plant's continuous heading; θ_des (atan2, in (−π, π]) is unwrapped and shifted by whole turns to start "
         "within π of θ. The dotted lines are the wheel limits ±v_max.")
     add("")
