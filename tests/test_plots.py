@@ -17,13 +17,17 @@ def cli(*args, cwd=None):
                           capture_output=True, text=True, cwd=cwd, timeout=300)
 
 
-def synthetic_run(path="II", n=400, error=1e-5, metadata=True):
-    """A small run with known signals: robot = desired + error, theta_des wrapped, theta continuous."""
+def synthetic_run(path="II", n=400, error=1e-5, metadata=True, z1=None, metrics=None):
+    """A small run with known signals: robot = desired + error, theta_des wrapped, theta continuous.
+
+    ``z1`` (a function of t) replaces the x error; ``metrics`` is merged into the sidecar's metrics.
+    """
     t = np.linspace(0.0, 4.0, n)
     x_d, y_d = 2 * np.cos(t), 2 * np.sin(t)
     heading = t + math.pi / 2                       # continuous, passes pi: atan2 wraps it
     cols = {
-        "time": t, "x_d": x_d, "y_d": y_d, "x": x_d + error * np.sin(3 * t), "y": y_d - error * np.cos(2 * t),
+        "time": t, "x_d": x_d, "y_d": y_d, "x": x_d + (error * np.sin(3 * t) if z1 is None else z1(t)),
+        "y": y_d - error * np.cos(2 * t),
         "theta": heading, "theta_des": np.arctan2(np.sin(heading), np.cos(heading)),
         "v_L": 0.2 + 0.05 * np.sin(t), "v_R": 0.25 + 0.0 * t,
     }
@@ -33,7 +37,7 @@ def synthetic_run(path="II", n=400, error=1e-5, metadata=True):
     meta = {"path": path, "guidance": "tracking", "time_scale": 55.739, "step": 0.001,
             "parameters": {"plant": {"v_max": 0.3}, "controller": {"law": 0}},
             "metrics": {"max_error_m": 1e-5, "rms_error_m": 7e-6, "max_wheel_speed_m_s": 0.25,
-                        "v_max_m_s": 0.3, "saturated_fraction": 0.0}} if metadata else {}
+                        "v_max_m_s": 0.3, "saturated_fraction": 0.0, **(metrics or {})}} if metadata else {}
     return plots.Run(names, np.column_stack([cols[c] for c in names]), meta)
 
 
@@ -191,3 +195,238 @@ def test_cli_plot_bad_input(tmp_path):
         assert p.returncode == 2, (args, p.stderr)
         assert fragment in p.stderr, (args, p.stderr)
         assert len(p.stderr.strip().splitlines()) == 1 and "Traceback" not in p.stderr, (args, p.stderr)
+
+
+# -- what the figures say agrees with the tables ----------------------------------------------------
+
+def _error_axes(run, key="z1"):
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots()
+    plots.DRAW[key](ax, run)
+    legend = ax.get_legend().texts[0].get_text()
+    notes = " ".join(t.get_text() for t in ax.texts)
+    return fig, ax, legend, notes
+
+
+def test_error_legend_quotes_the_per_step_metric_not_the_rows():
+    import matplotlib.pyplot as plt
+
+    # the rows miss the per-step peak: the sidecar says 2.5e-05 m, the rows reach 1e-05 m
+    run = synthetic_run(metrics={"max_abs_z1_m": 2.5e-5})
+    run.metadata["output_interval"] = 0.027
+    assert run.row_stride == 27
+    fig, _, legend, _ = _error_axes(run)
+    assert "max $|z_1|$ = 2.50e-05 m over every step" in legend, legend
+    assert "rows every 27 steps" in legend and "1.00e-05" not in legend, legend
+    plt.close(fig)
+    # without the metric (an old sidecar) the rows' maximum, said to be one
+    run = synthetic_run()
+    run.metadata["output_interval"] = 0.027
+    fig, _, legend, _ = _error_axes(run)
+    peak = np.abs(run["z1"]).max()
+    assert f"(rows every 27 steps): max $|z_1|$ = {plots._fmt_m(peak)}" in legend and "every step" not in legend, legend
+    plt.close(fig)
+    # without a sidecar: "recorded rows"
+    fig, _, legend, _ = _error_axes(synthetic_run(metadata=False))
+    assert "(recorded rows)" in legend and "every step" not in legend, legend
+    plt.close(fig)
+
+
+@pytest.mark.parametrize("error, says", [
+    (6.22e-15, "round-off (below 1e-12 m"),        # path I, tracking: Figs. 6 and 8
+    (1e-9, "inside the linear band"),              # small, but no round-off
+    (1e-5, None),                                  # visible: nothing to say
+])
+def test_an_invisible_error_is_named_in_the_axes(error, says):
+    import matplotlib.pyplot as plt
+
+    run = synthetic_run(error=error, metrics={"max_abs_z1_m": error})
+    fig, _, _, notes = _error_axes(run)
+    if says is None:
+        assert notes == "", f"error {error}: {notes!r}"
+    else:
+        assert says in notes and plots._fmt_m(error) in notes and "over every step" in notes, f"error {error}: {notes!r}"
+        assert ("round-off" in notes) == (error < plots.ROUND_OFF_M), f"error {error}: {notes!r}"
+    plt.close(fig)
+
+
+def test_round_off_note_counts_the_spacing_of_doubles():
+    import matplotlib.pyplot as plt
+
+    run = synthetic_run(error=6.22e-15, metrics={"max_abs_z1_m": 6.22e-15})
+    fig, _, _, notes = _error_axes(run)
+    scale = np.abs(run["x_d"]).max()          # 2 m: doubles are 4.4e-16 m apart there
+    assert f"{6.22e-15 / np.spacing(scale):.0f} × {np.spacing(scale):.1e} m" in notes, notes
+    plt.close(fig)
+
+
+@pytest.mark.parametrize("sign, limits", [(1, (-plots.ERROR_LINTHRESH, 10.0)), (-1, (-10.0, plots.ERROR_LINTHRESH))])
+def test_an_error_of_one_sign_gets_one_side_of_the_axis(sign, limits):
+    import matplotlib.pyplot as plt
+
+    # like Fig. 13 as printed: 0 at t = 0, then metres, always of one sign
+    run = synthetic_run(z1=lambda t: sign * 4.0 * np.sin(np.pi * t / 4.0))
+    fig, ax, legend, _ = _error_axes(run)
+    assert_allclose(ax.get_ylim(), limits, rtol=1e-12, err_msg=f"sign {sign}")
+    ticks = np.array(ax.get_yticks())
+    assert np.all(sign * ticks >= 0) and ticks.size >= 4, ticks
+    assert ("≥ 0 throughout" if sign > 0 else "≤ 0 throughout") in legend, legend
+    plt.close(fig)
+
+
+def test_an_error_within_the_band_on_the_other_side_still_gets_one_side():
+    import matplotlib.pyplot as plt
+
+    run = synthetic_run(z1=lambda t: 1e-3 * np.sin(t / 2) - 5e-8)    # dips to -5e-8 m at t = 0
+    fig, ax, _, _ = _error_axes(run)
+    assert_allclose(ax.get_ylim(), (-plots.ERROR_LINTHRESH, 1e-3), rtol=1e-12)   # peak 9.1e-4 m
+    plt.close(fig)
+    run = synthetic_run(z1=lambda t: 1e-3 * np.sin(t / 2) - 5e-7)    # -5e-7 m is beyond the band: both sides
+    fig, ax, _, _ = _error_axes(run)
+    assert_allclose(ax.get_ylim(), (-1e-3, 1e-3), rtol=1e-12)
+    plt.close(fig)
+
+
+def _captured(monkeypatch):
+    """Keep the figures plots._save writes, to inspect them."""
+    figs = []
+    real = plots._save
+
+    def save(fig, out, fmt, dpi):
+        figs.append(fig)
+        real(fig, out, fmt, dpi)
+    monkeypatch.setattr(plots, "_save", save)
+    return figs
+
+
+def test_reference_plot_draws_error_and_distance_apart_and_quotes_per_step_max(tmp_path, monkeypatch):
+    figs = _captured(monkeypatch)
+    # path II, tracking: the distance to the continuous loop nearly equals the co-simulation's error
+    run = synthetic_run(error=1e-5, metrics={"max_error_m": 1.17e-5})
+    run.metadata["output_interval"] = 0.056
+    ref = {"x": run["x_d"] + 1e-6 * np.sin(t := run["time"]), "y": run["y_d"] + 0 * t}
+    out = plots.plot_reference(run, ref, tmp_path / "reference.png")
+    assert out.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    top, bottom = figs[0].axes[:2]
+    top_labels = [line.get_label() for line in top.get_lines()]
+    bottom_labels = [line.get_label() for line in bottom.get_lines()]
+    assert len(top_labels) == 2 and len(bottom_labels) == 1, (top_labels, bottom_labels)
+    assert top_labels[0].startswith("co-simulation") and "max 1.17e-05 m over every step" in top_labels[0]
+    assert "continuous-time loop" in top_labels[1] and "at the rows (rows every 56 steps)" in top_labels[1]
+    assert bottom_labels[0].startswith("distance") and "at the rows (rows every 56 steps)" in bottom_labels[0]
+    assert top.get_ylim() == bottom.get_ylim() and top.get_yscale() == bottom.get_yscale() == "log"
+    # the legends sit in headroom above the data
+    cosim = np.hypot(run["x"] - run["x_d"], run["y"] - run["y_d"])
+    assert top.get_ylim()[1] >= 100 * max(1.17e-5, cosim.max())
+
+
+def test_reference_plot_of_round_off_says_so(tmp_path, monkeypatch):
+    figs = _captured(monkeypatch)
+    run = synthetic_run(error=5e-15, metrics={"max_error_m": 6.22e-15})
+    ref = {"x": run["x_d"] + 3e-15, "y": run["y_d"]}
+    plots.plot_reference(run, ref, tmp_path / "reference.png")
+    titles = [ax.get_title() for ax in figs[0].axes[:2]]
+    assert all("all below 1e-12 m, round-off" in title for title in titles), titles
+    run = synthetic_run(error=1e-5, metrics={"max_error_m": 1.17e-5})
+    plots.plot_reference(run, {"x": run["x_d"], "y": run["y_d"]}, tmp_path / "reference2.png")
+    assert not any("round-off" in ax.get_title() for ax in figs[1].axes[:2])
+
+
+# -- the sweep's errors.png ----------------------------------------------------------------------------
+
+def _sweep_rows(values, key="controller.zeta", key2=None):
+    rows = []
+    for (path, v, v2), err in values.items():
+        row = {"path": path, key: v, "status": "complete", "max_error_m": err, "rms_error_m": err / 3}
+        if key2:
+            row[key2] = v2
+        rows.append(row)
+    return rows
+
+
+def _all_text(fig):
+    texts = [t.get_text() for t in fig.texts]
+    for ax in fig.axes:
+        texts += [ax.get_title(), ax.get_xlabel(), ax.get_ylabel()] + [t.get_text() for t in ax.texts]
+        if ax.get_legend():
+            texts += [t.get_text() for t in ax.get_legend().texts]
+    return texts
+
+
+def test_sweep_heat_map_shows_round_off_as_round_off():
+    from types import SimpleNamespace
+    from matplotlib.colors import Normalize
+    from rover_cosim import sweep_plots
+
+    plt = sweep_plots._pyplot()
+    kx, ky = "controller.zeta", "controller.omega_n"
+    plan = SimpleNamespace(grid={kx: [0.5, 0.7], ky: [50.0, 100.0]}, paths=["I", "II"],
+                           units={kx: None, ky: "rad/s"})
+    # path I: pure round-off (1.56e-15 against 2.00e-15); path II: a real effect, and one round-off cell
+    values = {("I", 0.5, 50.0): 1.56e-15, ("I", 0.7, 50.0): 2.00e-15, ("I", 0.5, 100.0): 1.7e-15,
+              ("I", 0.7, 100.0): 1.9e-15, ("II", 0.5, 50.0): 1.14e-5, ("II", 0.7, 50.0): 1.13e-5,
+              ("II", 0.5, 100.0): 1.12e-5, ("II", 0.7, 100.0): 3e-16}
+    fig = sweep_plots._maps(plt, _sweep_rows(values, kx, ky), plan, [kx, ky])
+    axes = fig.axes
+    texts = _all_text(fig)
+    assert not any("[" in t for t in texts), [t for t in texts if "[" in t]
+    assert "controller.omega_n (ω_n) (rad/s)" in texts and "max tracking error (m)" in texts, texts
+    path_I_max, path_II_max = axes[0], axes[1]
+    cells = [t.get_text() for t in path_I_max.texts]
+    assert cells == ["round-off\n(< 1e-12)"] * 4, cells
+    assert "every cell below 1e-12 m: round-off" in path_I_max.get_title()
+    assert len(path_I_max.images) == 1, "path I: the round-off cells only, no colour scale"
+    # path II: its colour scale spans its three real values only, the round-off cell is not on it
+    image = path_II_max.images[-1]
+    assert isinstance(image.norm, Normalize)
+    assert_allclose((image.norm.vmin, image.norm.vmax), (1.12e-5, 1.14e-5), rtol=1e-12)
+    assert sorted(t.get_text() for t in path_II_max.texts) == sorted(["1.14e-05", "1.13e-05", "1.12e-05",
+                                                                      "round-off\n(< 1e-12)"])
+    assert any("round-off, not a parameter effect" in t for t in texts), texts
+    plt.close(fig)
+
+
+def test_sweep_of_one_case_draws_points_not_cut_bars():
+    from types import SimpleNamespace
+    from matplotlib.container import BarContainer
+    from rover_cosim import sweep_plots
+
+    plt = sweep_plots._pyplot()
+    plan = SimpleNamespace(grid={}, paths=["I"], units={})
+    rows = [{"path": "I", "status": "complete", "max_error_m": 3.34e-15, "rms_error_m": 1.15e-15}]
+    fig = sweep_plots._bars(plt, rows, plan)
+    ax = fig.axes[0]
+    assert not any(isinstance(c, BarContainer) for c in ax.containers), "bars on a log axis have no baseline"
+    ys = sorted(float(line.get_ydata()[0]) for line in ax.get_lines())
+    assert ys == [1.15e-15, 3.34e-15]
+    lo, hi = ax.get_ylim()
+    assert ax.get_yscale() == "log" and lo < 1.15e-15 and hi >= 1e-11, (lo, hi)
+    texts = _all_text(fig)
+    assert "3.34e-15" in texts and "1.15e-15" in texts and "round-off (< 1e-12 m)" in texts, texts
+    assert "tracking error (m), log scale" in texts
+    plt.close(fig)
+
+
+def test_sweep_line_plot_units_in_parentheses_and_round_off_band():
+    from types import SimpleNamespace
+    from rover_cosim import sweep_plots
+
+    plt = sweep_plots._pyplot()
+    key = "controller.k_p"
+    plan = SimpleNamespace(grid={key: [0.5, 1.0, 2.0]}, paths=["I", "II"], units={key: "1/s"})
+    values = {("I", v, None): 3e-15 for v in (0.5, 1.0, 2.0)}
+    values.update({("II", v, None): 1e-5 / v for v in (0.5, 1.0, 2.0)})
+    fig = sweep_plots._lines(plt, _sweep_rows(values, key), plan, key)
+    ax = fig.axes[0]
+    assert ax.get_xlabel() == "controller.k_p (1/s)", ax.get_xlabel()   # its symbol is its name
+    assert ax.get_ylabel() == "tracking error |p − p_d| (m)"
+    assert "round-off (< 1e-12 m)" in [t.get_text() for t in ax.get_legend().texts]
+    plt.close(fig)
+    # no value below the floor: no band
+    values = {("II", v, None): 1e-5 / v for v in (0.5, 1.0, 2.0)}
+    fig = sweep_plots._lines(plt, _sweep_rows(values, key), plan, key)
+    assert "round-off" not in " ".join(t.get_text() for t in fig.axes[0].get_legend().texts)
+    plt.close(fig)
