@@ -124,6 +124,7 @@ def run_one(path, config, step=0.001, fmus=None, log=None):
         row["gap_sign_changes_s"] = [float(result["time"][j])
                                      for j, _ in gap_sign_changes(result["theta"], result["theta_des"])]
         row["spin_fraction"] = spin_fraction(result["v_L"], result["v_R"], m["v_max_m_s"])
+        row["saturation_is_spinning"] = saturation_is_spinning(result["v_L"], result["v_R"], m["v_max_m_s"])
     row["claim_holds"] = claim_holds(row)
     # The plots need only what a sidecar carries; leave out machine-specific paths.
     meta = {k: v for k, v in meta.items() if k != "fmus"}
@@ -178,14 +179,26 @@ def heading_reversals(t, theta, theta_des, omega):
     return events
 
 
-def spin_fraction(v_L, v_R, v_max):
-    """Share of the recorded rows with both wheels at their limits, in opposite directions (turning on the spot)."""
+def _wheels_at_limits(v_L, v_R, v_max):
+    """(saturated, spinning) per row: a wheel at its limit; both, in opposite directions."""
     from .results import SATURATION_TOL
 
     limit = v_max * (1.0 - SATURATION_TOL)
     v_L, v_R = np.asarray(v_L), np.asarray(v_R)
-    spinning = (np.abs(v_L) >= limit) & (np.abs(v_R) >= limit) & (v_L * v_R < 0)
-    return float(np.count_nonzero(spinning) / len(v_L))
+    left, right = np.abs(v_L) >= limit, np.abs(v_R) >= limit
+    return left | right, left & right & (v_L * v_R < 0)
+
+
+def spin_fraction(v_L, v_R, v_max):
+    """Share of the recorded rows with both wheels at their limits, in opposite directions (turning on the spot)."""
+    _, spinning = _wheels_at_limits(v_L, v_R, v_max)
+    return float(np.count_nonzero(spinning) / len(spinning))
+
+
+def saturation_is_spinning(v_L, v_R, v_max):
+    """Whether, after the first row, every row with a wheel at its limit has both at opposite limits."""
+    saturated, spinning = _wheels_at_limits(v_L, v_R, v_max)
+    return bool(np.array_equal(saturated[1:], spinning[1:]))
 
 
 def claim_holds(row):
@@ -467,10 +480,11 @@ def render_markdown(results):
         add("")
         spin = [r for r in a_rows if r.get("spin_fraction") is not None]
         if spin:
-            same = all(r["spin_fraction"] == r["saturated_fraction"] for r in spin)
+            same = all(r["saturation_is_spinning"] for r in spin)
             shares = ", ".join(f"{_pct(r['spin_fraction'])} (path {r['path']})" for r in spin)
             add(f"Both wheels are at their limits in opposite directions at {shares} of the steps"
-                + (", which are all the steps counted as saturated" if same else "")
+                + (": after the start, whenever one wheel is at its limit, so is the other, in the opposite "
+                   "direction" if same else "")
                 + f". There v = (v_L + v_R)/2 = 0: the {t1['v_des']:g} m/s the speed loop asks for is lost, and the "
                 f"robot travels at most {_m(max(r['robot_travel_m'] for r in a_rows))} in a period.")
             add("")
