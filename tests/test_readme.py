@@ -35,3 +35,59 @@ def test_results_table_matches_report():
         assert _number(err) == pytest.approx(c["max_error_m"], rel=0.05), case_text
         assert _number(wheel) == pytest.approx(c["max_wheel_speed_m_s"], rel=1e-4), case_text
         assert _number(sat) == pytest.approx(100 * c["saturated_fraction"], abs=0.05), case_text
+
+
+def _readme_section(start, end):
+    text = (ROOT / "README.md").read_text()
+    return text[text.index(start):text.index(end)]
+
+
+def _results():
+    return json.loads((ROOT / "docs" / "reproduction" / "results.json").read_text())
+
+
+def test_continuous_loop_error_matches_report():
+    section = _readme_section("## Results (measured)", "## Speed")
+    said = re.search(r"continuous-time loop's own error is ([0-9.e-]+) m at the recorded rows", " ".join(section.split()))
+    assert said, "README no longer states the continuous-time loop's error"
+    by = {(c["path"], c["configuration"]): c for c in _cases()}
+    for path in ("II", "III"):
+        assert float(said.group(1)) == pytest.approx(by[(path, "c")]["reference_max_error_m"], rel=0.05), path
+
+
+def test_paper_speed_numbers_match_report():
+    section = " ".join(_readme_section("## Where the paper is wrong", "## Layout").split())
+    facts = _results()["paper"]
+    m = re.search(r"Path I is a 2 m circle once a second: ([0-9.]+) m/s, and ([0-9.]+) m/s on the outer wheel, "
+                  r"\*\*([0-9.]+)×\*\*", section)
+    assert m, "README no longer states path I's speeds"
+    assert float(m.group(1)) == pytest.approx(facts["I"]["max_path_speed_m_s"], abs=0.05)
+    assert float(m.group(2)) == pytest.approx(facts["I"]["peak_wheel_demand_m_s"], abs=0.05)
+    assert float(m.group(3)) == pytest.approx(facts["I"]["peak_wheel_demand_over_v_max"], abs=0.5)
+    m = re.search(r"s = ([0-9.]+) for path I, ([0-9.]+) for II and III", section)
+    assert m and float(m.group(1)) == facts["I"]["auto_time_scale"]
+    assert float(m.group(2)) == facts["II"]["auto_time_scale"] == facts["III"]["auto_time_scale"]
+
+
+def test_convergence_rest_row_is_printed_by_the_command_named(plant_fmu, controller_fmu):
+    """The README names the command that prints its `--start rest` row, and the row is what it prints."""
+    import shlex
+    from rover_cosim import convergence
+
+    section = " ".join(_readme_section("## Results (measured)", "## Speed").split())
+    commands = re.findall(r"`(python -m rover_cosim\.convergence[^`]*)`", section)
+    rest = [c for c in commands if "--start rest" in c]
+    assert len(rest) == 1, commands
+    args = shlex.split(rest[0])[3:]
+    paths = args[args.index("--path") + 1:args.index("--start")] if "--path" in args else ["I", "II", "III"]
+    row = next(line for line in _readme_section("## Results (measured)", "## Speed").splitlines()
+               if line.startswith("| I, `--start rest`"))
+    cells = [c.strip() for c in row.strip("|").split("|")]
+    steps = [float(v) for v in cells[1].split(" / ")]
+    distances = [float(v) for v in cells[2].split(" / ")]
+    rows = convergence.convergence(paths, steps, start="rest", plant=plant_fmu, controller=controller_fmu)
+    assert [r["path"] for r in rows] == ["I"] * len(steps), "the command prints other paths too"
+    for r, d in zip(rows, distances):
+        assert r["distance_m"] == pytest.approx(d, rel=1e-3), (r, d)
+    for r, ratio in zip(rows[1:], cells[3].split(", ")):
+        assert r["ratio"] == pytest.approx(float(ratio), abs=0.005), r
