@@ -68,8 +68,10 @@ def main(argv=None):
     print(f"# rover-cosim long run, {time.strftime('%Y-%m-%d %H:%M UTC', time.gmtime())}; path I, s = auto, "
           f"h = 1 ms, output every {args.output_interval:g} s")
     print()
-    print("| laps | steps | rows | theta at end (rad) | max heading error (rad) | max error, first lap (m) "
-          "| max error, last lap (m) | max error, all steps (m) | max wheel (m/s) | peak RSS (MiB) | wall (s) |")
+    rows = f"at the {args.output_interval:g} s rows"
+    print(f"| laps | steps | rows | theta at end (rad) | max heading error, {rows} (rad) "
+          f"| max error, first lap, {rows} (m) | max error, last lap, {rows} (m) | max error, all steps (m) "
+          "| max wheel, all steps (m/s) | peak RSS (MiB) | wall (s) |")
     print("| ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: |")
     for r in (short, long):
         print(f"| {r['laps']} | {r['steps']} | {r['rows']} | {r['theta_end_rad']:.1f} | {r['max_heading_error_rad']:.2e} "
