@@ -117,6 +117,9 @@ def run_one(path, config, step=0.001, fmus=None, log=None):
         "target_travel_m": _travel(result["x_d"], result["y_d"]),
         "row_stride": stride,
         "wheel_speed_spread_m_s": _spread(result["v_L"], result["v_R"]),
+        # how the error figures draw z1 and z2: "positive"/"negative" (one side of the axis) or "both"
+        "error_axis_sides": {z: plots._error_limits(result[z], m[f"max_abs_{z}_m"])[2] or "both"
+                             for z in ("z1", "z2")},
     }
     if stride == 1:   # quantities that need every step
         row["heading_reversals"] = heading_reversals(result["time"], result["theta"], result["theta_des"],
@@ -232,6 +235,7 @@ def paper_facts(b, v_max, samples=200000):
             "peak_wheel_demand_over_v_max": peak / v_max,
             "max_bearing_rate_rad_s": float(bearing_rate.max()),
             "robot_max_turn_rate_rad_s": 2 * v_max / b,
+            "min_distance_from_origin_m": float(np.hypot(x_d, y_d).min()),
             "bearing_faster_than_robot_fraction": float(np.mean(bearing_rate > 2 * v_max / b)),
             "auto_time_scale": auto_time_scale(name, b, v_max),
             "x_d_zero_crossings_per_period": int(np.count_nonzero(np.diff(np.signbit(np.append(x_d, x_d[0]))))),
@@ -332,6 +336,25 @@ def _pct(fraction):
 
 def _yes(flag):
     return "**yes**" if flag else "no"
+
+
+def _figure_list(results, test):
+    """'Figs. 13 and 22 (a)' for the error figures (z1, z2) of the drawn configurations where test(row, z) holds."""
+    by_key = {}
+    for r in results["cases"]:
+        if not CONFIG_BY_KEY[r["configuration"]].figures:
+            continue
+        first = plots.FIRST_FIGURE[r["path"]]
+        for z, offset in (("z1", 2), ("z2", 4)):
+            if test(r, z):
+                by_key.setdefault(r["configuration"], []).append(first + offset)
+    parts = []
+    for key, numbers in by_key.items():
+        numbers = sorted(numbers)
+        listed = " and ".join([", ".join(map(str, numbers[:-1])), str(numbers[-1])] if len(numbers) > 1
+                              else [str(numbers[0])])
+        parts.append(f"Fig{'s' if len(numbers) > 1 else ''}. {listed} ({key})")
+    return "; ".join(parts)
 
 
 def _strides(results):
@@ -565,8 +588,11 @@ def render_markdown(results):
         "not the direction from the robot to the target or along the path, so it does not depend on where the robot "
         "is. tan⁻¹ of a ratio lives in (−π/2, π/2) and jumps by π every time x_d crosses zero; per period at "
         f"s = 1: {jumps}. Each jump demands an instant half turn of the robot while the desired point moves on smoothly. "
-        "We read it as atan2(y_d, x_d), which is continuous except where the path passes through the origin; "
-        "the figures plot it unwrapped.")
+        "We read it as atan2(y_d, x_d), which is continuous except where the path passes through the origin "
+        + ("(none of these does: they stay at least " + ", ".join(f"{pf[p]['min_distance_from_origin_m']:.3g} m "
+                                                               f"(path {p})" for p in paths) + " from it)"
+           if all(pf[p]["min_distance_from_origin_m"] > 0.01 for p in paths) else "")
+        + "; the figures plot it unwrapped.")
     speeds = "; ".join(f"path {p}: up to {pf[p]['max_path_speed_m_s']:.4g} m/s along the path, "
                        f"{pf[p]['peak_wheel_demand_m_s']:.4g} m/s on the outer wheel "
                        f"({pf[p]['peak_wheel_demand_over_v_max']:.1f} × v_max)" for p in paths)
@@ -611,21 +637,25 @@ def render_markdown(results):
                 f"max distance to the continuous-time loop {_m(r['max_distance_to_reference_m'])} (at the rows); "
                 f"claim holds: {_yes(r['claim_holds'])}.")
         add("")
-        refs = ", ".join(f"{_m(r['reference_max_error_m'])} (path {r['path']})" for r in c_rows)
         circle = [r for r in c_rows if r["path"] == "I"]
         if circle:
             r = circle[0]
             add("On path I the start is an exact equilibrium of the loop (constant speed and turn rate on a circle): "
                 f"both wheel speeds stay constant to within {r['wheel_speed_spread_m_s']:.2g} m/s over the recorded "
                 f"rows, and the error, {_m(r['max_error_m'])} at most, is round-off (below "
-                f"{plots.ROUND_OFF_M:.0e} m).")
+                f"{plots.ROUND_OFF_M:.0e} m), as is that of the continuous-time loop "
+                f"({_m(r['reference_max_error_m'])} at the rows).")
             add("")
-        add("On paths II and III the error is mostly the co-simulation's sampled-data "
-            "coupling (each input held over a communication step), not the control law: the continuous-time model of "
-            f"the same loop tracks to a max |p − p_d| of {refs} at the recorded rows, and the co-simulation's "
-            "distance to it halves with h (`python -m rover_cosim.convergence` prints it for h = 2, 1 and 0.5 ms; "
-            "`tests/test_closed_loop.py` checks it on path II).")
-        add("")
+        others = [r for r in c_rows if r["path"] != "I"]
+        refs = ", ".join(f"{_m(r['reference_max_error_m'])} (path {r['path']})" for r in others)
+        if others:
+            add(f"On path{'s' if len(others) > 1 else ''} {' and '.join(r['path'] for r in others)} the error is "
+                "mostly the co-simulation's sampled-data "
+                "coupling (each input held over a communication step), not the control law: the continuous-time model "
+                f"of the same loop tracks to a max |p − p_d| of {refs} at the recorded rows, and the co-simulation's "
+                "distance to it halves with h (`python -m rover_cosim.convergence` prints it for h = 2, 1 and 0.5 ms; "
+                "`tests/test_closed_loop.py` checks it on path II).")
+            add("")
 
     refs = [(p, f) for p in paths for f in results["figures"].get(f"{p}/c", [])
             if f.rsplit("/", 1)[-1].startswith("reference-")]
@@ -644,12 +674,14 @@ def render_markdown(results):
     # ---- figures
     add("## Figures")
     add("")
+    one_sided = _figure_list(results, lambda r, z: r.get("error_axis_sides", {}).get(z, "both") != "both")
+    round_off = _figure_list(results, lambda r, z: r[f"max_abs_{z}_m"] < plots.ROUND_OFF_M)
     add("Every figure is drawn from the run in the table, from its recorded rows "
         f"({_strides(results)}). The maxima in the legends of the error figures are the table's, taken at every "
         "step. Errors are on a symmetric-log axis, linear within "
         f"±{plots.ERROR_LINTHRESH:.0e} m (shaded), so that 1e-7 m and 4 m read on the same kind of axis; an error "
-        "of one sign (Figs. 13 and 22 as printed) gets that side of the axis only, and an error below "
-        f"{plots.ROUND_OFF_M:.0e} m (Figs. 6 and 8, tracking) is marked as round-off in the axes. θ is the "
+        f"of one sign ({one_sided or 'none here'}) gets that side of the axis only, and an error below "
+        f"{plots.ROUND_OFF_M:.0e} m ({round_off or 'none here'}) is marked as round-off in the axes. θ is the "
         "plant's continuous heading; θ_des (atan2, in (−π, π]) is unwrapped and shifted by whole turns to start "
         "within π of θ. The dotted lines are the wheel limits ±v_max.")
     add("")

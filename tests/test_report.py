@@ -99,7 +99,7 @@ def test_report_command_end_to_end(committed, plant_fmu, controller_fmu, tmp_pat
             assert_allclose(row[name], old[name], rtol=1e-6, atol=1e-13,
                             err_msg=f"path {row['path']} ({row['configuration']}) {name}")
         for name in ("claim_holds", "command", "row_stride", "heading_reversals", "gap_sign_changes_s",
-                     "spin_fraction", "saturation_is_spinning"):
+                     "spin_fraction", "saturation_is_spinning", "error_axis_sides"):
             assert row.get(name) == old.get(name), f"path {row['path']} ({row['configuration']}) {name}"
     # ... and the table lines as printed
     committed_text = (COMMITTED / report.REPORT_NAME).read_text()
@@ -240,6 +240,12 @@ def test_committed_report_states_the_measured_mechanisms(committed):
     assert "path I at t = 0.194 s (its first reversal, Fig. 9)" in text
     circle = committed_row(committed, "I", "c")
     assert circle["wheel_speed_spread_m_s"] < 1e-12 and circle["max_error_m"] < plots.ROUND_OFF_M
+    # the error figures of one sign, as the report lists them: z2 on path I, z1 on II, z2 on III (mirror of II)
+    sides = {p: committed_row(committed, p, "a")["error_axis_sides"] for p in ("I", "II", "III")}
+    assert sides == {"I": {"z1": "both", "z2": "positive"}, "II": {"z1": "positive", "z2": "both"},
+                     "III": {"z1": "both", "z2": "positive"}}, sides
+    assert "an error of one sign (Figs. 8, 13 and 22 (a))" in text
+    assert "an error below 1e-12 m (Figs. 6 and 8 (c))" in text
     for p in ("I", "II", "III"):
         a = committed_row(committed, p, "a")
         assert a["saturation_is_spinning"] and abs(a["spin_fraction"] - a["saturated_fraction"]) < 0.001, p
