@@ -91,3 +91,14 @@ def test_convergence_rest_row_is_printed_by_the_command_named(plant_fmu, control
         assert r["distance_m"] == pytest.approx(d, rel=1e-3), (r, d)
     for r, ratio in zip(rows[1:], cells[3].split(", ")):
         assert r["ratio"] == pytest.approx(float(ratio), abs=0.005), r
+
+
+def test_printed_paper_numbers_match_report():
+    section = " ".join(_readme_section("## Where the paper is wrong", "## Layout").split())
+    m = re.search(r"spends ([0-9.]+) % of the steps spinning on the spot .* travels ([0-9.e-]+) m in a lap "
+                  r"while the target runs ([0-9.]+) m", section)
+    assert m, "README no longer states what the printed controller does on path I"
+    a = {(c["path"], c["configuration"]): c for c in _cases()}[("I", "a")]
+    assert float(m.group(1)) == pytest.approx(100 * a["spin_fraction"], abs=0.05)
+    assert float(m.group(2)) == pytest.approx(a["robot_travel_m"], rel=0.01)
+    assert float(m.group(3)) == pytest.approx(a["target_travel_m"], rel=0.01)
