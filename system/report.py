@@ -536,12 +536,15 @@ def render_markdown(results):
                     return ""
                 return "at once (the next step turns the other way)" if lag == 0 else f"up to {1e3 * lag:.0f} ms later"
             if paired and events:
+                ways = {"0": "Where θ_des sweeps through θ, the gap passes 0 smoothly and the robot reverses",
+                        "pi": "Where the gap passes ±π, wrap(θ_des − θ) jumps from one end of (−π, π] to the "
+                              "other, the short way round changes side, and the robot reverses"}
+                seen = [k for k in ways if any(e["through"] == k for e in events)]
                 add("The law steers by wrap(θ_des − θ), the short way round, so with its wheels pinned the robot turns "
                     "one way until that changes sign, then the other: it reverses (θ has an extremum) after each sign "
-                    "change of wrap(θ_des − θ), and at no other time. The gap changes sign in two ways. Where θ_des "
-                    f"sweeps through θ, the gap passes 0 smoothly and the robot reverses {when('0')}: {where('0')}. "
-                    "Where the gap passes ±π, wrap(θ_des − θ) jumps from one end of (−π, π] to the other, the short "
-                    f"way round changes side, and the robot reverses {when('pi')}: {where('pi')}.")
+                    "change of wrap(θ_des − θ), and at no other time. "
+                    + ("The gap changes sign in two ways. " if len(seen) == 2 else "")
+                    + " ".join(f"{ways[k]} {when(k)}: {where(k)}." for k in seen))
             else:
                 add("The law steers by wrap(θ_des − θ), the short way round; the reversals of the turn do not "
                     "pair one to one with the sign changes of wrap(θ_des − θ) "
