@@ -91,6 +91,7 @@ def run_one(path, config, step=0.001, fmus=None, log=None):
     ref_distance = float(np.max(np.hypot(result["x"] - ref["x"], result["y"] - ref["y"])))
     ref_error = float(np.max(np.hypot(ref["x"] - result["x_d"], ref["y"] - result["y_d"])))
     m = metrics.as_dict()
+    stride = max(1, round(case.output_interval / step))
     row = {
         "path": path,
         "configuration": config.key,
@@ -114,7 +115,19 @@ def run_one(path, config, step=0.001, fmus=None, log=None):
         "reference_max_error_m": ref_error,
         "robot_travel_m": _travel(result["x"], result["y"]),
         "target_travel_m": _travel(result["x_d"], result["y_d"]),
+        "row_stride": stride,
+        "wheel_speed_spread_m_s": _spread(result["v_L"], result["v_R"]),
+        # how the error figures draw z1 and z2: "positive"/"negative" (one side of the axis) or "both"
+        "error_axis_sides": {z: plots._error_limits(result[z], m[f"max_abs_{z}_m"])[2] or "both"
+                             for z in ("z1", "z2")},
     }
+    if stride == 1:   # quantities that need every step
+        row["heading_reversals"] = heading_reversals(result["time"], result["theta"], result["theta_des"],
+                                                     result["omega"])
+        row["gap_sign_changes_s"] = [float(result["time"][j])
+                                     for j, _ in gap_sign_changes(result["theta"], result["theta_des"])]
+        row["spin_fraction"] = spin_fraction(result["v_L"], result["v_R"], m["v_max_m_s"])
+        row["saturation_is_spinning"] = saturation_is_spinning(result["v_L"], result["v_R"], m["v_max_m_s"])
     row["claim_holds"] = claim_holds(row)
     # The plots need only what a sidecar carries; leave out machine-specific paths.
     meta = {k: v for k, v in meta.items() if k != "fmus"}
@@ -126,6 +139,69 @@ def run_one(path, config, step=0.001, fmus=None, log=None):
 def _travel(x, y):
     """Length of a recorded path, m (sum of the chords between samples)."""
     return float(np.sum(np.hypot(np.diff(x), np.diff(y))))
+
+
+def _spread(*columns):
+    """Largest max - min over the recorded rows of the given columns."""
+    return float(max(np.ptp(c) for c in columns))
+
+
+def gap_sign_changes(theta, theta_des):
+    """Rows at which wrap(theta_des - theta) has just changed sign: [(row, |gap| on the row before)]."""
+    gap = [control_law.wrap(float(a)) for a in np.asarray(theta_des) - np.asarray(theta)]
+    return [(j + 1, abs(gap[j])) for j in range(len(gap) - 1)
+            if gap[j] != 0 and gap[j + 1] != 0 and (gap[j] > 0) != (gap[j + 1] > 0)]
+
+
+def heading_reversals(t, theta, theta_des, omega):
+    """Where the turn of the robot reverses, each with the sign change of wrap(theta_des - theta) before it.
+
+    The law steers by wrap(theta_des - theta), the short way round, so with the
+    wheels at their limits the turn reverses when that changes sign: where theta_des
+    sweeps through theta (the gap passes 0) or where the gap passes +/- pi.  Needs
+    rows at every step.  A reversal is a row k with omega_k and omega_k+1 non-zero
+    and of opposite sign (theta has an extremum at t_k); it is paired with the
+    last sign change of the gap at or before row k + 1.
+
+    Returns a list of dicts: ``time_s`` (t_k), ``gap_sign_change_s`` (first row
+    with the new sign of the gap, or None), ``through`` ("0" or "pi": |gap| before
+    the change below or above pi/2, or None), ``lag_s``.
+    """
+    changes = gap_sign_changes(theta, theta_des)
+    events = []
+    for k in range(len(omega) - 1):
+        if omega[k] != 0 and omega[k + 1] != 0 and (omega[k] > 0) != (omega[k + 1] > 0):
+            before = [c for c in changes if c[0] <= k + 1]
+            j, size = before[-1] if before else (None, None)
+            events.append({
+                "time_s": float(t[k]),
+                "gap_sign_change_s": None if j is None else float(t[j]),
+                "through": None if j is None else ("0" if size < math.pi / 2 else "pi"),
+                "lag_s": None if j is None else float(t[k] - t[j]),
+            })
+    return events
+
+
+def _wheels_at_limits(v_L, v_R, v_max):
+    """(saturated, spinning) per row: a wheel at its limit; both, in opposite directions."""
+    from .results import SATURATION_TOL
+
+    limit = v_max * (1.0 - SATURATION_TOL)
+    v_L, v_R = np.asarray(v_L), np.asarray(v_R)
+    left, right = np.abs(v_L) >= limit, np.abs(v_R) >= limit
+    return left | right, left & right & (v_L * v_R < 0)
+
+
+def spin_fraction(v_L, v_R, v_max):
+    """Share of the recorded rows with both wheels at their limits, in opposite directions (turning on the spot)."""
+    _, spinning = _wheels_at_limits(v_L, v_R, v_max)
+    return float(np.count_nonzero(spinning) / len(spinning))
+
+
+def saturation_is_spinning(v_L, v_R, v_max):
+    """Whether, after the first row, every row with a wheel at its limit has both at opposite limits."""
+    saturated, spinning = _wheels_at_limits(v_L, v_R, v_max)
+    return bool(np.array_equal(saturated[1:], spinning[1:]))
 
 
 def claim_holds(row):
@@ -144,6 +220,8 @@ def paper_facts(b, v_max, samples=200000):
         t = np.linspace(0.0, traj.period, samples, endpoint=False)
         x_d, y_d, xd, yd = (np.array(v) for v in zip(*(traj.evaluate(tk)[:4] for tk in t)))
         speed = np.hypot(xd, yd)
+        # turn rate of the bearing atan2(y_d, x_d) that guidance paper steers by
+        bearing_rate = np.abs(x_d * yd - y_d * xd) / (x_d ** 2 + y_d ** 2)
         # eq. (25) as printed, tan^-1(y_d / x_d): count its jumps over one period
         with np.errstate(divide="ignore", invalid="ignore"):
             printed = np.arctan(y_d / x_d)
@@ -155,6 +233,10 @@ def paper_facts(b, v_max, samples=200000):
             "mean_path_speed_m_s": float(speed.mean()),
             "peak_wheel_demand_m_s": peak,
             "peak_wheel_demand_over_v_max": peak / v_max,
+            "max_bearing_rate_rad_s": float(bearing_rate.max()),
+            "robot_max_turn_rate_rad_s": 2 * v_max / b,
+            "min_distance_from_origin_m": float(np.hypot(x_d, y_d).min()),
+            "bearing_faster_than_robot_fraction": float(np.mean(bearing_rate > 2 * v_max / b)),
             "auto_time_scale": auto_time_scale(name, b, v_max),
             "x_d_zero_crossings_per_period": int(np.count_nonzero(np.diff(np.signbit(np.append(x_d, x_d[0]))))),
             "printed_atan_jumps_per_period": int(np.count_nonzero(jumps > 0.5 * math.pi)),
@@ -256,6 +338,48 @@ def _yes(flag):
     return "**yes**" if flag else "no"
 
 
+def _figure_list(results, test):
+    """'Figs. 13 and 22 (a)' for the error figures (z1, z2) of the drawn configurations where test(row, z) holds."""
+    by_key = {}
+    for r in results["cases"]:
+        if not CONFIG_BY_KEY[r["configuration"]].figures:
+            continue
+        first = plots.FIRST_FIGURE[r["path"]]
+        for z, offset in (("z1", 2), ("z2", 4)):
+            if test(r, z):
+                by_key.setdefault(r["configuration"], []).append(first + offset)
+    parts = []
+    for key, numbers in by_key.items():
+        numbers = sorted(numbers)
+        listed = " and ".join([", ".join(map(str, numbers[:-1])), str(numbers[-1])] if len(numbers) > 1
+                              else [str(numbers[0])])
+        parts.append(f"Fig{'s' if len(numbers) > 1 else ''}. {listed} ({key})")
+    return "; ".join(parts)
+
+
+def _strides(results):
+    """How the recorded rows sample each configuration, e.g. 'every step for (a) and (b); ...'."""
+    parts = []
+    for key in CONFIG_BY_KEY:
+        strides = {}
+        for r in rows_for(results, key=key):
+            strides.setdefault(r.get("row_stride"), []).append(r["path"])
+        for stride, paths in strides.items():
+            what = "every step" if stride == 1 else (f"every {stride}th step" if stride else "rows")
+            parts.append((key, what, paths))
+    # merge configurations that are sampled alike on the same paths
+    merged = {}
+    for key, what, paths in parts:
+        merged.setdefault((what, tuple(paths)), []).append(key)
+    out = []
+    for (what, paths), keys in merged.items():
+        names = " and ".join(f"({k})" for k in keys)
+        on = "" if list(paths) == list(results["paths"]) else " on path" + ("s " if len(paths) > 1 else " ") + \
+            " and ".join(paths)
+        out.append(f"{what} for {names}{on}")
+    return "; ".join(out)
+
+
 def rows_for(results, path=None, key=None):
     return [r for r in results["cases"] if (path is None or r["path"] == path) and (key is None or r["configuration"] == key)]
 
@@ -321,7 +445,7 @@ def render_markdown(results):
     add("## Every case, measured")
     add("")
     add("| path | config | time scale s | max \\|z1\\| | max \\|z2\\| | max \\|p − p_d\\| | RMS \\|p − p_d\\| | "
-        "max \\|wheel\\| / limit | saturated | max distance to continuous reference |")
+        "max \\|wheel\\| / limit | saturated | max distance to continuous reference, at the rows |")
     add("| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |")
     for r in results["cases"]:
         add(f"| {r['path']} | ({r['configuration']}) {CONFIG_BY_KEY[r['configuration']].title} | {r['time_scale']:g} | "
@@ -337,8 +461,9 @@ def render_markdown(results):
         add(f"{r['command']}")
     add("```")
     add("")
-    add("*Saturated* counts the steps at which either wheel is at its limit. The last column is the largest "
-        "distance, over the recorded samples, between the co-simulated robot and the continuous-time model of "
+    add("*Saturated* counts the steps at which either wheel is at its limit. The error columns and the wheel "
+        "speeds are taken at every communication step. The last column is the largest distance, over the "
+        f"recorded rows ({_strides(results)}), between the co-simulated robot and the continuous-time model of "
         "the same loop (`rover_cosim.reference`, scipy DOP853 at rtol 1e-11): it shows how much of each result "
         "is co-simulation artefact.")
     add("")
@@ -360,13 +485,72 @@ def render_markdown(results):
                 f"{r['robot_travel_m']:.3g} m; a wheel is at its limit {_pct(r['saturated_fraction'])} of the time; "
                 f"max |p − p_d| = {_m(r['max_error_m'])}.")
         add("")
-        add("The robot turns on the spot, its wheels at ±v_max in opposite directions, chasing a bearing that "
-            "turns faster than it can (Figs. 9-10, 16-17, 23-24). With both wheels pinned at opposite limits, the "
-            f"{t1['v_des']:g} m/s the speed loop asks for is lost: the robot travels at most "
-            f"{_m(max(r['robot_travel_m'] for r in a_rows))} in a period. It reverses "
-            "whenever the gap θ_des − θ passes π, "
-            "because the law acts on wrap(θ_des − θ) and turns the short way round. The errors are the size of the paths "
-            f"(up to {_m(worst['max_error_m'])}), not 1e-5 m.")
+        pf = results["paper"]
+        turn = pf[a_rows[0]["path"]]["robot_max_turn_rate_rad_s"]
+        faster = [pf[r["path"]]["bearing_faster_than_robot_fraction"] for r in a_rows]
+
+        def bearing(r):
+            f = pf[r["path"]]
+            if f["bearing_faster_than_robot_fraction"] == 1.0:
+                return f"{f['max_bearing_rate_rad_s']:.3g} rad/s throughout on path {r['path']}"
+            return (f"up to {f['max_bearing_rate_rad_s']:.3g} rad/s on path {r['path']} (faster than the robot for "
+                    f"{_pct(f['bearing_faster_than_robot_fraction'])} of the period)")
+        how = ("faster than it can" if min(faster) == 1.0 else
+               "faster than it can for most of the period" if min(faster) > 0.5 else "at times faster than it can")
+        add(f"The robot turns on the spot, chasing a bearing that turns {how} (Figs. 9-10, 16-17, 23-24): its "
+            f"wheels allow a turn rate of at most 2 v_max / b = {turn:.4g} rad/s, and the bearing atan2(y_d, x_d) "
+            f"turns at {', '.join(bearing(r) for r in a_rows)}.")
+        add("")
+        spin = [r for r in a_rows if r.get("spin_fraction") is not None]
+        if spin:
+            same = all(r["saturation_is_spinning"] for r in spin)
+            shares = ", ".join(f"{_pct(r['spin_fraction'])} (path {r['path']})" for r in spin)
+            add(f"Both wheels are at their limits in opposite directions at {shares} of the steps"
+                + (": after the start, whenever one wheel is at its limit, so is the other, in the opposite "
+                   "direction" if same else "")
+                + f". There v = (v_L + v_R)/2 = 0: the {t1['v_des']:g} m/s the speed loop asks for is lost, and the "
+                f"robot travels at most {_m(max(r['robot_travel_m'] for r in a_rows))} in a period.")
+            add("")
+        rev = [r for r in a_rows if r.get("heading_reversals") is not None]
+        if rev:
+            events = [e for r in rev for e in r["heading_reversals"]]
+            # one reversal after each sign change of the gap, and none without one
+            paired = all(sorted(e["gap_sign_change_s"] for e in r["heading_reversals"]
+                                if e["gap_sign_change_s"] is not None) == r["gap_sign_changes_s"]
+                         and all(e["through"] is not None for e in r["heading_reversals"]) for r in rev)
+
+            def where(kind):
+                parts = []
+                for r in rev:
+                    ts = [e["time_s"] for e in r["heading_reversals"] if e["through"] == kind]
+                    if ts:
+                        first = f"path {r['path']} at t = " if not parts else f"path {r['path']} at "
+                        note = " (its first reversal, Fig. 9)" if r["path"] == "I" and \
+                            r["heading_reversals"][0]["through"] == kind else ""
+                        parts.append(first + " and ".join(f"{t:.3f} s" for t in ts) + note)
+                return ", ".join(parts) if parts else "never in these runs"
+
+            def when(kind):
+                lag = max((e["lag_s"] for e in events if e["through"] == kind), default=None)
+                if lag is None:
+                    return ""
+                return "at once (the next step turns the other way)" if lag == 0 else f"up to {1e3 * lag:.0f} ms later"
+            if paired and events:
+                ways = {"0": "Where θ_des sweeps through θ, the gap passes 0 smoothly and the robot reverses",
+                        "pi": "Where the gap passes ±π, wrap(θ_des − θ) jumps from one end of (−π, π] to the "
+                              "other, the short way round changes side, and the robot reverses"}
+                seen = [k for k in ways if any(e["through"] == k for e in events)]
+                add("The law steers by wrap(θ_des − θ), the short way round, so with its wheels pinned the robot turns "
+                    "one way until that changes sign, then the other: it reverses (θ has an extremum) after each sign "
+                    "change of wrap(θ_des − θ), and at no other time. "
+                    + ("The gap changes sign in two ways. " if len(seen) == 2 else "")
+                    + " ".join(f"{ways[k]} {when(k)}: {where(k)}." for k in seen))
+            else:
+                add("The law steers by wrap(θ_des − θ), the short way round; the reversals of the turn do not "
+                    "pair one to one with the sign changes of wrap(θ_des − θ) "
+                    f"(reversals where the gap passed 0: {where('0')}; where it passed ±π: {where('pi')}).")
+            add("")
+        add(f"The errors are the size of the paths (up to {_m(worst['max_error_m'])}), not 1e-5 m.")
         add("")
     b_rows = rows_for(results, key="b")
     if a_rows and b_rows:
@@ -407,8 +591,11 @@ def render_markdown(results):
         "not the direction from the robot to the target or along the path, so it does not depend on where the robot "
         "is. tan⁻¹ of a ratio lives in (−π/2, π/2) and jumps by π every time x_d crosses zero; per period at "
         f"s = 1: {jumps}. Each jump demands an instant half turn of the robot while the desired point moves on smoothly. "
-        "We read it as atan2(y_d, x_d), which is continuous except where the path passes through the origin; "
-        "the figures plot it unwrapped.")
+        "We read it as atan2(y_d, x_d), which is continuous except where the path passes through the origin "
+        + ("(none of these does: they stay at least " + ", ".join(f"{pf[p]['min_distance_from_origin_m']:.3g} m "
+                                                               f"(path {p})" for p in paths) + " from it)"
+           if all(pf[p]["min_distance_from_origin_m"] > 0.01 for p in paths) else "")
+        + "; the figures plot it unwrapped.")
     speeds = "; ".join(f"path {p}: up to {pf[p]['max_path_speed_m_s']:.4g} m/s along the path, "
                        f"{pf[p]['peak_wheel_demand_m_s']:.4g} m/s on the outer wheel "
                        f"({pf[p]['peak_wheel_demand_over_v_max']:.1f} × v_max)" for p in paths)
@@ -450,24 +637,38 @@ def render_markdown(results):
             add(f"- path {r['path']}, s = {r['time_scale']:g}: max |z1| = {_m(r['max_abs_z1_m'])}, max |z2| = "
                 f"{_m(r['max_abs_z2_m'])}, RMS |p − p_d| = {_m(r['rms_error_m'])}; max |wheel| = "
                 f"{r['max_wheel_speed_m_s']:.5f} m/s of {r['v_max_m_s']:g} m/s, saturated {_pct(r['saturated_fraction'])}; "
-                f"max distance to the continuous-time loop {_m(r['max_distance_to_reference_m'])}; "
+                f"max distance to the continuous-time loop {_m(r['max_distance_to_reference_m'])} (at the rows); "
                 f"claim holds: {_yes(r['claim_holds'])}.")
         add("")
-        refs = ", ".join(f"{_m(r['reference_max_error_m'])} (path {r['path']})" for r in c_rows)
-        add("On path I the start is an exact equilibrium of the loop (constant speed and turn rate on a circle), so "
-            "what remains is round-off. On paths II and III the error is mostly the co-simulation's sampled-data "
-            "coupling (each input held over a communication step), not the control law: the continuous-time model of "
-            f"the same loop tracks to a max |p − p_d| of {refs}, and the co-simulation's distance to it halves with h "
-            "(`pytest tests/test_closed_loop.py` checks h = 2, 1 and 0.5 ms).")
-        add("")
+        circle = [r for r in c_rows if r["path"] == "I"]
+        if circle:
+            r = circle[0]
+            add("On path I the start is an exact equilibrium of the loop (constant speed and turn rate on a circle): "
+                f"both wheel speeds stay constant to within {r['wheel_speed_spread_m_s']:.2g} m/s over the recorded "
+                f"rows, and the error, {_m(r['max_error_m'])} at most, is round-off (below "
+                f"{plots.ROUND_OFF_M:.0e} m), as is that of the continuous-time loop "
+                f"({_m(r['reference_max_error_m'])} at the rows).")
+            add("")
+        others = [r for r in c_rows if r["path"] != "I"]
+        refs = ", ".join(f"{_m(r['reference_max_error_m'])} (path {r['path']})" for r in others)
+        if others:
+            add(f"On path{'s' if len(others) > 1 else ''} {' and '.join(r['path'] for r in others)} the error is "
+                "mostly the co-simulation's sampled-data "
+                "coupling (each input held over a communication step), not the control law: the continuous-time model "
+                f"of the same loop tracks to a max |p − p_d| of {refs} at the recorded rows, and the co-simulation's "
+                "distance to it halves with h (`python -m rover_cosim.convergence` prints it for h = 2, 1 and 0.5 ms; "
+                "`tests/test_closed_loop.py` checks it on path II).")
+            add("")
 
     refs = [(p, f) for p in paths for f in results["figures"].get(f"{p}/c", [])
             if f.rsplit("/", 1)[-1].startswith("reference-")]
     if refs:
         add("### Co-simulation against the continuous-time loop")
         add("")
-        add("For each path in (c): the tracking error of the co-simulation, the tracking error of the continuous-time "
-            "model of the same loop (no sampling, no hold), and the distance between the two robots, on a log axis.")
+        add("For each path in (c), on log axes: above, the tracking error of the co-simulation and that of the "
+            "continuous-time model of the same loop (no sampling, no hold); below, the distance between the two "
+            "robots. The continuous loop is known at the recorded rows only, so its error and the distance are "
+            "maxima over the rows; the co-simulation's maximum is over every step.")
         add("")
         for p, f in refs:
             add(f"![Path {p}, tracking: co-simulation against the continuous-time loop]({f})")
@@ -476,8 +677,14 @@ def render_markdown(results):
     # ---- figures
     add("## Figures")
     add("")
-    add("Every figure is drawn from the run in the table. Errors are on a symmetric-log axis, linear within "
-        f"±{plots.ERROR_LINTHRESH:.0e} m (shaded), so that 1e-7 m and 4 m read on the same kind of axis. θ is the "
+    one_sided = _figure_list(results, lambda r, z: r.get("error_axis_sides", {}).get(z, "both") != "both")
+    round_off = _figure_list(results, lambda r, z: r[f"max_abs_{z}_m"] < plots.ROUND_OFF_M)
+    add("Every figure is drawn from the run in the table, from its recorded rows "
+        f"({_strides(results)}). The maxima in the legends of the error figures are the table's, taken at every "
+        "step. Errors are on a symmetric-log axis, linear within "
+        f"±{plots.ERROR_LINTHRESH:.0e} m (shaded), so that 1e-7 m and 4 m read on the same kind of axis; an error "
+        f"of one sign ({one_sided or 'none here'}) gets that side of the axis only, and an error below "
+        f"{plots.ROUND_OFF_M:.0e} m ({round_off or 'none here'}) is marked as round-off in the axes. θ is the "
         "plant's continuous heading; θ_des (atan2, in (−π, π]) is unwrapped and shifted by whole turns to start "
         "within π of θ. The dotted lines are the wheel limits ±v_max.")
     add("")
