@@ -162,7 +162,10 @@ def build_parser():
     g.add_argument("--grid", action="append", default=[], metavar="INSTANCE.PARAM=V1,V2,...",
                    help="sweep an FMU parameter over these values; repeatable (their cartesian product)")
     g.add_argument("--out", type=Path, required=True, metavar="DIR",
-                   help="summary.csv, plots, and the case cache (rerunning into DIR recomputes nothing)")
+                   help="summary.csv, plots, and the case cache (rerunning into DIR recomputes nothing); created "
+                        "if missing, but not its parents; one sweep at a time writes into it")
+    g.add_argument("--timeout", type=_seconds, metavar="SECONDS",
+                   help="per case: a case that has taken this long (wall clock) is a failed row")
     g.add_argument("--workers", type=int, metavar="N",
                    help="local worker processes, or LocalCluster workers with --dask local (default: every core)")
     g.add_argument("--dask", metavar="ADDRESS",
@@ -458,6 +461,9 @@ def _cmd_sweep(args):
         if key in grid:
             raise UsageError(f"rover-cosim sweep: --grid {key} is given twice; give all its values in one --grid")
         grid[key] = values
+    from .outputs import output_folder
+
+    output_folder(args.out)
     base = _config_from(args)
     sweep_plan = plan(base, args.path, grid, log=lambda msg: print(msg, file=sys.stderr))
     where = f"Dask {args.dask}" if args.dask else f"{args.workers or len(os.sched_getaffinity(0))} local workers"
@@ -467,12 +473,14 @@ def _cmd_sweep(args):
               f"on {where}, into {args.out}/", file=sys.stderr)
     try:
         result = run_sweep(sweep_plan, args.out, workers=args.workers, dask=args.dask,
-                           keep_results=args.keep_results)
+                           keep_results=args.keep_results, timeout=args.timeout, stop_signals=_STOP.get("signals"))
         code = EXIT_OK
     except SweepInterrupted as exc:
+        from .signals import exit_status
+
         result = exc.summary
         print(f"rover-cosim: {exc}", file=sys.stderr)
-        code = EXIT_INTERRUPTED
+        code = exit_status(exc.signum)
     if not args.no_plots and code == EXIT_OK:
         from .sweep_plots import plot_summary
         pngs = plot_summary(result.rows, sweep_plan, args.out)
@@ -574,7 +582,8 @@ def main(argv=None):
         print(f"rover-cosim: interrupted ({describe(exc.signum)})", file=sys.stderr)
         return exit_status(exc.signum)
     except OSError as exc:
-        print(f"rover-cosim: {exc.strerror or exc}: {exc.filename or ''}".rstrip(": "), file=sys.stderr)
+        what = exc.strerror or str(exc) or type(exc).__name__
+        print(f"rover-cosim: {what}: {exc.filename or ''}".rstrip(": "), file=sys.stderr)
         return EXIT_FAILED
 
 

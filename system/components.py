@@ -227,6 +227,8 @@ class LoadedFMU:
     def __init__(self, path, model_description=None, label="fmu"):
         self.path = Path(path)
         self.model_description = model_description or read_fmu(self.path)
+        #: An instance returned fmi2Fatal: the library is never unloaded (see FMUComponent.close).
+        self.abandoned = False
         self.unzip_dir = tempfile.mkdtemp(prefix=f"rover_cosim_{label}_")
         md = self.model_description
         try:
@@ -241,7 +243,7 @@ class LoadedFMU:
     def close(self):
         """Unload the library and delete the folder. Safe to call twice."""
         fmu, self.fmu = self.fmu, None
-        if fmu is not None:
+        if fmu is not None and not self.abandoned:
             try:
                 fmu.freeLibrary()
             except Exception:
@@ -271,6 +273,13 @@ class FMUCache:
         for loaded in self._loaded.values():
             loaded.close()
         self._loaded.clear()
+
+    def evict(self, loaded):
+        """Drop ``loaded`` (an FMU one of whose instances returned fmi2Fatal) and close what may be closed."""
+        for key, value in list(self._loaded.items()):
+            if value is loaded:
+                del self._loaded[key]
+        loaded.close()
 
     def __enter__(self):
         return self
@@ -304,6 +313,8 @@ class FMUComponent:
         self._fmu = None
         self._instantiated = False
         self._initialized = False
+        #: The FMU returned fmi2Fatal: no further call of any kind (FMI 2.0, section 2.1.3).
+        self.fatal = False
 
     # -- life cycle -------------------------------------------------------------
 
@@ -363,6 +374,7 @@ class FMUComponent:
             self._fmu.exitInitializationMode()
         except Exception as exc:
             status = getattr(exc, "status", None)
+            self.fatal = self.fatal or status == 4
             raise StepFailed(self.name, "initialization", start_time,
                              _STATUS.get(status, str(exc)), self.messages) from None
         self._initialized = True
@@ -370,8 +382,24 @@ class FMUComponent:
             raise StepFailed(self.name, "initialization", start_time, _STATUS[self.worst_status], self.messages)
 
     def close(self):
-        """Terminate and free the instance; unload and delete the FMU unless cached. Safe to call twice."""
+        """Terminate and free the instance; unload and delete the FMU unless cached. Safe to call twice.
+
+        After fmi2Fatal nothing is called: FMI 2.0 allows no further call to any
+        instance of the FMU, and pythonfmu 0.7.0 shows why.  Its fatal path has
+        already released the instance's Python objects (without forgetting
+        them); fmi2Terminate would use them after they are freed, and
+        fmi2FreeInstance would release them a second time, corrupting the
+        interpreter's heap (seen as crashes at a later garbage collection).  So
+        the instance is left as it is, the library stays loaded, and only the
+        extraction folder is deleted.
+        """
         fmu, self._fmu = self._fmu, None
+        if fmu is not None and self.fatal:
+            fmu = None
+            if self._loaded is not None:
+                self._loaded.abandoned = True
+                if self._cache is not None:
+                    self._cache.evict(self._loaded)
         if fmu is not None:
             try:
                 if self._initialized:
@@ -463,6 +491,8 @@ class FMUComponent:
 
     def _check(self, status, function, t):
         if status > 1:
+            if status == 4:
+                self.fatal = True
             raise StepFailed(self.name, function, t, _STATUS.get(status, str(status)), self.messages)
 
 

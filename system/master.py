@@ -118,6 +118,10 @@ class SimulationFailed(Exception):
         self.result = result
 
 
+class _TimedOut(Exception):
+    pass
+
+
 class TooManySteps(ValueError):
     """A run or an output interval that needs more steps than a run may have."""
 
@@ -264,7 +268,7 @@ class Master:
         return comps
 
     def run(self, stop_time, step, start_time=0.0, output_interval=None, algorithm="gauss-seidel",
-            monitor=None, progress=None, sink=None, stop=None, on_chunk=None):
+            monitor=None, progress=None, sink=None, stop=None, on_chunk=None, timeout=None):
         """Run from ``start_time`` to ``stop_time`` with communication step ``step``.
 
         Parameters
@@ -288,6 +292,10 @@ class Master:
         on_chunk : callable, optional
             ``on_chunk(k)`` whenever the recorded rows have been flushed, at least
             every CHUNK steps (k: steps done).
+        timeout : float, optional
+            Wall-clock seconds from this call: a run that takes longer fails
+            ("timed out after ...") at the end of a chunk.  (An FMU call that
+            never returns is not stopped by this; a supervisor kills it.)
 
         Returns
         -------
@@ -305,15 +313,16 @@ class Master:
             raise ValueError(f"step must be a finite number > 0, got {step!r}")
         n = steps_between(start_time, stop_time, step)
         m = interval_steps(output_interval if output_interval is not None else step, step)
+        deadline = _time.monotonic() + timeout if timeout is not None else None
         comps = self._create()
         try:
             return self._run(comps, n, m, start_time, stop_time, step, algorithm, monitor, progress,
-                             sink if sink is not None else ArraySink(), stop, on_chunk)
+                             sink if sink is not None else ArraySink(), stop, on_chunk, (deadline, timeout))
         finally:
             for comp in reversed(list(comps.values())):
                 comp.close()
 
-    def _run(self, comps, n, m, t0, stop_time, h, algorithm, monitor, progress, sink, stop, on_chunk):
+    def _run(self, comps, n, m, t0, stop_time, h, algorithm, monitor, progress, sink, stop, on_chunk, limit):
         diagram = self.diagram
         for comp in comps.values():
             comp.initialize(t0, stop_time)
@@ -363,6 +372,7 @@ class Master:
             restore = _catch_sigint(interrupted)
         else:
             interrupted, restore = stop, (lambda: None)
+        deadline = limit[0]
         flushed = 0
         started = _time.perf_counter()
         try:
@@ -402,10 +412,16 @@ class Master:
                     flushed = end
                     if on_chunk is not None:
                         on_chunk(end)
+                    if deadline is not None and end < n and _time.monotonic() > deadline:
+                        raise _TimedOut
                 if progress is not None:
                     progress(end, n)
         except StepFailed as exc:
             status, reason = "failed", str(exc)
+        except _TimedOut:
+            if k % m:  # every component finished step k: a consistent last row
+                record(t0 + k * h)
+            status, reason = "failed", f"timed out after {limit[1]:g} s at t = {t0 + k * h:.9g} s"
         except KeyboardInterrupt:
             signum = interrupted[0] if interrupted else signal.SIGINT
             status, reason = "interrupted", f"{stop_reason(signum)} at t = {t0 + k * h:.9g} s"

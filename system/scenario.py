@@ -249,12 +249,12 @@ def metadata_for(case, result, metrics):
     }
 
 
-def run_case(case, progress=None, cache=None, sink=None, stop=None, on_chunk=None, metrics=None):
+def run_case(case, progress=None, cache=None, sink=None, stop=None, on_chunk=None, metrics=None, timeout=None):
     """Run a prepared case, in this process.
 
     ``cache`` (a :class:`rover_cosim.components.FMUCache`) keeps the FMUs loaded
     for the next case: a sweep then pays extraction and loading once.  ``sink``,
-    ``stop`` and ``on_chunk`` go to :meth:`rover_cosim.master.Master.run`;
+    ``stop``, ``on_chunk`` and ``timeout`` go to :meth:`rover_cosim.master.Master.run`;
     ``metrics`` is the TrackingMetrics to fill (default: a new one).  To run a
     case where a crashing FMU cannot take the caller along, see
     :func:`rover_cosim.supervise.run_supervised`.
@@ -274,7 +274,7 @@ def run_case(case, progress=None, cache=None, sink=None, stop=None, on_chunk=Non
     try:
         result = master.run(case.stop_time, case.config.step, output_interval=case.output_interval,
                             algorithm=case.config.algorithm, monitor=metrics, progress=progress, sink=sink,
-                            stop=stop, on_chunk=on_chunk)
+                            stop=stop, on_chunk=on_chunk, timeout=timeout)
     except SimulationFailed as exc:
         exc.metrics = metrics
         exc.metadata = metadata_for(case, exc.result, metrics)

@@ -174,7 +174,9 @@ def plan(base, paths, grid, log=None):
 
 #: Per process: the FMUs loaded so far, kept across cases.  One case at a time
 #: per process: FMU log routing (components._SINKS) and the cache are per process.
-_STATE = {"cache": None}
+#: In a pool worker also: its stop request (a list signals append to), a
+#: function reporting the time reached, and the per-case timeout.
+_STATE = {"cache": None, "stop": None, "on_chunk": None, "timeout": None}
 _LOCK = threading.RLock()
 
 
@@ -208,7 +210,8 @@ def run_point(case, keep_results=False):
         started, cpu_started = time.perf_counter(), time.process_time()
         result = meta = None
         try:
-            result, metrics, meta = run_case(case, cache=_cache())
+            result, metrics, meta = run_case(case, cache=_cache(), stop=_STATE["stop"], on_chunk=_STATE["on_chunk"],
+                                             timeout=_STATE["timeout"])
             status, reason = "complete", None
         except SimulationFailed as exc:
             result, metrics, meta = exc.result, exc.metrics, exc.metadata
@@ -260,9 +263,10 @@ def _materialize(digest, name, blob):
     return path
 
 
-def dask_point(case, shipped, keep_results=False, version=__version__):
+def dask_point(case, shipped, keep_results=False, version=__version__, timeout=None):
     """Dask task: ``shipped`` maps instance -> (SHA-256, file name, FMU bytes)."""
     _quiet_fmus()
+    _STATE["timeout"] = timeout
     if version != __version__:
         return {"status": "failed", "reason": f"the Dask worker runs rover-cosim {__version__}, the sweep {version}",
                 "wall_time_s": 0.0, "metrics": None}
@@ -288,23 +292,39 @@ def dask_cleanup():
 # -- backends: yield (index, outcome) as cases finish ---------------------------------
 
 
-def _worker_loop(conn):
+def _worker_loop(conn, folder, timeout):
     """A local worker process: run the cases it is sent until told to stop.
+
+    Its FMUs are unpacked under ``folder`` (the sweep's, which the parent deletes
+    whatever happens to this process).  SIGINT, SIGTERM and SIGHUP end the case
+    it is running, as "interrupted" (never cached); the parent decides what comes
+    next.  It reports the time its case reached after every chunk of steps, so
+    that a case that times out says how far it got.
 
     After a case in which an FMU's Python code raised (status Fatal), the
     process leaves: pythonfmu 0.7.0's handling of that exception can corrupt
     the interpreter's heap, and the process was seen to crash later, at a
     garbage collection in another case.  The parent starts a fresh worker.
     """
-    _pool_init()
+    from .signals import child_stop_handlers, die_with_parent
+
+    die_with_parent()
+    stop = []
+    child_stop_handlers(stop)
+    _quiet_fmus()
+    tempfile.tempdir = folder
+    _STATE.update(stop=stop, timeout=timeout)
     try:
         while True:
             task = conn.recv()
             if task is None:
                 break
             index, case, keep = task
+            stop.clear()
+            h = case.config.step
+            _STATE["on_chunk"] = lambda k, index=index: conn.send(("progress", index, k * h))
             outcome = run_point(case, keep)
-            conn.send((index, outcome))
+            conn.send(("done", index, outcome))
             if outcome.get("tainted"):
                 break
     except (EOFError, OSError):   # the parent went away
@@ -318,15 +338,32 @@ def _worker_loop(conn):
         os._exit(0)   # no interpreter teardown in a process pythonfmu ran in
 
 
-def _run_pool(todo, keep, workers):
+@dataclass
+class _Worker:
+    proc: object
+    folder: Path
+    index: int = None       # the case it runs, or None when idle
+    started: float = 0.0    # when that case was sent (monotonic)
+    reached: float = 0.0    # simulated time the case reported last
+
+
+def _run_pool(todo, keep, workers, timeout=None, stop_signals=None):
     """Run cases in ``workers`` local processes; yield (index, outcome) as they finish.
 
     A worker that dies (a crash inside an FMU) is replaced, and the case it was
     running is tried once more in a fresh process before it counts as failed.
+    A case that outlives ``timeout`` (plus a grace for the worker to stop it
+    itself) is failed and its worker killed and replaced.  A stop request
+    (``stop_signals``) sends SIGTERM to the workers, which end their cases
+    (yielded as "interrupted"); a worker that does not stop within the grace,
+    or a second signal, is killed.  The generator then returns.  No worker
+    process outlives it.
     """
     import multiprocessing
     from collections import deque
     from multiprocessing.connection import wait
+
+    from .supervise import GRACE, make_workdir
 
     # fork starts a worker in milliseconds, spawn in most of a second (it imports
     # numpy, fmpy, ... again).  Forking is safe only without other threads.
@@ -336,78 +373,127 @@ def _run_pool(todo, keep, workers):
     pending = deque((p.index, p.case) for p in todo)
     cases = dict(pending)
     tries = {}
-    busy = {}        # connection -> (process, index or None)
+    busy = {}        # connection -> _Worker
     stopping = False
+    kill_at = None   # when workers asked to stop are killed
+    root = make_workdir("rover_cosim_sweep_")
+    count = itertools.count()
 
     def start():
+        folder = root / f"worker{next(count)}"
+        folder.mkdir()
         parent, child = ctx.Pipe()
-        proc = ctx.Process(target=_worker_loop, args=(child,), daemon=True, name="rover-cosim-sweep-worker")
+        proc = ctx.Process(target=_worker_loop, args=(child, str(folder), timeout), daemon=True,
+                           name="rover-cosim-sweep-worker")
         proc.start()
         child.close()
-        busy[parent] = (proc, None)
+        busy[parent] = _Worker(proc, folder)
         return parent
 
     def feed(conn):
-        proc, _ = busy[conn]
+        worker = busy[conn]
+        worker.index = None
         if pending and not stopping:
             index, case = pending.popleft()
             tries[index] = tries.get(index, 0) + 1
             conn.send((index, case, keep))
-            busy[conn] = (proc, index)
-        else:
-            busy[conn] = (proc, None)
+            worker.index, worker.started, worker.reached = index, time.monotonic(), 0.0
 
-    def retire(conn):
-        proc, _ = busy.pop(conn)
-        try:
-            conn.send(None)
-        except OSError:
-            pass
+    def retire(conn, kill=False):
+        worker = busy.pop(conn)
+        if not kill:
+            try:
+                conn.send(None)
+            except OSError:
+                pass
         conn.close()
-        proc.join(timeout=30)
-        if proc.is_alive():
-            proc.kill()
-            proc.join()
+        if kill:
+            worker.proc.kill()
+        worker.proc.join(timeout=GRACE)
+        if worker.proc.is_alive():
+            worker.proc.kill()
+            worker.proc.join()
+        shutil.rmtree(worker.folder, ignore_errors=True)
 
+    def replace_if_needed():
+        if pending and not stopping:
+            feed(start())
+
+    def stop_all(signal_workers):
+        nonlocal stopping, kill_at
+        stopping = True
+        if signal_workers:
+            for worker in busy.values():
+                if worker.index is not None:
+                    try:
+                        os.kill(worker.proc.pid, signal.SIGTERM)
+                    except ProcessLookupError:
+                        pass
+            kill_at = time.monotonic() + GRACE
+
+    wakeups = [stop_signals.reader] if stop_signals is not None else []
     try:
         for _ in range(min(workers, len(pending))):
             feed(start())
-        while any(index is not None for _, index in busy.values()):
-            try:
-                ready = wait([c for c, (_, i) in busy.items() if i is not None])
-            except KeyboardInterrupt:
-                # Keep what the running workers finish; start nothing new.
-                stopping = True
-                continue
-            for conn in ready:
-                proc, index = busy[conn]
+        while any(w.index is not None for w in busy.values()):
+            now = time.monotonic()
+            deadlines = [w.started + timeout + GRACE for w in busy.values() if w.index is not None and timeout]
+            if kill_at is not None:
+                deadlines.append(kill_at)
+            active = [c for c, w in busy.items() if w.index is not None]
+            ready = wait(active + wakeups, timeout=max(0.0, min(deadlines) - now) if deadlines else None)
+            if stop_signals is not None and stop_signals.drain():
+                if not stopping:
+                    stop_all(signal_workers=True)
+                else:   # a second signal: stop now
+                    kill_at = time.monotonic()
+            for conn in [c for c in ready if c in busy]:
+                worker = busy[conn]
                 try:
-                    done_index, outcome = conn.recv()
+                    message = conn.recv()
                 except (EOFError, OSError):
-                    proc.join(timeout=5)
-                    busy.pop(conn)
-                    conn.close()
-                    if tries[index] < 2 and not stopping:
-                        pending.appendleft((index, cases[index]))
-                    else:
-                        yield index, {"status": "failed", "transient": True, "wall_time_s": float("nan"),
-                                      "metrics": None, "reason": f"the worker process died running this case "
-                                                                 f"(exit code {proc.exitcode}), twice"}
-                    if pending and not stopping:
-                        feed(start())
+                    index = worker.index
+                    worker.proc.join(timeout=GRACE)
+                    code = worker.proc.exitcode
+                    retire(conn, kill=True)
+                    if index is not None:
+                        if tries[index] < 2 and not stopping:
+                            pending.appendleft((index, cases[index]))
+                        elif not stopping:
+                            yield index, {"status": "failed", "transient": True, "wall_time_s": float("nan"),
+                                          "metrics": None, "reason": f"the worker process died running this "
+                                                                     f"case (exit code {code}), twice"}
+                    replace_if_needed()
                     continue
+                if message[0] == "progress":
+                    worker.reached = message[2]
+                    continue
+                _, done_index, outcome = message
                 yield done_index, outcome
+                if outcome["status"] == "interrupted" and not stopping:
+                    stop_all(signal_workers=False)   # a signal reached the run itself: stop the sweep
                 if outcome.get("tainted"):
                     retire(conn)
-                    if pending and not stopping:
-                        feed(start())
+                    replace_if_needed()
                 else:
                     feed(conn)
-        if stopping:
-            raise KeyboardInterrupt
+            now = time.monotonic()
+            for conn, worker in list(busy.items()):
+                if worker.index is None:
+                    continue
+                if kill_at is not None and now >= kill_at:
+                    retire(conn, kill=True)      # did not stop when asked: its case is not kept
+                elif timeout and now >= worker.started + timeout + GRACE:
+                    index = worker.index
+                    retire(conn, kill=True)
+                    yield index, {"status": "failed", "wall_time_s": now - worker.started, "metrics": None,
+                                  "reason": f"timed out after {timeout:g} s at t = {worker.reached:.9g} s (the "
+                                            f"worker did not stop within {GRACE:g} s more, so it was killed)"}
+                    replace_if_needed()
     finally:
         for conn in list(busy):
-            retire(conn)
+            retire(conn, kill=stopping and busy[conn].index is not None)
+        shutil.rmtree(root, ignore_errors=True)
 
 
 def _outcome(exception, result):
@@ -446,50 +532,85 @@ def _dask_client(address, workers):
         raise ConfigError(f"--dask {address}: cannot connect to a Dask scheduler there: {exc}") from None
 
 
-def _run_dask(todo, keep, plan_, address, workers, client=None):
+def _run_dask(todo, keep, plan_, address, workers, client=None, timeout=None, stop_signals=None):
+    """Run cases on Dask; yield (index, outcome) as they finish.
+
+    A stop request cancels what has not finished and returns once the cluster
+    is closed (a LocalCluster's worker processes end with it).  ``timeout`` is
+    applied by each task's own run, at the end of a chunk of steps: Dask cannot
+    stop a task whose FMU call never returns.
+    """
     own = client is None
     cluster = None
     if own:
         client, cluster = _dask_client(address, workers)
-    futures, handed = {}, set()
+    futures = {}
     try:
-        from distributed import as_completed
+        from distributed import wait as dask_wait
         blobs = {inst: (plan_.digests[inst], path.name, path.read_bytes()) for inst, path in plan_.fmus.items()}
         # One copy of each FMU per worker, not one per task.
         shipped = client.scatter(blobs, broadcast=True)
-        futures = {client.submit(dask_point, replace(point.case, fmus={}), shipped, keep, pure=False): point.index
-                   for point in todo}
-        for future in as_completed(futures):
-            handed.add(future.key)
+        futures = {client.submit(dask_point, replace(point.case, fmus={}), shipped, keep, timeout=timeout,
+                                 pure=False): point.index for point in todo}
+        remaining = set(futures)
+        while remaining:
             # A worker that ran a Fatal case may crash later (see _worker_loop); Dask then
             # reruns its cases elsewhere and its nanny starts a fresh process.
-            yield futures[future], _outcome(future.exception, future.result)
-    except KeyboardInterrupt:
-        client.cancel([f for f in futures if not f.done()])
-        for future, index in futures.items():
-            if future.key not in handed and future.status == "finished":
-                yield index, _outcome(future.exception, future.result)
-        raise
+            try:
+                done, remaining = dask_wait(remaining, timeout=0.1, return_when="FIRST_COMPLETED")
+            except TimeoutError:   # nothing finished in this tick
+                done = ()
+            for future in done:
+                yield futures[future], _outcome(future.exception, future.result)
+            if stop_signals is not None and stop_signals.requested:
+                client.cancel(list(remaining))
+                for future in list(remaining):
+                    if future.status == "finished":
+                        yield futures[future], _outcome(future.exception, future.result)
+                return
     finally:
         try:
             client.run(dask_cleanup, on_error="ignore")
         except Exception:  # a cluster that went away has nothing left to clean
             pass
         if own:
-            client.close()
-            if cluster is not None:
-                cluster.close()
+            _close_dask(client, cluster)
+
+
+def _close_dask(client, cluster):
+    """Close a client and its LocalCluster.
+
+    The workers go first (scaled to none, and waited for): closing the scheduler
+    under live workers makes a worker whose heartbeat is due log "Failed to
+    communicate with scheduler during heartbeat" with a traceback, which a busy
+    machine makes likely.
+    """
+    if cluster is not None:
+        try:
+            cluster.scale(0)
+            deadline = time.monotonic() + 30
+            while cluster.workers and time.monotonic() < deadline:
+                time.sleep(0.05)
+        except Exception:   # a cluster already going away
+            pass
+    client.close()
+    if cluster is not None:
+        cluster.close()
 
 
 # -- the sweep ---------------------------------------------------------------------
 
 
 class SweepInterrupted(Exception):
-    """Ctrl-C: ``.summary`` holds the rows finished so far (all of them cached)."""
+    """A stop request: ``.summary`` holds the rows finished so far (all of them cached).
 
-    def __init__(self, message, summary):
+    ``.signum`` is the signal that stopped it (SIGINT when only the run saw one).
+    """
+
+    def __init__(self, message, summary, signum=signal.SIGINT):
         super().__init__(message)
         self.summary = summary
+        self.signum = signum
 
 
 @dataclass
@@ -573,7 +694,8 @@ class Progress:
             self.stream.flush()
 
 
-def run_sweep(plan_, out_dir, workers=None, dask=None, keep_results=False, client=None, progress=True):
+def run_sweep(plan_, out_dir, workers=None, dask=None, keep_results=False, client=None, progress=True,
+              timeout=None, stop_signals=None):
     """Run every point of ``plan_`` not yet cached under ``out_dir``; write ``out_dir/summary.csv``.
 
     Parameters
@@ -585,6 +707,10 @@ def run_sweep(plan_, out_dir, workers=None, dask=None, keep_results=False, clien
         A Dask scheduler address, or "local" for a LocalCluster of ``workers``.
     client : distributed.Client, optional
         Use this client instead of connecting (its cluster is left running).
+    timeout : float, optional
+        Wall-clock seconds per case; a case that takes longer is a failed row.
+    stop_signals : rover_cosim.signals.StopSignals, optional
+        Stop requests (the CLI's); without one, Ctrl-C in this process stops the sweep too.
 
     Returns
     -------
@@ -593,11 +719,56 @@ def run_sweep(plan_, out_dir, workers=None, dask=None, keep_results=False, clien
     Raises
     ------
     SweepInterrupted
-        On Ctrl-C, after writing the summary of the cases finished so far.
+        On a stop request, after writing the summary of the cases finished so far.
+    SweepLocked
+        Another sweep is writing into ``out_dir``.
     """
     out_dir = Path(out_dir)
     cache_dir, results_dir = out_dir / "cache", out_dir / "results"
     cache_dir.mkdir(parents=True, exist_ok=True)
+    with _locked(out_dir):
+        return _run_sweep(plan_, out_dir, cache_dir, results_dir, workers, dask, keep_results, client, progress,
+                          timeout, stop_signals)
+
+
+class SweepLocked(ConfigError):
+    """Another sweep holds the output folder."""
+
+
+#: The lock file in a sweep's folder: one sweep writes into a folder at a time.
+LOCK_NAME = ".rover-cosim-sweep.lock"
+
+
+class _locked:
+    """Hold an exclusive lock on ``folder`` (flock on LOCK_NAME, which says which process holds it)."""
+
+    def __init__(self, folder):
+        self.path = Path(folder) / LOCK_NAME
+
+    def __enter__(self):
+        import fcntl
+
+        self.file = open(self.path, "a+")
+        try:
+            fcntl.flock(self.file, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except OSError:
+            self.file.seek(0)
+            holder = self.file.read().strip() or "unknown"
+            self.file.close()
+            raise SweepLocked(f"{self.path.parent} is in use by another sweep (process {holder}); wait for it to "
+                              f"finish or give another --out") from None
+        self.file.seek(0)
+        self.file.truncate()
+        self.file.write(f"{os.getpid()}\n")
+        self.file.flush()
+        return self
+
+    def __exit__(self, *exc):
+        self.file.close()   # releases the lock
+
+
+def _run_sweep(plan_, out_dir, cache_dir, results_dir, workers, dask, keep_results, client, progress, timeout,
+               stop_signals):
     if workers is None:
         workers = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else (os.cpu_count() or 1)
     if not (isinstance(workers, int) and workers >= 1):
@@ -645,14 +816,6 @@ def run_sweep(plan_, out_dir, workers=None, dask=None, keep_results=False, clien
         if bar:
             bar.update(rows[index]["status"])
 
-    if not todo:
-        stream = iter(())
-    elif dask is not None or client is not None:
-        stream = _run_dask(todo, keep_results, plan_, dask, workers, client=client)
-    else:
-        # Even one worker is a child process: a case that crashes it cannot take the sweep along.
-        stream = _run_pool(todo, keep_results, min(workers, len(todo)))
-
     def summary():
         ordered = [rows[p.index] for p in plan_.points if p.index in rows]
         path = write_summary(out_dir / "summary.csv", plan_.columns, ordered)
@@ -660,32 +823,37 @@ def run_sweep(plan_, out_dir, workers=None, dask=None, keep_results=False, clien
                        cached, path)
 
     interrupted = False
+    own_signals = None
+    if stop_signals is None and threading.current_thread() is threading.main_thread():
+        from .signals import StopSignals
+        own_signals = stop_signals = StopSignals().__enter__()
     try:
-        try:
-            for index, outcome in stream:
-                if outcome["status"] == "interrupted":   # Ctrl-C reached the run itself
-                    interrupted = True
-                    break
-                finish(index, outcome)
-        except KeyboardInterrupt:
-            interrupted = True
-        if interrupted:
-            # Let the backend stop and hand over whatever finished meanwhile.
-            try:
-                item = stream.throw(KeyboardInterrupt) if hasattr(stream, "throw") else next(stream)
-                while True:
-                    if item[1]["status"] != "interrupted":
-                        finish(*item)
-                    item = next(stream)
-            except (KeyboardInterrupt, StopIteration):
-                pass
+        if not todo:
+            stream = iter(())
+        elif dask is not None or client is not None:
+            stream = _run_dask(todo, keep_results, plan_, dask, workers, client=client, timeout=timeout,
+                               stop_signals=stop_signals)
+        else:
+            # Even one worker is a child process: a case that crashes it cannot take the sweep along.
+            stream = _run_pool(todo, keep_results, min(workers, len(todo)), timeout=timeout,
+                               stop_signals=stop_signals)
+        for index, outcome in stream:
+            if outcome["status"] == "interrupted":   # a signal reached the run itself: never cached
+                interrupted = True
+                continue
+            finish(index, outcome)
+        interrupted = interrupted or (stop_signals is not None and stop_signals.requested)
     finally:
+        if own_signals is not None:
+            own_signals.__exit__(None, None, None)
         if bar:
             bar.close()
     if interrupted:
+        from .signals import describe
+        signum = stop_signals.first if stop_signals is not None and stop_signals.requested else signal.SIGINT
         s = summary()
-        raise SweepInterrupted(f"interrupted: {len(s.rows)} of {len(plan_.points)} cases done and cached in "
-                               f"{out_dir}; run the same command again to continue", s)
+        raise SweepInterrupted(f"interrupted ({describe(signum)}): {len(s.rows)} of {len(plan_.points)} cases done "
+                               f"and cached in {out_dir}; run the same command again to continue", s, signum)
     return summary()
 
 

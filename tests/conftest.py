@@ -25,11 +25,21 @@ def controller_fmu(fmu_dir):
 
 @pytest.fixture(scope="session")
 def faulty_fmu(tmp_path_factory):
-    """tests/fmus/faulty_controller.py built with pythonfmu: fails on purpose at t >= fail_time."""
-    from pythonfmu import FmuBuilder
+    """tests/fmus/faulty_controller.py built with pythonfmu: fails on purpose at t >= fail_time.
+
+    Built in a child process: once an FMU has run in this process, the name
+    ``pythonfmu`` may be the copy bundled in that FMU (pythonfmu FMUs share
+    sys.modules with their host), whose builder has no binaries to put in.
+    """
+    import subprocess
+    import sys
 
     out = tmp_path_factory.mktemp("faulty")
-    return Path(FmuBuilder.build_FMU(Path(__file__).parent / "fmus" / "faulty_controller.py", dest=out))
+    script = Path(__file__).parent / "fmus" / "faulty_controller.py"
+    subprocess.run([sys.executable, "-c", "import sys; from pathlib import Path; from pythonfmu import FmuBuilder; "
+                    "FmuBuilder.build_FMU(Path(sys.argv[1]), dest=Path(sys.argv[2]))", str(script), str(out)],
+                   check=True, capture_output=True)
+    return out / "FaultyController.fmu"
 
 
 @pytest.fixture(scope="session")

@@ -212,7 +212,7 @@ def test_a_worker_is_replaced_after_a_fatal_case(plant_fmu, faulty_fmu, tmp_path
     base = RunConfig(stop_time=0.2, plant=plant_fmu, controller=faulty_fmu)
     summary = run_sweep(plan(base, ["I"], {"controller.fail_time": [10.0, 0.1, 11.0, 12.0]}), tmp_path / "s",
                         workers=1, progress=False)
-    assert [r["status"] for r in summary.rows] == ["complete", "failed", "complete", "complete"]
+    assert [r["status"] for r in summary.rows] == ["complete", "failed", "complete", "complete"], [r["reason"] for r in summary.rows]
     runs = [line.split() for line in log.read_text().splitlines()]
     fatal = [pid for fail_time, pid in runs if float(fail_time) == 0.1]
     assert len(fatal) == 1, runs                       # a Fatal case is not retried
@@ -290,7 +290,7 @@ def test_ctrl_c_keeps_finished_cases_and_a_rerun_continues(fmus, tmp_path):
         if proc.poll() is None:
             proc.kill()
     assert proc.returncode == 130, stderr
-    assert "interrupted:" in stderr and "run the same command again to continue" in stderr
+    assert "interrupted (Ctrl-C):" in stderr and "run the same command again to continue" in stderr
     assert "Traceback" not in stderr
     done = len(list((out / "cache").glob("*.json")))
     assert 1 <= done < 8, f"{done} cases cached"
@@ -403,7 +403,7 @@ def test_ctrl_c_at_a_terminal_stops_every_process_cleanly(fmus, tmp_path, backen
             proc.kill()
     assert proc.returncode == 130, stderr
     assert "Traceback" not in stderr, stderr
-    assert stderr.strip().splitlines()[-1].startswith("rover-cosim: interrupted:"), stderr
+    assert stderr.strip().splitlines()[-1].startswith("rover-cosim: interrupted (Ctrl-C):"), stderr
     done = len(list((out / "cache").glob("*.json")))
     assert 1 <= done < 8 and len(read_summary(out / "summary.csv")) == done
     for entry in (out / "cache").glob("*.json"):
