@@ -34,6 +34,9 @@ FMUS = {
     "IntegralController": "integral_controller.py",
     "KanayamaController": "kanayama_controller.py",
     "TrajectorySource": "trajectory_source.py",
+    "PIDController": "pid_controller.py",
+    "SlidingModeController": "sliding_mode_controller.py",
+    "PoseSensor": "pose_sensor.py",
 }
 
 #: Packages bundled into every FMU, renamed with the build hash.

@@ -1,7 +1,9 @@
 """RoverPlant: Rover 5 differential-drive kinematics as an FMI 2.0 co-simulation FMU.
 
 Inputs are the commanded wheel speeds; each is saturated to +/- v_max (the
-actuator).  The inputs are constant over a communication step, so the pose is
+actuator) and then scaled by its wheel gain k_L or k_R (default 1: the wheel the
+controller assumes; see ``rover_models.kinematics`` for why after the limit).
+The inputs are constant over a communication step, so the pose is
 advanced *exactly* along a circular arc: the plant adds no integration error at
 any step size.  Maths: ``rover_models.kinematics``.
 """
@@ -29,24 +31,32 @@ class RoverPlant(TableSlave):
         Var("y", OUTPUT, unit="m", description="position y", initial_depends=("y0",)),
         Var("theta", OUTPUT, unit="rad", description="heading, continuous (not wrapped)",
             initial_depends=("theta0",)),
-        Var("v_L", OUTPUT, unit="m/s", description="applied left wheel speed, after saturation",
-            depends=("v_L_cmd",), initial_depends=("v_max", "v_L_cmd")),
-        Var("v_R", OUTPUT, unit="m/s", description="applied right wheel speed, after saturation",
-            depends=("v_R_cmd",), initial_depends=("v_max", "v_R_cmd")),
+        Var("v_L", OUTPUT, unit="m/s", description="applied left wheel speed, k_L times the saturated command",
+            depends=("v_L_cmd",), initial_depends=("v_max", "v_L_cmd", "k_L")),
+        Var("v_R", OUTPUT, unit="m/s", description="applied right wheel speed, k_R times the saturated command",
+            depends=("v_R_cmd",), initial_depends=("v_max", "v_R_cmd", "k_R")),
         Var("v", OUTPUT, unit="m/s", description="forward speed (v_R + v_L)/2",
-            depends=("v_L_cmd", "v_R_cmd"), initial_depends=("v_max", "v_L_cmd", "v_R_cmd")),
+            depends=("v_L_cmd", "v_R_cmd"), initial_depends=("v_max", "v_L_cmd", "v_R_cmd", "k_L", "k_R")),
         Var("omega", OUTPUT, unit="rad/s", description="turn rate (v_R - v_L)/b",
-            depends=("v_L_cmd", "v_R_cmd"), initial_depends=("b", "v_max", "v_L_cmd", "v_R_cmd")),
+            depends=("v_L_cmd", "v_R_cmd"), initial_depends=("b", "v_max", "v_L_cmd", "v_R_cmd", "k_L", "k_R")),
+        # Added after the outputs, so that the value references of the released
+        # variables above stay what they were.
+        Var("k_L", PARAMETER, 1.0, None,
+            "left wheel gain: applied speed = k_L * (command clamped to +/- v_max); 1 = as the controller assumes",
+            minimum=0.0, exclusive=True),
+        Var("k_R", PARAMETER, 1.0, None,
+            "right wheel gain: applied speed = k_R * (command clamped to +/- v_max); 1 = as the controller assumes",
+            minimum=0.0, exclusive=True),
     )
 
-    # Applied wheel speeds are the saturated commands: direct feed-through.
+    # Applied wheel speeds are the saturated commands times the wheel gains: direct feed-through.
     @property
     def v_L(self):
-        return kinematics.saturate(self.v_L_cmd, self.v_max)
+        return kinematics.applied_wheel_speed(self.v_L_cmd, self.v_max, self.k_L)
 
     @property
     def v_R(self):
-        return kinematics.saturate(self.v_R_cmd, self.v_max)
+        return kinematics.applied_wheel_speed(self.v_R_cmd, self.v_max, self.k_R)
 
     @property
     def v(self):
@@ -61,6 +71,6 @@ class RoverPlant(TableSlave):
 
     def step(self, t, h):
         v_max = self.v_max
-        v, omega = kinematics.body_velocity(kinematics.saturate(self.v_L_cmd, v_max),
-                                            kinematics.saturate(self.v_R_cmd, v_max), self.b)
+        v, omega = kinematics.body_velocity(kinematics.applied_wheel_speed(self.v_L_cmd, v_max, self.k_L),
+                                            kinematics.applied_wheel_speed(self.v_R_cmd, v_max, self.k_R), self.b)
         self.x, self.y, self.theta = kinematics.arc_step(self.x, self.y, self.theta, v, omega, h)

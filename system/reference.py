@@ -19,18 +19,19 @@ def closed_loop_rhs(trajectory, plant, controller):
     """Return f(t, state) for the Figure 3 loop.
 
     ``plant`` and ``controller`` are parameter dicts with the FMUs' names
-    (b, v_max; omega_n, zeta, tau, v_des, k_p, b, v_max, guidance, law).
+    (b, v_max, optionally k_L, k_R; omega_n, zeta, tau, v_des, k_p, b, v_max, guidance, law).
     """
     b_p, vmax_p = plant["b"], plant["v_max"]
+    k_L, k_R = plant.get("k_L", 1.0), plant.get("k_R", 1.0)   # wheel gains (plants built before them: 1)
     c = controller
     guidance, law = int(c["guidance"]), int(c["law"])
     omega_n, zeta, tau, v_des, k_p, b_c, vmax_c = (c[k] for k in ("omega_n", "zeta", "tau", "v_des", "k_p", "b", "v_max"))
     evaluate = trajectory.evaluate
-    sat = kinematics.saturate
+    applied = kinematics.applied_wheel_speed
 
     def rhs(t, s):
         x, y, theta, z4, z5 = s
-        v, omega = kinematics.body_velocity(sat(z5, vmax_p), sat(z4, vmax_p), b_p)
+        v, omega = kinematics.body_velocity(applied(z5, vmax_p, k_L), applied(z4, vmax_p, k_R), b_p)
         ref = evaluate(t)
         u1, u2, _, _ = control_law.controller_rates(z4, z5, x, y, theta, *ref, guidance, law,
                                                     omega_n, zeta, tau, v_des, k_p, b_c, vmax_c)

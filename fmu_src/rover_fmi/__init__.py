@@ -33,13 +33,18 @@ OUTPUT = "output"
 #: SI base-unit exponents of every unit the FMUs use (FMI 2.0 UnitDefinitions).
 UNITS = {
     "m": {"m": 1},
+    "m2": {"m": 2},
+    "m.s": {"m": 1, "s": 1},
     "m/s": {"m": 1, "s": -1},
     "m/s2": {"m": 1, "s": -2},
     "rad": {"rad": 1},
     "rad/s": {"rad": 1, "s": -1},
+    "rad.s": {"rad": 1, "s": 1},
     "1/s": {"s": -1},
+    "1/s2": {"s": -2},
     "1/m": {"m": -1},
     "1/m2": {"m": -2},
+    "1/m3": {"m": -3},
     "s": {"s": 1},
 }
 

@@ -12,6 +12,16 @@ The paper prints ``xdot = -v cos(theta)``.  With theta measured counter-clockwis
 from the x axis (the paper's own eq. (1)) that mirrors x; Kanayama et al. (the
 paper's ref. [2]) use ``+cos``.  We use ``+cos``.
 
+Actuators: each wheel's applied speed is ``k * saturate(command, v_max)``
+(:func:`applied_wheel_speed`), with a wheel gain k (default 1) standing for a
+mismatch between the wheel the controller assumes and the real one.  The gain
+acts *after* the limit: the usual cause of such a mismatch is the effective
+rolling radius (tyre wear, load, a slightly different wheel), which scales the
+ground speed of the wheel at every motor speed, its top speed included; the
+limit stays a limit on the commanded wheel speed, in the controller's units.
+So a wheel with k = 0.95 reaches at most 0.95 v_max over the ground.  With
+k = 1 the product is exact, and every result is the same bit for bit.
+
 Plain floats and the ``math`` module only: this file is bundled into every FMU.
 """
 import math
@@ -33,6 +43,11 @@ def saturate(u, limit):
     if u < -limit:
         return -limit
     return u
+
+
+def applied_wheel_speed(command, v_max, k=1.0):
+    """Ground speed of a wheel, m/s: the command clamped to +/- v_max, times the wheel gain k."""
+    return k * saturate(command, v_max)
 
 
 def body_velocity(v_L, v_R, b):

@@ -1,0 +1,148 @@
+"""Integral sliding-mode tracking controller after Defoort et al., the paper's ref. [4].
+
+What was found of the source: the title page and abstract of M. Defoort,
+T. Floquet, A. Kokosy, W. Perruquetti, "Tracking of a unicycle-type mobile
+robot using integral sliding mode control" (ICINCO 2005; the same authors'
+2006-2007 journal work is the paper's [4]): an integral sliding mode, which
+rejects matched perturbations from the initial time on (no reaching phase), on
+a dynamic unicycle model.  The equations were not accessible.  **This module
+is a standard form -- Utkin and Shi's integral sliding mode on the kinematic
+error model, with a boundary layer -- not the authors' exact law.**
+
+Errors in the robot frame (as ``rover_models.kanayama``: e_x along-track, e_y
+cross-track, e_theta = wrap(theta_r - theta)) obey, for the robot's own v, omega::
+
+    e_x'     =  omega e_y - v + v_r cos(e_theta)
+    e_y'     = -omega e_x + v_r sin(e_theta)
+    e_theta' =  omega_r - omega
+
+Sliding variables: e_x, and a heading error that carries the cross-track error,
+sigma_theta = e_theta + atan(k_y e_y) (on sigma_theta = 0 the robot heads back
+to the path: e_y' = -v_r k_y e_y / sqrt(1 + (k_y e_y)^2)).  Integral sliding
+surfaces, each zero at the first step (the integral starts at -sigma(0)/lambda),
+so there is no reaching phase::
+
+    s_x     = e_x         + lambda_x     I_x,       I_x'     = e_x
+    s_theta = sigma_theta + lambda_theta I_theta,   I_theta' = sigma_theta
+
+i.e. s = sigma(t) - sigma(0) + lambda * integral_0^t sigma: the nominal error
+dynamics are sigma' = -lambda sigma, and s measures the departure from them.
+Control: equivalent control plus a switching term, the sign function smoothed
+to a saturation over a boundary layer of width phi::
+
+    omega = omega_r + lambda_theta sigma_theta + k_y v_r sin(e_theta) / (1 + (k_y e_y)^2)
+            + k_theta sat(s_theta / phi_theta)
+    v     = v_r cos(e_theta) + omega e_y + lambda_x e_x + k_x sat(s_x / phi_x)
+
+with sat(z) = max(-1, min(1, z)), then v_L, v_R = v -/+ b omega / 2, each
+clamped to +/- v_max.  Then s_x' = -k_x sat(s_x / phi_x) exactly, and
+s_theta' = -k_theta sat(s_theta / phi_theta) - k_y omega e_x / (1 + (k_y e_y)^2):
+that last term (zero on the path) is left to the switching term, rather than
+divided out, which would be singular at k_y e_x = -(1 + (k_y e_y)^2).
+
+Gains and boundary layer.  On a straight reference, linearised, the closed loop
+has real poles at -lambda_x and -k_x/phi_x (along-track) and at -k_theta/phi_theta,
+-lambda_theta and -v_r k_y (heading and cross-track).  Defaults: lambda_x =
+lambda_theta = 5 1/s; k_x/phi_x = k_theta/phi_theta = 10 1/s; k_y = 8 1/m, the
+spatial rate of Kanayama's critically damped pole (-1.9 rad/s at 0.23 m/s).
+The switching gains k_x = 0.05 m/s, k_theta = 0.5 rad/s exceed what a 5 %
+wheel-gain mismatch adds at the Rover 5's 0.25 m/s (0.0125 m/s along, 0.045
+rad/s in turn rate): a disturbance d below k keeps |s| <= phi d / k, inside the
+layer.  Boundary layers phi_x = 0.005 m, phi_theta = 0.05 rad.  Inside them the
+switching term is the linear s' = -(k/phi) s, which one explicit step per
+communication step turns into s <- (1 - h k/phi) s: monotone (no sign change of
+s, so no chattering) for h < phi/k = 0.1 s, stable for h < 0.2 s; at h = 1 ms,
+h k/phi = 0.01.  Inside the layer the switching term is also an integral
+action on sigma: (k/phi) s = (k/phi) sigma + (k lambda/phi) integral sigma.
+
+Integrators.  The FMU advances I_x, I_theta by one explicit (Euler) step per
+communication step, with the same conditional-integration anti-windup as the
+PID controller (``rover_models.pid.clamped_increments``).
+
+Plain floats and the ``math`` module only: this file is bundled into every FMU.
+"""
+import math
+
+from .kanayama import error_posture, reference_posture
+from .kinematics import saturate, wheel_speeds
+from .pid import clamped_increments
+
+LAMBDA_X = 5.0        # 1/s
+K_X = 0.05            # m/s
+PHI_X = 0.005         # m
+K_Y = 8.0             # 1/m
+LAMBDA_THETA = 5.0    # 1/s
+K_THETA = 0.5         # rad/s
+PHI_THETA = 0.05      # rad
+
+
+def sat(z):
+    """The sign function smoothed over the boundary layer: clamp z to [-1, 1]."""
+    if z > 1.0:
+        return 1.0
+    if z < -1.0:
+        return -1.0
+    return z
+
+
+def sigma_theta(e_y, e_theta, k_y):
+    """Heading error carrying the cross-track error: e_theta + atan(k_y e_y), rad."""
+    return e_theta + math.atan(k_y * e_y)
+
+
+def body_command(e_x, e_y, e_theta, s_x, s_theta, v_r, omega_r,
+                 lambda_x, k_x, phi_x, k_y, lambda_theta, k_theta, phi_theta):
+    """Equivalent control plus smoothed switching: return (v, omega) in m/s, rad/s."""
+    ky_ey = k_y * e_y
+    omega = (omega_r + lambda_theta * (e_theta + math.atan(ky_ey))
+             + k_y * v_r * math.sin(e_theta) / (1.0 + ky_ey * ky_ey)
+             + k_theta * sat(s_theta / phi_theta))
+    v = v_r * math.cos(e_theta) + omega * e_y + lambda_x * e_x + k_x * sat(s_x / phi_x)
+    return v, omega
+
+
+#: Signs of the effect of I_x (through v) and I_theta (through omega) on v_L, v_R.
+_SIGNS = ((1.0, 1.0), (-1.0, 1.0))
+
+
+def surfaces(x, y, theta, x_d, y_d, xdot_d, ydot_d, xddot_d, yddot_d, i_x, i_theta, started,
+             lambda_x, k_y, lambda_theta):
+    """The errors and the sliding variables at the current inputs.
+
+    ``started`` False means the first step: the integrals are (re)set to
+    -sigma/lambda so that both sliding variables are zero.
+
+    Returns
+    -------
+    (theta_r, v_r, omega_r, e_x, e_y, e_theta, sig_theta, i_x, i_theta, s_x, s_theta)
+    """
+    theta_r, v_r, omega_r = reference_posture(xdot_d, ydot_d, xddot_d, yddot_d)
+    e_x, e_y, e_theta = error_posture(x, y, theta, x_d, y_d, theta_r)
+    sig = sigma_theta(e_y, e_theta, k_y)
+    if not started:
+        i_x, i_theta = -e_x / lambda_x, -sig / lambda_theta
+    return (theta_r, v_r, omega_r, e_x, e_y, e_theta, sig, i_x, i_theta,
+            e_x + lambda_x * i_x, sig + lambda_theta * i_theta)
+
+
+def controller_step(x, y, theta, x_d, y_d, xdot_d, ydot_d, xddot_d, yddot_d, i_x, i_theta, started, h,
+                    lambda_x, k_x, phi_x, k_y, lambda_theta, k_theta, phi_theta, b, v_max):
+    """One communication step of the sliding-mode controller.
+
+    Evaluates the law from the inputs at t_k and the integrals at t_k, then
+    advances the integrals to t_{k+1} (explicit Euler, conditional integration).
+
+    Returns
+    -------
+    (v_L, v_R, I_x', I_theta')
+        Wheel commands to hold over the step (m/s, within +/- v_max) and the
+        integrals at t_{k+1} (m s, rad s).
+    """
+    (_, v_r, omega_r, e_x, e_y, e_theta, sig, i_x, i_theta, s_x, s_theta) = surfaces(
+        x, y, theta, x_d, y_d, xdot_d, ydot_d, xddot_d, yddot_d, i_x, i_theta, started,
+        lambda_x, k_y, lambda_theta)
+    v, omega = body_command(e_x, e_y, e_theta, s_x, s_theta, v_r, omega_r,
+                            lambda_x, k_x, phi_x, k_y, lambda_theta, k_theta, phi_theta)
+    u_L, u_R = wheel_speeds(v, omega, b)
+    d_x, d_theta = clamped_increments((h * e_x, h * sig), _SIGNS, u_L, u_R, v_max)
+    return saturate(u_L, v_max), saturate(u_R, v_max), i_x + d_x, i_theta + d_theta

@@ -1,0 +1,125 @@
+"""SlidingModeController: integral sliding mode after Defoort et al., the paper's ref. [4], as an FMI 2.0 FMU.
+
+A standard form, not the authors' exact law (their equations were not found):
+Utkin and Shi's integral sliding mode on the robot-frame tracking errors,
+sliding surfaces zero from the first step, the switching term smoothed over a
+boundary layer.  Maths, gains and boundary-layer widths: ``rover_models.sliding_mode``.
+
+Same ports as IntegralController and KanayamaController.  ``do_step(t, h)``
+evaluates the law from the inputs held at t and the integrals at t (at the
+first step the integrals are set so that both sliding variables are zero),
+holds the wheel commands over the step and advances the integrals by one
+explicit step, so the commands depend on the FMU's state only (no direct
+feed-through, declared).  Before the first step the commands are v_L0, v_R0.
+"""
+from pythonfmu import DefaultExperiment
+
+from rover_fmi import CONTROLLER_INPUTS, CONTROLLER_POSE, OUTPUT, PARAMETER, TableSlave, Var
+from rover_models import kinematics, sliding_mode
+
+_POSE = CONTROLLER_POSE
+_ERRORS = ("x_d", "y_d", "xdot_d", "ydot_d") + _POSE
+
+
+class SlidingModeController(TableSlave):
+    author = "rover-cosim"
+    description = ("Integral sliding-mode trajectory tracking with a boundary layer (a standard form after "
+                   "Defoort et al., the paper's ref. [4]), sampled and held")
+    default_experiment = DefaultExperiment(start_time=0.0, stop_time=10.0, step_size=0.001)
+
+    VARIABLES = (
+        Var("lambda_x", PARAMETER, sliding_mode.LAMBDA_X, "1/s",
+            "rate of the nominal along-track error dynamics e_x' = -lambda_x e_x (surface s_x)",
+            minimum=0.0, exclusive=True),
+        Var("k_x", PARAMETER, sliding_mode.K_X, "m/s", "along-track switching gain", minimum=0.0),
+        Var("phi_x", PARAMETER, sliding_mode.PHI_X, "m", "boundary-layer width of s_x",
+            minimum=0.0, exclusive=True),
+        Var("k_y", PARAMETER, sliding_mode.K_Y, "1/m",
+            "cross-track gain in sigma_theta = e_theta + atan(k_y e_y); e_y decays at v_r k_y", minimum=0.0),
+        Var("lambda_theta", PARAMETER, sliding_mode.LAMBDA_THETA, "1/s",
+            "rate of the nominal heading error dynamics sigma_theta' = -lambda_theta sigma_theta (surface s_theta)",
+            minimum=0.0, exclusive=True),
+        Var("k_theta", PARAMETER, sliding_mode.K_THETA, "rad/s", "heading switching gain", minimum=0.0),
+        Var("phi_theta", PARAMETER, sliding_mode.PHI_THETA, "rad", "boundary-layer width of s_theta",
+            minimum=0.0, exclusive=True),
+        Var("b", PARAMETER, kinematics.WHEEL_BASE, "m", "wheel base", minimum=0.0, exclusive=True),
+        Var("v_max", PARAMETER, kinematics.V_MAX, "m/s", "wheel speed limit; commands are clamped to it",
+            minimum=0.0, exclusive=True),
+        Var("v_L0", PARAMETER, 0.0, "m/s", "left wheel command before the first step"),
+        Var("v_R0", PARAMETER, 0.0, "m/s", "right wheel command before the first step"),
+    ) + CONTROLLER_INPUTS + (
+        Var("v_L_cmd", OUTPUT, unit="m/s", description="left wheel command, held over the step",
+            initial_depends=("v_max", "v_L0")),
+        Var("v_R_cmd", OUTPUT, unit="m/s", description="right wheel command, held over the step",
+            initial_depends=("v_max", "v_R0")),
+        Var("theta_des", OUTPUT, unit="rad", description="reference heading theta_r = atan2(ydot_d, xdot_d)",
+            depends=("xdot_d", "ydot_d")),
+        Var("z1", OUTPUT, unit="m", description="x error x - x_d (as the paper's eq. 9)", depends=("x", "x_d")),
+        Var("z2", OUTPUT, unit="m", description="y error y - y_d (as the paper's eq. 9)", depends=("y", "y_d")),
+        Var("e_x", OUTPUT, unit="m", description="along-track error in the robot frame", depends=_ERRORS),
+        Var("e_y", OUTPUT, unit="m", description="cross-track error in the robot frame", depends=_ERRORS),
+        Var("e_theta", OUTPUT, unit="rad", description="heading error wrap(theta_r - theta)",
+            depends=("xdot_d", "ydot_d", "theta")),
+        Var("s_x", OUTPUT, unit="m", description="along-track sliding variable e_x + lambda_x I_x (0 before the first step)",
+            depends=_ERRORS, initial_depends=()),
+        Var("s_theta", OUTPUT, unit="rad",
+            description="heading sliding variable sigma_theta + lambda_theta I_theta (0 before the first step)",
+            depends=_ERRORS, initial_depends=()),
+    )
+
+    # The integrals I_x (m s) and I_theta (rad s), and whether the first step was taken.
+    # Class defaults, so that the diagnostics can be read even before a successful initialization.
+    _i_x = _i_theta = 0.0
+    _started = False
+
+    def initialize(self):
+        self.v_L_cmd = kinematics.saturate(self.v_L0, self.v_max)
+        self.v_R_cmd = kinematics.saturate(self.v_R0, self.v_max)
+        self._i_x = self._i_theta = 0.0
+        self._started = False
+
+    def _args(self):
+        return (self.x, self.y, self.theta, self.x_d, self.y_d, self.xdot_d, self.ydot_d,
+                self.xddot_d, self.yddot_d, self._i_x, self._i_theta, self._started)
+
+    def step(self, t, h):
+        self.v_L_cmd, self.v_R_cmd, self._i_x, self._i_theta = sliding_mode.controller_step(
+            *self._args(), h, self.lambda_x, self.k_x, self.phi_x, self.k_y,
+            self.lambda_theta, self.k_theta, self.phi_theta, self.b, self.v_max)
+        self._started = True
+
+    # Diagnostics, computed on demand from the current inputs and integrals.
+    def _surfaces(self):
+        return sliding_mode.surfaces(*self._args(), self.lambda_x, self.k_y, self.lambda_theta)
+
+    @property
+    def theta_des(self):
+        return self._surfaces()[0]
+
+    @property
+    def z1(self):
+        return self.x - self.x_d
+
+    @property
+    def z2(self):
+        return self.y - self.y_d
+
+    @property
+    def e_x(self):
+        return self._surfaces()[3]
+
+    @property
+    def e_y(self):
+        return self._surfaces()[4]
+
+    @property
+    def e_theta(self):
+        return self._surfaces()[5]
+
+    @property
+    def s_x(self):
+        return self._surfaces()[9]
+
+    @property
+    def s_theta(self):
+        return self._surfaces()[10]
