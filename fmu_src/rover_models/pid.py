@@ -47,9 +47,10 @@ Kanayama's critically damped double pole (sqrt(K_y) = 8 1/m): -1.9 rad/s at
 
 Integrators.  The FMU advances xi_x, xi_y by one explicit (Euler) step per
 communication step.  Anti-windup is **conditional integration (clamping)**:
-when a wheel command is clamped at +/- v_max, an integrator does not take a
-step that would push that wheel further beyond its limit (see
-:func:`clamped_increments`); steps that unwind it are taken.
+while a wheel command is beyond +/- v_max, an integrator does not take a step
+that would push that wheel further out (steps that unwind it are taken), and
+no step carries a wheel that is within its limit past it (see
+:func:`clamped_increments`).
 
 Plain floats and the ``math`` module only: this file is bundled into every FMU.
 """
@@ -74,16 +75,27 @@ def body_command(e_x, e_y, e_theta, xi_x, xi_y, v_r, omega_r, kp_x, ki_x, kp_y, 
     return v, omega
 
 
-def clamped_increments(increments, signs, u_L, u_R, v_max):
-    """Conditional integration: the integrator increments that may be taken.
+def clamped_increments(increments, gains, u_L, u_R, v_max):
+    """Conditional integration (clamping): the integrator increments that may be taken.
+
+    Two rules, for integrators that act on both wheels:
+
+    1. While a wheel command is beyond +/- v_max, no integrator takes a step
+       that pushes that wheel further out (steps that unwind it are taken).
+    2. The remaining steps are scaled down together, if need be, so that
+       (other terms unchanged) no wheel command within its limit is carried
+       past it: the integrators stop at the limit instead of stepping over it.
+       Without this, a wheel riding at its limit while the error shrinks
+       flickers between the limit and just below it (integrate, saturate,
+       hold, unsaturate, ...): a limit cycle of one integration step.
 
     Parameters
     ----------
     increments : sequence of float
         What each integrator would add this step.
-    signs : sequence of (s_L, s_R)
-        Sign (+1, -1 or 0) of the effect of a positive increment of each
-        integrator on the left and right wheel commands.
+    gains : sequence of (g_L, g_R)
+        d(v_L command)/d(integrator) and d(v_R command)/d(integrator) for each
+        integrator, m/s per unit of the integrator.
     u_L, u_R : float
         The wheel commands before clamping, m/s.
     v_max : float
@@ -91,21 +103,22 @@ def clamped_increments(increments, signs, u_L, u_R, v_max):
     Returns
     -------
     list of float
-        Each increment, or 0.0 where it would drive a wheel that is beyond
-        +/- v_max further out.
     """
-    out = []
-    for d, (s_L, s_R) in zip(increments, signs):
-        push_L, push_R = s_L * d, s_R * d
+    steps = []
+    for d, (g_L, g_R) in zip(increments, gains):
+        push_L, push_R = g_L * d, g_R * d
         blocked = ((u_L > v_max and push_L > 0.0) or (u_L < -v_max and push_L < 0.0)
                    or (u_R > v_max and push_R > 0.0) or (u_R < -v_max and push_R < 0.0))
-        out.append(0.0 if blocked else d)
-    return out
-
-
-#: Signs of the effect of xi_x (both wheels, through v) and xi_y (through omega:
-#: v_L = v - b omega/2 falls, v_R rises) on the wheels, for positive gains.
-_SIGNS = ((1.0, 1.0), (-1.0, 1.0))
+        steps.append(0.0 if blocked else d)
+    scale = 1.0
+    for u, g in ((u_L, 0), (u_R, 1)):
+        if -v_max <= u <= v_max:
+            du = sum(d * gain[g] for d, gain in zip(steps, gains))
+            if u + du > v_max:
+                scale = min(scale, (v_max - u) / du)
+            elif u + du < -v_max:
+                scale = min(scale, (-v_max - u) / du)
+    return steps if scale == 1.0 else [scale * d for d in steps]
 
 
 def controller_step(x, y, theta, x_d, y_d, xdot_d, ydot_d, xddot_d, yddot_d, xi_x, xi_y, h,
@@ -125,7 +138,9 @@ def controller_step(x, y, theta, x_d, y_d, xdot_d, ydot_d, xddot_d, yddot_d, xi_
     e_x, e_y, e_theta = error_posture(x, y, theta, x_d, y_d, theta_r)
     v, omega = body_command(e_x, e_y, e_theta, xi_x, xi_y, v_r, omega_r, kp_x, ki_x, kp_y, ki_y, kd_y)
     u_L, u_R = wheel_speeds(v, omega, b)
-    d_x, d_y = clamped_increments((h * e_x, h * v_r * e_y), _SIGNS, u_L, u_R, v_max)
+    # d(wheel)/d(xi): xi_x acts on both wheels through v, xi_y through omega (v_L = v - b omega/2).
+    g_y = 0.5 * b * v_r * ki_y
+    d_x, d_y = clamped_increments((h * e_x, h * v_r * e_y), ((ki_x, ki_x), (-g_y, g_y)), u_L, u_R, v_max)
     return saturate(u_L, v_max), saturate(u_R, v_max), xi_x + d_x, xi_y + d_y
 
 

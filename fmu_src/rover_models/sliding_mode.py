@@ -101,10 +101,6 @@ def body_command(e_x, e_y, e_theta, s_x, s_theta, v_r, omega_r,
     return v, omega
 
 
-#: Signs of the effect of I_x (through v) and I_theta (through omega) on v_L, v_R.
-_SIGNS = ((1.0, 1.0), (-1.0, 1.0))
-
-
 def surfaces(x, y, theta, x_d, y_d, xdot_d, ydot_d, xddot_d, yddot_d, i_x, i_theta, started,
              lambda_x, k_y, lambda_theta):
     """The errors and the sliding variables at the current inputs.
@@ -144,5 +140,9 @@ def controller_step(x, y, theta, x_d, y_d, xdot_d, ydot_d, xddot_d, yddot_d, i_x
     v, omega = body_command(e_x, e_y, e_theta, s_x, s_theta, v_r, omega_r,
                             lambda_x, k_x, phi_x, k_y, lambda_theta, k_theta, phi_theta)
     u_L, u_R = wheel_speeds(v, omega, b)
-    d_x, d_theta = clamped_increments((h * e_x, h * sig), _SIGNS, u_L, u_R, v_max)
+    # d(wheel)/d(I) inside the boundary layers, k lambda / phi through v and omega
+    # (v_L = v - b omega/2); outside them it is 0, so this is an upper bound.
+    g_x = k_x * lambda_x / phi_x
+    g_theta = 0.5 * b * k_theta * lambda_theta / phi_theta
+    d_x, d_theta = clamped_increments((h * e_x, h * sig), ((g_x, g_x), (-g_theta, g_theta)), u_L, u_R, v_max)
     return saturate(u_L, v_max), saturate(u_R, v_max), i_x + d_x, i_theta + d_theta
