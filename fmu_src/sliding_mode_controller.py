@@ -6,11 +6,11 @@ sliding surfaces zero from the first step, the switching term smoothed over a
 boundary layer.  Maths, gains and boundary-layer widths: ``rover_models.sliding_mode``.
 
 Same ports as IntegralController and KanayamaController.  ``do_step(t, h)``
-evaluates the law from the inputs held at t and the integrals at t (at the
-first step the integrals are set so that both sliding variables are zero),
-holds the wheel commands over the step and advances the integrals by one
-explicit step, so the commands depend on the FMU's state only (no direct
-feed-through, declared).  Before the first step the commands are v_L0, v_R0.
+advances the sliding variables by one explicit step of their integrals (at
+the first step both are zero), evaluates the law from the inputs held at t
+and holds the wheel commands over the step, so the commands depend on the
+FMU's state only (no direct feed-through, declared).  Before the first step
+the commands are v_L0, v_R0.
 """
 from pythonfmu import DefaultExperiment
 
@@ -60,41 +60,36 @@ class SlidingModeController(TableSlave):
         Var("e_y", OUTPUT, unit="m", description="cross-track error in the robot frame", depends=_ERRORS),
         Var("e_theta", OUTPUT, unit="rad", description="heading error wrap(theta_r - theta)",
             depends=("xdot_d", "ydot_d", "theta")),
-        Var("s_x", OUTPUT, unit="m", description="along-track sliding variable e_x + lambda_x I_x (0 before the first step)",
-            depends=_ERRORS, initial_depends=()),
+        Var("s_x", OUTPUT, unit="m",
+            description="along-track sliding variable e_x + lambda_x I_x the command was computed with (0 at first)"),
         Var("s_theta", OUTPUT, unit="rad",
-            description="heading sliding variable sigma_theta + lambda_theta I_theta (0 before the first step)",
-            depends=_ERRORS, initial_depends=()),
+            description="heading sliding variable sigma_theta + lambda_theta I_theta the command was computed with "
+                        "(0 at first)"),
     )
 
-    # The integrals I_x (m s) and I_theta (rad s), and whether the first step was taken.
-    # Class defaults, so that the diagnostics can be read even before a successful initialization.
-    _i_x = _i_theta = 0.0
-    _started = False
+    # (s_x, s_theta, e_x, sigma_theta) of the last step; None before the first one.
+    # A class default, so that every output can be read even before a successful initialization.
+    _state = None
 
     def initialize(self):
         self.v_L_cmd = kinematics.saturate(self.v_L0, self.v_max)
         self.v_R_cmd = kinematics.saturate(self.v_R0, self.v_max)
-        self._i_x = self._i_theta = 0.0
-        self._started = False
-
-    def _args(self):
-        return (self.x, self.y, self.theta, self.x_d, self.y_d, self.xdot_d, self.ydot_d,
-                self.xddot_d, self.yddot_d, self._i_x, self._i_theta, self._started)
+        self._state = None
 
     def step(self, t, h):
-        self.v_L_cmd, self.v_R_cmd, self._i_x, self._i_theta = sliding_mode.controller_step(
-            *self._args(), h, self.lambda_x, self.k_x, self.phi_x, self.k_y,
+        self.v_L_cmd, self.v_R_cmd, self._state = sliding_mode.controller_step(
+            self.x, self.y, self.theta, self.x_d, self.y_d, self.xdot_d, self.ydot_d, self.xddot_d,
+            self.yddot_d, self._state, h, self.lambda_x, self.k_x, self.phi_x, self.k_y,
             self.lambda_theta, self.k_theta, self.phi_theta, self.b, self.v_max)
-        self._started = True
 
-    # Diagnostics, computed on demand from the current inputs and integrals.
-    def _surfaces(self):
-        return sliding_mode.surfaces(*self._args(), self.lambda_x, self.k_y, self.lambda_theta)
+    # Diagnostics: errors from the current inputs, sliding variables from the last step.
+    def _errors(self):
+        return sliding_mode.errors(self.x, self.y, self.theta, self.x_d, self.y_d, self.xdot_d, self.ydot_d,
+                                   self.xddot_d, self.yddot_d, self.k_y)
 
     @property
     def theta_des(self):
-        return self._surfaces()[0]
+        return self._errors()[0]
 
     @property
     def z1(self):
@@ -106,20 +101,20 @@ class SlidingModeController(TableSlave):
 
     @property
     def e_x(self):
-        return self._surfaces()[3]
+        return self._errors()[3]
 
     @property
     def e_y(self):
-        return self._surfaces()[4]
+        return self._errors()[4]
 
     @property
     def e_theta(self):
-        return self._surfaces()[5]
+        return self._errors()[5]
 
     @property
     def s_x(self):
-        return self._surfaces()[9]
+        return 0.0 if self._state is None else self._state[0]
 
     @property
     def s_theta(self):
-        return self._surfaces()[10]
+        return 0.0 if self._state is None else self._state[1]

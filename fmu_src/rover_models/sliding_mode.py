@@ -46,23 +46,29 @@ has real poles at -lambda_x and -k_x/phi_x (along-track) and at -k_theta/phi_the
 lambda_theta = 5 1/s; k_x/phi_x = k_theta/phi_theta = 10 1/s; k_y = 8 1/m, the
 spatial rate of Kanayama's critically damped pole (-1.9 rad/s at 0.23 m/s).
 The switching gains k_x = 0.05 m/s, k_theta = 0.5 rad/s exceed what a 5 %
-wheel-gain mismatch adds at the Rover 5's 0.25 m/s (0.0125 m/s along, 0.045
-rad/s in turn rate): a disturbance d below k keeps |s| <= phi d / k, inside the
-layer.  Boundary layers phi_x = 0.005 m, phi_theta = 0.05 rad.  Inside them the
+wheel-gain mismatch does at the Rover 5's 0.25 m/s (0.0125 m/s of speed when
+both wheels are 5 % slow, 0.045 rad/s of turn rate when one is): a disturbance
+d below k keeps |s| <= phi d / k, inside the layer.  Boundary layers phi_x = 0.005 m, phi_theta = 0.05 rad.  Inside them the
 switching term is the linear s' = -(k/phi) s, which one explicit step per
 communication step turns into s <- (1 - h k/phi) s: monotone (no sign change of
 s, so no chattering) for h < phi/k = 0.1 s, stable for h < 0.2 s; at h = 1 ms,
 h k/phi = 0.01.  Inside the layer the switching term is also an integral
 action on sigma: (k/phi) s = (k/phi) sigma + (k lambda/phi) integral sigma.
 
-Integrators.  The FMU advances I_x, I_theta by one explicit (Euler) step per
-communication step, with the same conditional-integration anti-windup as the
-PID controller (``rover_models.pid.clamped_increments``).
+Integrators.  The FMU advances the integrals by one explicit (Euler) step per
+communication step, as increments of s (:func:`controller_step`).  Anti-windup
+is the PID controller's conditional integration (clamping), applied to s:
+while a wheel command is beyond +/- v_max, s does not take a step that pushes
+that wheel further out.  Holding the integral I instead would let s follow
+sigma while the wheels are saturated and leave it far outside the layer
+afterwards: 0.5 m behind the target, e_x then sat at k_x/lambda_x = 1 cm for
+about 10 s until s had crawled back.
 
 Plain floats and the ``math`` module only: this file is bundled into every FMU.
 """
 import math
 
+from .control_law import wrap
 from .kanayama import error_posture, reference_posture
 from .kinematics import saturate, wheel_speeds
 from .pid import clamped_increments
@@ -101,48 +107,55 @@ def body_command(e_x, e_y, e_theta, s_x, s_theta, v_r, omega_r,
     return v, omega
 
 
-def surfaces(x, y, theta, x_d, y_d, xdot_d, ydot_d, xddot_d, yddot_d, i_x, i_theta, started,
-             lambda_x, k_y, lambda_theta):
-    """The errors and the sliding variables at the current inputs.
-
-    ``started`` False means the first step: the integrals are (re)set to
-    -sigma/lambda so that both sliding variables are zero.
-
-    Returns
-    -------
-    (theta_r, v_r, omega_r, e_x, e_y, e_theta, sig_theta, i_x, i_theta, s_x, s_theta)
-    """
+def errors(x, y, theta, x_d, y_d, xdot_d, ydot_d, xddot_d, yddot_d, k_y):
+    """Return (theta_r, v_r, omega_r, e_x, e_y, e_theta, sigma_theta) at the current inputs."""
     theta_r, v_r, omega_r = reference_posture(xdot_d, ydot_d, xddot_d, yddot_d)
     e_x, e_y, e_theta = error_posture(x, y, theta, x_d, y_d, theta_r)
-    sig = sigma_theta(e_y, e_theta, k_y)
-    if not started:
-        i_x, i_theta = -e_x / lambda_x, -sig / lambda_theta
-    return (theta_r, v_r, omega_r, e_x, e_y, e_theta, sig, i_x, i_theta,
-            e_x + lambda_x * i_x, sig + lambda_theta * i_theta)
+    return theta_r, v_r, omega_r, e_x, e_y, e_theta, sigma_theta(e_y, e_theta, k_y)
 
 
-def controller_step(x, y, theta, x_d, y_d, xdot_d, ydot_d, xddot_d, yddot_d, i_x, i_theta, started, h,
+def controller_step(x, y, theta, x_d, y_d, xdot_d, ydot_d, xddot_d, yddot_d, state, h,
                     lambda_x, k_x, phi_x, k_y, lambda_theta, k_theta, phi_theta, b, v_max):
     """One communication step of the sliding-mode controller.
 
-    Evaluates the law from the inputs at t_k and the integrals at t_k, then
-    advances the integrals to t_{k+1} (explicit Euler, conditional integration).
+    ``state`` is None before the first step, else (s_x, s_theta, e_x, sigma_theta)
+    of the previous step: the sliding variables its command used and the
+    errors it saw.  The sliding variables advance as
+    s_k = s_{k-1} + (sigma_k - sigma_{k-1}) + lambda h sigma_{k-1}, i.e.
+    s = sigma + lambda I with I' = sigma by an explicit step; at the first step s = 0.
+
+    Anti-windup: the increment of s is clamped (``rover_models.pid.clamped_increments``,
+    with the boundary layer's slope k/phi as the effect of s on the wheels): while
+    a wheel command is beyond +/- v_max, s does not take a step that pushes it
+    further out, and no step carries a wheel within its limit past it.  s, not
+    the integral I, is what is held: inside the layer (k/phi) s is the term that
+    carries the estimate of the disturbance, as the integral does in a PID.
 
     Returns
     -------
-    (v_L, v_R, I_x', I_theta')
+    (v_L, v_R, state')
         Wheel commands to hold over the step (m/s, within +/- v_max) and the
-        integrals at t_{k+1} (m s, rad s).
+        state for the next step.
     """
-    (_, v_r, omega_r, e_x, e_y, e_theta, sig, i_x, i_theta, s_x, s_theta) = surfaces(
-        x, y, theta, x_d, y_d, xdot_d, ydot_d, xddot_d, yddot_d, i_x, i_theta, started,
-        lambda_x, k_y, lambda_theta)
-    v, omega = body_command(e_x, e_y, e_theta, s_x, s_theta, v_r, omega_r,
-                            lambda_x, k_x, phi_x, k_y, lambda_theta, k_theta, phi_theta)
-    u_L, u_R = wheel_speeds(v, omega, b)
-    # d(wheel)/d(I) inside the boundary layers, k lambda / phi through v and omega
-    # (v_L = v - b omega/2); outside them it is 0, so this is an upper bound.
-    g_x = k_x * lambda_x / phi_x
-    g_theta = 0.5 * b * k_theta * lambda_theta / phi_theta
-    d_x, d_theta = clamped_increments((h * e_x, h * sig), ((g_x, g_x), (-g_theta, g_theta)), u_L, u_R, v_max)
-    return saturate(u_L, v_max), saturate(u_R, v_max), i_x + d_x, i_theta + d_theta
+    _, v_r, omega_r, e_x, e_y, e_theta, sig = errors(x, y, theta, x_d, y_d, xdot_d, ydot_d, xddot_d, yddot_d, k_y)
+
+    def wheels(s_x, s_theta):
+        v, omega = body_command(e_x, e_y, e_theta, s_x, s_theta, v_r, omega_r,
+                                lambda_x, k_x, phi_x, k_y, lambda_theta, k_theta, phi_theta)
+        return wheel_speeds(v, omega, b)
+
+    if state is None:
+        s_x = s_theta = 0.0
+    else:
+        s_x, s_theta, e_x_prev, sig_prev = state
+        d_x = e_x - e_x_prev + lambda_x * h * e_x_prev
+        d_theta = wrap(sig - sig_prev) + lambda_theta * h * sig_prev
+        # d(wheel)/d(s) inside the boundary layers, through v and omega (v_L = v - b omega/2);
+        # outside them it is 0, so this is an upper bound.
+        g_x = k_x / phi_x
+        g_theta = 0.5 * b * k_theta / phi_theta
+        d_x, d_theta = clamped_increments((d_x, d_theta), ((g_x, g_x), (-g_theta, g_theta)),
+                                          *wheels(s_x, s_theta), v_max)
+        s_x, s_theta = s_x + d_x, s_theta + d_theta
+    u_L, u_R = wheels(s_x, s_theta)
+    return saturate(u_L, v_max), saturate(u_R, v_max), (s_x, s_theta, e_x, sig)
