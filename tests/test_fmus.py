@@ -34,8 +34,17 @@ def test_variables_have_units_and_descriptions(plant_fmu, controller_fmu):
     for path in (plant_fmu, controller_fmu):
         for v in read_model_description(str(path)).modelVariables:
             assert v.description, f"{path.name}: {v.name} has no description"
-            if v.type == "Real" and v.name != "zeta":
+            if v.type == "Real" and v.name not in ("zeta", "k_L", "k_R"):   # dimensionless
                 assert v.unit, f"{path.name}: {v.name} has no unit"
+
+
+def test_plant_keeps_the_value_references_it_was_released_with(plant_fmu):
+    # k_L, k_R came later: appended, so that systems and hosts that stored value references still work
+    md = read_model_description(str(plant_fmu))
+    vr = {v.name: v.valueReference for v in md.modelVariables}
+    released = ("b", "v_max", "x0", "y0", "theta0", "v_L_cmd", "v_R_cmd", "x", "y", "theta", "v_L", "v_R", "v", "omega")
+    assert [vr[n] for n in released] == list(range(len(released)))
+    assert (vr["k_L"], vr["k_R"]) == (14, 15)
 
 
 def test_bundled_code_carries_the_build_hash(fmu_dir):

@@ -67,6 +67,16 @@ def test_saturation():
     assert kin.saturate(0.1, kin.V_MAX) == 0.1
 
 
+def test_wheel_gain_scales_the_saturated_command():
+    # the gain acts after the limit: a 5 % slow wheel reaches at most 0.95 v_max over the ground
+    assert kin.applied_wheel_speed(0.5, kin.V_MAX, 0.95) == 0.95 * kin.V_MAX
+    assert kin.applied_wheel_speed(-0.5, kin.V_MAX, 1.1) == -1.1 * kin.V_MAX
+    assert kin.applied_wheel_speed(0.1, kin.V_MAX, 0.9) == 0.9 * 0.1
+    for u in (0.123456789, -0.27778, 0.3, -0.0):   # k = 1: the saturated command itself, bit for bit
+        got, expected = kin.applied_wheel_speed(u, kin.V_MAX), kin.saturate(u, kin.V_MAX)
+        assert (got, math.copysign(1.0, got)) == (expected, math.copysign(1.0, expected)), u
+
+
 def test_wheel_speeds_inverts_body_velocity():
     v_L, v_R = kin.wheel_speeds(*kin.body_velocity(0.13, -0.07, B), B)
     assert_allclose((v_L, v_R), (0.13, -0.07), rtol=1e-15)

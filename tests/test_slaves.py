@@ -25,6 +25,26 @@ def test_plant_saturates_and_moves_on_an_arc():
     assert_allclose(p.omega, (-0.1 - p.v_max) / p.b)
 
 
+def test_plant_wheel_gains_scale_the_applied_speeds_after_the_limit():
+    p = init_slave(RoverPlant(instance_name="plant"), k_L=0.9, k_R=1.1)
+    p.v_L_cmd, p.v_R_cmd = 1.0, 0.1           # left beyond the limit
+    assert (p.v_L, p.v_R) == (0.9 * p.v_max, 1.1 * 0.1)
+    assert_allclose((p.v, p.omega), (0.5 * (0.9 * p.v_max + 0.11), (0.11 - 0.9 * p.v_max) / p.b), rtol=1e-15)
+    assert p.do_step(0.0, 0.5)
+    assert_allclose(p.theta, 0.5 * (0.11 - 0.9 * p.v_max) / p.b, rtol=1e-15, err_msg="the pose moves at the applied speeds")
+
+
+def test_plant_default_wheel_gains_change_nothing():
+    a = init_slave(RoverPlant(instance_name="plant"), x0=0.3, theta0=0.2)
+    b = init_slave(RoverPlant(instance_name="plant"), x0=0.3, theta0=0.2, k_L=1.0, k_R=1.0)
+    for k, (l, r) in enumerate([(0.1, 0.2), (0.5, -0.3), (-0.0, 0.27778)]):
+        for p in (a, b):
+            p.v_L_cmd, p.v_R_cmd = l, r
+            assert p.do_step(k * 0.1, 0.1)
+        assert (a.x, a.y, a.theta, a.v_L, a.v_R) == (b.x, b.y, b.theta, b.v_L, b.v_R)
+    assert (a.k_L, a.k_R) == (1.0, 1.0)
+
+
 def test_controller_outputs_are_its_integral_states():
     c = init_slave(IntegralController(instance_name="controller"), v_L0=0.1, v_R0=0.2)
     assert (c.v_L_cmd, c.v_R_cmd) == (0.1, 0.2)
@@ -48,6 +68,8 @@ def test_initial_commands_are_clamped():
     (RoverPlant, "b", -0.2, "> 0"),
     (RoverPlant, "v_max", math.inf, "> 0"),
     (RoverPlant, "x0", math.nan, "a finite number"),
+    (RoverPlant, "k_L", 0.0, "> 0"),
+    (RoverPlant, "k_R", -1.0, "> 0"),
 ])
 def test_bad_parameter_is_logged_and_every_step_refused(cls, name, value, allowed):
     # no exception: pythonfmu's exception path (fmi2Fatal) destabilises the host process
