@@ -1,4 +1,4 @@
-"""Measure both controllers on paths I-III and print (or write) a Markdown table.
+"""Measure every controller on paths I-III and print (or write) a Markdown table.
 
     python -m rover_cosim.compare [--out docs/controller_comparison.md] [--update docs/INTERFACE.md] [--step H]
 
@@ -10,7 +10,7 @@ auto time scale, Gauss-Seidel, h = 1 ms unless told otherwise.  Starts:
 
 * ``reference``: on the path, heading along it, wheels at the path's speeds;
 * ``rest``: the same pose, wheels at 0 (only the integral controller has wheel
-  states; the Kanayama law is static, so it sets the wheels in the first step);
+  states; the others set the wheels in their first step);
 * ``offset``: the reference start moved by (+5 cm, -5 cm) and turned by +0.3 rad.
 
 Measured:
@@ -18,7 +18,11 @@ Measured:
 * tracking error e = |p - p_d|: max and RMS over every step, and at the end of the lap;
 * wheel effort: max |wheel speed|, RMS wheel acceleration (the applied wheel
   speeds v_L, v_R of the plant, differenced over each step), and the fraction of
-  steps with a wheel at its limit.
+  steps with a wheel at its limit;
+* chattering: how often the wheel acceleration changes sign over the lap (the
+  more often of the two wheels; accelerations within 1e-6 m/s^2 of zero are
+  skipped).  The paths' own wheel demand changes sign 0 (I) and 10 (II, III)
+  times a lap; chattering would be hundreds to thousands.
 """
 import argparse
 import math
@@ -31,11 +35,20 @@ from rover_models.trajectories import PATHS, reference_start
 
 from .scenario import DEFAULT_FMU_DIR, RunConfig, ensure_fmus, prepare, run_case
 
-CONTROLLERS = ("IntegralController", "KanayamaController")
+CONTROLLERS = ("IntegralController", "KanayamaController", "PIDController", "SlidingModeController")
 BEGIN, END = "<!-- compare:begin -->", "<!-- compare:end -->"
 STARTS = ("reference", "rest", "offset")
 #: The offset start: (dx, dy, dtheta) from the reference start, m, m, rad.
 OFFSET = (0.05, -0.05, 0.3)
+#: Accelerations within this of zero (m/s^2) do not count as a sign.
+SIGN_TOL = 1e-6
+
+
+def sign_changes(values, tol=SIGN_TOL):
+    """How often a sequence changes sign, skipping values within +/- tol of zero."""
+    signs = np.sign(np.where(np.abs(values) > tol, values, 0.0))
+    signs = signs[signs != 0]
+    return int(np.count_nonzero(signs[1:] != signs[:-1]))
 
 
 def _offset_sets(path, fmus, step):
@@ -60,14 +73,15 @@ def measure(path, start, controller, fmus, step=0.001):
         "stop_time": case.stop_time, "max_error": metrics.max_error, "rms_error": metrics.rms_error,
         "end_error": end, "max_wheel": metrics.max_wheel,
         "rms_wheel_accel": float(np.sqrt(np.mean(accel ** 2))),
+        "accel_sign_changes": max(sign_changes(a) for a in accel),
         "saturated": metrics.saturated_fraction, "sets": sets,
     }
 
 
 def table(rows, step):
     head = ("| path | start | controller | max error (m) | RMS error (m) | error after one lap (m) "
-            "| max \\|wheel\\| (m/s) | RMS wheel accel. (m/s²) | saturated | command |")
-    lines = [head, "|" + " --- |" * 10]
+            "| max \\|wheel\\| (m/s) | RMS wheel accel. (m/s²) | accel. sign changes | saturated | command |")
+    lines = [head, "|" + " --- |" * 11]
     for r in rows:
         cmd = f"`rover-cosim run --path {r['path']}"
         cmd += "".join(f" --set {k}={v!r}" for k, v in r["sets"].items()) if r["sets"] else f" --start {r['start']}"
@@ -78,7 +92,7 @@ def table(rows, step):
         cmd += "`"
         lines.append(f"| {r['path']} | {r['start']} | {r['controller']} | {r['max_error']:.2e} | "
                      f"{r['rms_error']:.2e} | {r['end_error']:.2e} | {r['max_wheel']:.5f} | "
-                     f"{r['rms_wheel_accel']:.3g} | {100 * r['saturated']:.1f} % | {cmd} |")
+                     f"{r['rms_wheel_accel']:.3g} | {r['accel_sign_changes']} | {100 * r['saturated']:.1f} % | {cmd} |")
     return "\n".join(lines)
 
 

@@ -9,6 +9,7 @@ from numpy.testing import assert_allclose
 from pythonfmu.enums import Fmi2Status
 from scipy.linalg import expm
 
+from rover_cosim.compare import sign_changes
 from rover_models import pid, sliding_mode as sm
 from rover_models.kinematics import applied_wheel_speed, arc_step
 from rover_models.trajectories import Trajectory, auto_time_scale, reference_start
@@ -58,13 +59,6 @@ def closed_loop(law, trajectory, pose, h, steps, k_L=1.0, k_R=1.0, v_max=V_MAX):
 
 def straight(v_r):
     return lambda t: (v_r * t, 0.0, v_r, 0.0, 0.0, 0.0)
-
-
-def sign_changes(a, tol=1e-6):
-    """How often a sequence changes sign, ignoring values within +/- tol of zero."""
-    s = np.sign(np.where(np.abs(a) > tol, a, 0.0))
-    s = s[s != 0]
-    return int(np.sum(s[1:] != s[:-1]))
 
 
 # -- layer 1: the maths ------------------------------------------------------------
