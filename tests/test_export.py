@@ -21,7 +21,7 @@ RUNNER = Path(__file__).with_name("libcosim_runner.py")
 TOL = 1e-9  # m
 # path II, 2 s = 2000 steps of 1 ms, sampled every 500 steps
 STOP, STEP, EVERY = 2.0, 0.001, 500
-CONTROLLERS = ("IntegralController", "KanayamaController")
+CONTROLLERS = ("IntegralController", "KanayamaController", "PIDController", "SlidingModeController")
 
 
 def _case(fmu_dir, controller):
