@@ -48,8 +48,11 @@ def test_paper_speed_warns_then_runs(fmus):
 def test_build_writes_every_fmu(tmp_path):
     p = cli("build", "--out", tmp_path / "f")
     assert p.returncode == 0, p.stderr
-    assert sorted(x.name for x in (tmp_path / "f").iterdir()) == [
-        "IntegralController.fmu", "KanayamaController.fmu", "RoverPlant.fmu", "TrajectorySource.fmu"]
+    from rover_cosim_build.build_fmus import FMUS
+
+    assert sorted(x.name for x in (tmp_path / "f").iterdir()) == sorted(f"{name}.fmu" for name in FMUS)
+    assert set(FMUS) == {"RoverPlant", "IntegralController", "KanayamaController", "PIDController",
+                         "SlidingModeController", "TrajectorySource", "PoseSensor"}
 
 
 def test_run_builds_missing_fmus_into_build_fmus(tmp_path):
