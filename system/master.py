@@ -290,8 +290,9 @@ class Master:
             the chunk in which a signal number is appended to it.  Without it, an
             in-process run on the main thread takes the first Ctrl-C as one.
         on_chunk : callable, optional
-            ``on_chunk(k)`` whenever the recorded rows have been flushed, at least
-            every CHUNK steps (k: steps done).
+            ``on_chunk(k)`` after every chunk of at most CHUNK steps (k: steps
+            done); make it cheap.  Recorded rows are flushed at least every
+            CHUNK steps, before it is called.
         timeout : float, optional
             Wall-clock seconds from this call: a run that takes longer fails
             ("timed out after ...") at the end of a chunk.  (An FMU call that
@@ -410,10 +411,10 @@ class Master:
                 if end - flushed >= CHUNK or end == n:
                     sink.flush()
                     flushed = end
-                    if on_chunk is not None:
-                        on_chunk(end)
                     if deadline is not None and end < n and _time.monotonic() > deadline:
                         raise _TimedOut
+                if on_chunk is not None:
+                    on_chunk(end)
                 if progress is not None:
                     progress(end, n)
         except StepFailed as exc:

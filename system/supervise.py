@@ -135,10 +135,11 @@ class _CountingSink:
 
 
 class _Reporting:
-    """Wraps the child's sink: tells the parent the columns once they are known."""
+    """Wraps the child's sink: tells the parent the columns once they are known, and notes each flush."""
 
     def __init__(self, sink, send):
         self.sink, self.send = sink, send
+        self.flushed = False
 
     def open(self, columns):
         self.sink.open(columns)
@@ -149,6 +150,7 @@ class _Reporting:
 
     def flush(self):
         self.sink.flush()
+        self.flushed = True
 
     @property
     def rows(self):
@@ -159,8 +161,12 @@ class _Reporting:
         return self.sink.last
 
 
-def _child(conn, job, part, workdir):
-    """The simulation process: run ``job``, stream rows to ``part``, report to ``conn``; never returns."""
+def _child(conn, job, part, workdir, reached):
+    """The simulation process: run ``job``, stream rows to ``part``, report to ``conn``; never returns.
+
+    ``reached`` (shared memory) holds the steps done after every chunk; after
+    every flush of the rows, a message also carries the metrics so far.
+    """
     _signals.die_with_parent()
     stop = []
     _signals.child_stop_handlers(stop)
@@ -176,8 +182,11 @@ def _child(conn, job, part, workdir):
             sink = _Reporting(_CountingSink(), send)
         metrics = job.make_metrics()
 
-        def on_chunk(k):
-            send(("progress", k, sink.rows, sink.last, metrics.state() if metrics is not None else None))
+        def on_chunk(k):   # after every chunk: cheap unless the rows were just flushed
+            reached.value = k
+            if sink.flushed:
+                sink.flushed = False
+                send(("progress", k, sink.rows, sink.last, metrics.state() if metrics is not None else None))
 
         try:
             result, metrics, meta = job.run(sink, stop, on_chunk, metrics)
@@ -248,6 +257,7 @@ class _Watch:
     metrics_state: tuple = None
     done: tuple = None
     error: dict = None
+    last_row_time: float = None   # time of the last whole row in the results file
 
 
 def _receive(conn, watch):
@@ -270,11 +280,14 @@ def _receive(conn, watch):
 
 
 def _whole_lines(path):
-    """Cut a half-written last line off ``path`` (a child killed while writing)."""
+    """Cut a half-written last line off ``path`` (a child killed while writing); return the last row's time.
+
+    The time is None when the file has no row (only a header, or nothing).
+    """
     with open(path, "rb+") as f:
         size = f.seek(0, os.SEEK_END)
         if size == 0:
-            return
+            return None
         back = min(size, 1 << 16)
         while True:
             f.seek(size - back)
@@ -286,6 +299,12 @@ def _whole_lines(path):
         keep = size - back + cut + 1 if cut >= 0 else 0
         if keep != size:
             f.truncate(keep)
+        f.seek(max(0, keep - (1 << 16)))
+        lines = f.read(keep - max(0, keep - (1 << 16))).splitlines()
+    try:
+        return float(lines[-1].split(b",", 1)[0]) if len(lines) > 1 or keep > (1 << 16) else None
+    except (ValueError, IndexError):   # the header: no row yet
+        return None
 
 
 def part_path(csv_path):
@@ -348,11 +367,13 @@ def run_supervised(job, csv_path=None, timeout=None, progress=None, stop_signals
                 open(part, "w").close()
             ctx = multiprocessing.get_context(_start_method())
             reader, writer = ctx.Pipe(duplex=False)
-            proc = ctx.Process(target=_child, args=(writer, job, part, workdir), name="rover-cosim-run")
+            reached = ctx.RawValue("q", 0)
+            proc = ctx.Process(target=_child, args=(writer, job, part, workdir, reached), name="rover-cosim-run")
             proc.start()
             writer.close()
             requested, killed, timed_out = _supervise(proc, reader, watch, job, timeout, started, progress,
                                                       stop_signals)
+            watch.steps = max(watch.steps, reached.value)
             reader.close()
     finally:
         if proc is not None and proc.is_alive():   # only on an error of our own
@@ -360,7 +381,7 @@ def run_supervised(job, csv_path=None, timeout=None, progress=None, stop_signals
             proc.join()
         try:
             if part is not None and part.exists():
-                _whole_lines(part)
+                watch.last_row_time = _whole_lines(part)
                 os.replace(part, csv_path)
         finally:
             shutil.rmtree(workdir, ignore_errors=True)
@@ -435,11 +456,15 @@ def _outcome(job, watch, proc, requested, killed, timed_out, timeout, started):
         result = RunResult(fields["columns"], None, fields["status"], fields["reason"], fields["steps"],
                            fields["end_time"], fields["wall_time"], fields["sources"], rows=fields["rows"],
                            last_row=fields["last_row"])
-    else:   # the child died (or never started): what it reported last
+    else:   # the child died (or never started): what it reported last, and the rows it wrote
         state, meta, child_signal = watch.metrics_state, None, None
-        result = RunResult(watch.columns or ["time"], None, "failed", None, watch.steps,
-                           job.start_time + watch.steps * job.step, time.monotonic() - started, {},
-                           rows=watch.rows, last_row=watch.last_row)
+        end_time = job.start_time + watch.steps * job.step
+        steps = watch.steps
+        if watch.last_row_time is not None and watch.last_row_time > end_time:
+            end_time = watch.last_row_time
+            steps = round((end_time - job.start_time) / job.step)
+        result = RunResult(watch.columns or ["time"], None, "failed", None, steps, end_time,
+                           time.monotonic() - started, {}, rows=watch.rows, last_row=watch.last_row)
     metrics = job.make_metrics()
     if metrics is not None and state is not None:
         metrics = type(metrics).from_state(metrics.v_max, state)

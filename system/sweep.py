@@ -292,14 +292,14 @@ def dask_cleanup():
 # -- backends: yield (index, outcome) as cases finish ---------------------------------
 
 
-def _worker_loop(conn, folder, timeout):
+def _worker_loop(conn, folder, timeout, reached):
     """A local worker process: run the cases it is sent until told to stop.
 
     Its FMUs are unpacked under ``folder`` (the sweep's, which the parent deletes
     whatever happens to this process).  SIGINT, SIGTERM and SIGHUP end the case
     it is running, as "interrupted" (never cached); the parent decides what comes
-    next.  It reports the time its case reached after every chunk of steps, so
-    that a case that times out says how far it got.
+    next.  It keeps the time its case reached in ``reached`` (shared memory)
+    after every chunk of steps, so that a case that times out says how far it got.
 
     After a case in which an FMU's Python code raised (status Fatal), the
     process leaves: pythonfmu 0.7.0's handling of that exception can corrupt
@@ -321,8 +321,8 @@ def _worker_loop(conn, folder, timeout):
                 break
             index, case, keep = task
             stop.clear()
-            h = case.config.step
-            _STATE["on_chunk"] = lambda k, index=index: conn.send(("progress", index, k * h))
+            reached.value = 0.0
+            _STATE["on_chunk"] = lambda k, h=case.config.step: setattr(reached, "value", k * h)
             outcome = run_point(case, keep)
             conn.send(("done", index, outcome))
             if outcome.get("tainted"):
@@ -342,9 +342,9 @@ def _worker_loop(conn, folder, timeout):
 class _Worker:
     proc: object
     folder: Path
+    reached: object         # shared memory: the simulated time its case reached
     index: int = None       # the case it runs, or None when idle
     started: float = 0.0    # when that case was sent (monotonic)
-    reached: float = 0.0    # simulated time the case reported last
 
 
 def _run_pool(todo, keep, workers, timeout=None, stop_signals=None):
@@ -383,11 +383,12 @@ def _run_pool(todo, keep, workers, timeout=None, stop_signals=None):
         folder = root / f"worker{next(count)}"
         folder.mkdir()
         parent, child = ctx.Pipe()
-        proc = ctx.Process(target=_worker_loop, args=(child, str(folder), timeout), daemon=True,
+        reached = ctx.RawValue("d", 0.0)
+        proc = ctx.Process(target=_worker_loop, args=(child, str(folder), timeout, reached), daemon=True,
                            name="rover-cosim-sweep-worker")
         proc.start()
         child.close()
-        busy[parent] = _Worker(proc, folder)
+        busy[parent] = _Worker(proc, folder, reached)
         return parent
 
     def feed(conn):
@@ -397,7 +398,7 @@ def _run_pool(todo, keep, workers, timeout=None, stop_signals=None):
             index, case = pending.popleft()
             tries[index] = tries.get(index, 0) + 1
             conn.send((index, case, keep))
-            worker.index, worker.started, worker.reached = index, time.monotonic(), 0.0
+            worker.index, worker.started = index, time.monotonic()
 
     def retire(conn, kill=False):
         worker = busy.pop(conn)
@@ -465,9 +466,6 @@ def _run_pool(todo, keep, workers, timeout=None, stop_signals=None):
                                                                      f"case (exit code {code}), twice"}
                     replace_if_needed()
                     continue
-                if message[0] == "progress":
-                    worker.reached = message[2]
-                    continue
                 _, done_index, outcome = message
                 yield done_index, outcome
                 if outcome["status"] == "interrupted" and not stopping:
@@ -487,7 +485,7 @@ def _run_pool(todo, keep, workers, timeout=None, stop_signals=None):
                     index = worker.index
                     retire(conn, kill=True)
                     yield index, {"status": "failed", "wall_time_s": now - worker.started, "metrics": None,
-                                  "reason": f"timed out after {timeout:g} s at t = {worker.reached:.9g} s (the "
+                                  "reason": f"timed out after {timeout:g} s at t = {worker.reached.value:.9g} s (the "
                                             f"worker did not stop within {GRACE:g} s more, so it was killed)"}
                     replace_if_needed()
     finally:
