@@ -16,15 +16,17 @@ allocation and calls the FMI functions without fmpy's per-call wrappers.
 import ctypes
 import logging
 import math
+import re
 import shutil
 import tempfile
 import zipfile
 from collections import deque
 from pathlib import Path
 
-from fmpy import extract, read_model_description
+from fmpy import read_model_description
 from fmpy.fmi2 import FMU2Slave, fmi2CallbackFunctions, fmi2CallbackLoggerTYPE, fmi2CallbackAllocateMemoryTYPE, fmi2CallbackFreeMemoryTYPE
 
+from .archive import check_archive, extract, read_member, show
 from .results import sha256
 
 log = logging.getLogger("rover_cosim.fmu")
@@ -138,8 +140,31 @@ def _make_callbacks():
 _CALLBACKS = _make_callbacks()
 
 
-def read_fmu(path):
+#: FMI 2.0 (section 2.2.1): a modelIdentifier is a valid C function name, and the
+#: FMU's library is binaries/<platform>/<modelIdentifier>.so: nothing else may be
+#: joined to a folder.  At most 200 characters, so that the file name fits NAME_MAX.
+_C_IDENTIFIER = re.compile(r"[A-Za-z_][A-Za-z0-9_]{0,199}")
+#: Largest resources/slavemodule.txt read (a pythonfmu module name, one identifier).
+_MAX_SLAVE_MODULE = 1024
+
+
+def _check_model_identifiers(path, md):
+    for kind, info in (("CoSimulation", md.coSimulation), ("ModelExchange", md.modelExchange)):
+        identifier = getattr(info, "modelIdentifier", None) if info is not None else None
+        if info is not None and not (isinstance(identifier, str) and _C_IDENTIFIER.fullmatch(identifier)):
+            raise FMUError(f"refusing {path}: its {kind} modelIdentifier {show(identifier)} is not a C identifier "
+                           f"([A-Za-z_][A-Za-z0-9_]*, at most 200 characters), as FMI 2.0 requires; it names the "
+                           f"FMU's library file")
+
+
+def read_fmu(path, unpack_limit=None):
     """Check that ``path`` is an FMI 2.0 co-simulation FMU; return its model description.
+
+    The zip itself is checked first (:func:`rover_cosim.archive.check_archive`:
+    entry names, links, sizes; ``unpack_limit`` bytes, default
+    :func:`rover_cosim.archive.unpack_limit`), then modelDescription.xml (UTF-8, no
+    DTD), then what it declares (FMI 2.0, co-simulation, a modelIdentifier that is a
+    C identifier), and a pythonfmu module name, when there is one.
 
     Raises
     ------
@@ -151,34 +176,50 @@ def read_fmu(path):
         raise FMUError(f"FMU file {path} does not exist")
     if not zipfile.is_zipfile(path):
         raise FMUError(f"{path} is not an FMU: not a zip archive")
+    members = {name: info for name, is_dir, info in check_archive(path, str(path), "FMU", unpack_limit, FMUError)
+               if not is_dir}
+    if "modelDescription.xml" not in members:
+        raise FMUError(f"{path} is not an FMU: it has no modelDescription.xml")
     try:
         with zipfile.ZipFile(path) as archive:
-            names = archive.namelist()
+            xml = read_member(archive, members["modelDescription.xml"], str(path), error=FMUError)
+            module = members.get("resources/slavemodule.txt")
+            module = None if module is None else \
+                read_member(archive, module, str(path), _MAX_SLAVE_MODULE, error=FMUError)
     except (zipfile.BadZipFile, OSError) as exc:
         raise FMUError(f"{path} is not an FMU: {exc}") from None
-    if "modelDescription.xml" not in names:
-        raise FMUError(f"{path} is not an FMU: it has no modelDescription.xml")
-    for name in names:
-        parts = name.replace("\\", "/").split("/")
-        if name.startswith(("/", "\\")) or ".." in parts or (parts and ":" in parts[0]):
-            raise FMUError(f"refusing {path}: its entry {name!r} points outside the FMU's folder")
+    if b"\x00" in xml:
+        raise FMUError(f"refusing {path}: its modelDescription.xml is not UTF-8 text (it holds NUL bytes)")
+    if b"<!DOCTYPE" in xml or b"<!ENTITY" in xml:
+        raise FMUError(f"refusing {path}: its modelDescription.xml has a DTD (<!DOCTYPE or <!ENTITY); FMI 2.0 "
+                       f"model descriptions have none")
+    if module is not None:
+        try:
+            name = module.decode("utf-8").strip()
+        except UnicodeDecodeError:
+            name = module
+        if not (isinstance(name, str) and name.isidentifier()):
+            raise FMUError(f"refusing {path}: its resources/slavemodule.txt names module {show(name)}, which is "
+                           f"not a Python identifier (pythonfmu imports the model script by that name)")
     try:
         md = read_model_description(str(path), validate=False)
     except Exception as exc:
-        raise FMUError(f"{path}: cannot read modelDescription.xml: {exc}") from None
+        raise FMUError(f"{path}: cannot read modelDescription.xml: {show(' '.join(str(exc).split()), 300)}") from None
     if md.fmiVersion != "2.0":
-        raise FMUError(f"{path} is an FMI {md.fmiVersion} FMU; rover-cosim runs FMI 2.0 co-simulation FMUs")
+        version = md.fmiVersion if re.fullmatch(r"[0-9][0-9.]{0,9}", str(md.fmiVersion)) else show(md.fmiVersion)
+        raise FMUError(f"{path} is an FMI {version} FMU; rover-cosim runs FMI 2.0 co-simulation FMUs")
     if md.coSimulation is None:
         raise FMUError(f"{path} is a Model Exchange-only FMU; rover-cosim needs FMI 2.0 co-simulation")
+    _check_model_identifiers(path, md)
     return md
 
 
 def slave_module(path):
     """The Python module a pythonfmu FMU imports (resources/slavemodule.txt), or None."""
     try:
-        with zipfile.ZipFile(path) as archive:
-            return archive.read("resources/slavemodule.txt").decode("utf-8").strip() or None
-    except (KeyError, OSError, zipfile.BadZipFile):
+        with zipfile.ZipFile(path) as archive, archive.open("resources/slavemodule.txt") as f:
+            return f.read(_MAX_SLAVE_MODULE).decode("utf-8").strip() or None
+    except (KeyError, OSError, zipfile.BadZipFile, UnicodeDecodeError):
         return None
 
 
@@ -224,15 +265,24 @@ class LoadedFMU:
     and instantiating many times is what :class:`FMUCache` offers to sweeps.
     """
 
-    def __init__(self, path, model_description=None, label="fmu"):
+    def __init__(self, path, model_description=None, label="fmu", unpack_limit=None):
         self.path = Path(path)
-        self.model_description = model_description or read_fmu(self.path)
-        self.unzip_dir = tempfile.mkdtemp(prefix=f"rover_cosim_{label}_")
+        self.model_description = model_description or read_fmu(self.path, unpack_limit)
         md = self.model_description
+        _check_model_identifiers(self.path, md)
+        self.fmu = None
+        # the label is an instance name, which an SSP file may give: never a path in the folder name
+        safe = re.sub(r"[^A-Za-z0-9_]", "_", str(label))[:40]
+        self.unzip_dir = tempfile.mkdtemp(prefix=f"rover_cosim_{safe}_")
         try:
-            extract(str(self.path), self.unzip_dir)
+            # our extraction, not fmpy's: the archive's limits, names and entry types are checked
+            # again (the file may have changed), and only regular files under unzip_dir are written
+            extract(self.path, self.unzip_dir, str(self.path), "FMU", unpack_limit, FMUError)
             self.fmu = FMU2Slave(guid=md.guid, unzipDirectory=self.unzip_dir,
                                  modelIdentifier=md.coSimulation.modelIdentifier, instanceName=label)
+        except FMUError:
+            self.close()
+            raise
         except Exception as exc:
             self.fmu = None
             self.close()

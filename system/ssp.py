@@ -10,6 +10,8 @@ baseStepSize``), which :mod:`rover_cosim.export` writes.
 The SSD is checked against the SSP schema (fmpy's ``read_ssd(validate=True)``).
 Anything outside the supported subset is refused with one line naming it.
 """
+import math
+import re
 import shutil
 import tempfile
 import zipfile
@@ -17,6 +19,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from xml.etree import ElementTree
 
+from .archive import check_archive, read_member, show, write_member
 from .components import FMUError
 from .diagram import FIGURE3_ORDER, Diagram, Instance
 from .export import OSP_ANNOTATION, OSPA_NS, SSC_NS, SSD_NS
@@ -47,93 +50,206 @@ class SSPSystem:
         self.close()
 
 
+#: Component names become instance names, "INSTANCE.PORT" keys and file names: identifiers only.
+_IDENTIFIER = re.compile(r"[A-Za-z_][A-Za-z0-9_]{0,63}")
+#: Parameter and connector names are FMI variable names (may hold '.', '[', ...): bounded, printable.
+_MAX_NAME = 256
+_INT32 = (-2 ** 31, 2 ** 31 - 1)
+_INTEGER = re.compile(r"[+-]?[0-9]{1,12}")
+#: XML members of an SSP that fmpy parses (the SSD, parameter values, mappings, signal dictionaries).
+_XML_SUFFIXES = (".ssd", ".ssv", ".ssm", ".ssb", ".xml")
+
+
+def _variable_name(name, what, where):
+    if not (isinstance(name, str) and 0 < len(name) <= _MAX_NAME and name.isprintable()):
+        raise FMUError(f"{where}: {what} name {show(name)} is not allowed: must be 1..{_MAX_NAME} printable "
+                       f"characters")
+    return name
+
+
 def _convert(param, where):
     kind, text = param.type, param.value
-    try:
+    name = _variable_name(param.name, "parameter", where)
+    value = None
+    if isinstance(text, str):
         if kind == "Real":
-            return float(text)
-        if kind in ("Integer", "Enumeration"):
-            return int(text)
-        if kind == "Boolean":
-            return text in ("true", "1")
-    except (TypeError, ValueError):
-        pass
-    raise FMUError(f"{where}: parameter {param.name} of type {kind} with value {text!r} is not supported")
+            try:
+                value = float(text)
+            except ValueError:
+                value = None
+            if value is not None and not math.isfinite(value):
+                raise FMUError(f"{where}: parameter {name} = {show(text)} is out of range: must be a finite number")
+        elif kind in ("Integer", "Enumeration"):
+            if _INTEGER.fullmatch(text.strip()):
+                value = int(text)
+                if not _INT32[0] <= value <= _INT32[1]:
+                    raise FMUError(f"{where}: parameter {name} = {show(text)} is out of range: an FMI 2.0 "
+                                   f"Integer is in {_INT32[0]}..{_INT32[1]}")
+        elif kind == "Boolean":
+            value = {"true": True, "1": True, "false": False, "0": False}.get(text.strip())
+    if value is None:
+        raise FMUError(f"{where}: parameter {name} of type {show(kind)} with value {show(text)} is not supported "
+                       f"(Real: a finite number, Integer/Enumeration: a whole number, Boolean: true or false)")
+    return value
 
 
-def _default_experiment(ssd_bytes):
-    root = ElementTree.fromstring(ssd_bytes)
+def _number(experiment, attribute, default, where):
+    text = experiment.get(attribute, default)
+    if text is None:
+        return None
+    try:
+        value = float(text)
+    except ValueError:
+        value = float("nan")
+    if not math.isfinite(value):
+        raise FMUError(f"{where}: {attribute} = {show(text)} is out of range: must be a finite number")
+    return value
+
+
+def _default_experiment(ssd_bytes, where="SystemStructure.ssd"):
+    root = ElementTree.fromstring(ssd_bytes)   # after read_ssd's schema check, and with no DTD
     experiment = root.find(f"{{{SSD_NS}}}DefaultExperiment")
     if experiment is None:
         return 0.0, None, None
-    start = float(experiment.get("startTime", "0"))
-    stop = experiment.get("stopTime")
+    start = _number(experiment, "startTime", "0", f"{where}: DefaultExperiment")
+    stop = _number(experiment, "stopTime", None, f"{where}: DefaultExperiment")
+    if stop is not None and not stop > start:
+        raise FMUError(f"{where}: DefaultExperiment stopTime = {stop!r} is out of range: must be > startTime "
+                       f"= {start!r}")
     step = None
     for annotation in experiment.iter(f"{{{SSC_NS}}}Annotation"):
         if annotation.get("type") == OSP_ANNOTATION:
             fixed = annotation.find(f"{{{OSPA_NS}}}Algorithm/{{{OSPA_NS}}}FixedStepAlgorithm")
             if fixed is not None and fixed.get("baseStepSize"):
-                step = float(fixed.get("baseStepSize"))
-    return start, (float(stop) if stop is not None else None), step
+                step = _number(fixed, "baseStepSize", None, f"{where}: osp:FixedStepAlgorithm")
+                if not step > 0:
+                    raise FMUError(f"{where}: osp:FixedStepAlgorithm baseStepSize = {step!r} is out of range: "
+                                   f"must be > 0")
+    return start, stop, step
 
 
-def load_ssp(path):
+def _check_xml(data, label, member):
+    if b"\x00" in data:
+        raise FMUError(f"refusing {label}: its {show(member)} is not UTF-8 text (it holds NUL bytes)")
+    if b"<!DOCTYPE" in data or b"<!ENTITY" in data:
+        raise FMUError(f"refusing {label}: its {show(member)} has a DTD (<!DOCTYPE or <!ENTITY); SSP files have none")
+
+
+def load_ssp(path, unpack_limit=None):
     """Unpack and read ``path``; return an :class:`SSPSystem` (the caller closes it).
+
+    Nothing in the file is trusted.  Before anything is written: the archive is
+    checked as an FMU is (:func:`rover_cosim.archive.check_archive`: entry names,
+    links, sizes, with ``unpack_limit`` bytes, default
+    :func:`rover_cosim.archive.unpack_limit`), its XML has no DTD, component names
+    are identifiers, sources are entries of the archive, parameters are finite
+    numbers of their type.  Each FMU is then written as ``<folder>/<component>.fmu``
+    (the name derived from the checked identifier, never from the file) and
+    checked with :func:`rover_cosim.components.read_fmu`.
 
     Raises
     ------
     FMUError
-        The file is missing, not an SSP, fails the schema, or uses what is not supported.
+        The file is missing, not an SSP, fails the schema, uses what is not
+        supported, or holds a name, path or number that is not allowed.
     """
     from fmpy.ssp.ssd import Component, read_ssd
 
+    from .components import read_fmu
+
     path = Path(path)
+    label = str(path)
     if not path.is_file():
         raise FMUError(f"SSP file {path} does not exist")
     if not zipfile.is_zipfile(path):
         raise FMUError(f"{path} is not an SSP: not a zip archive")
-    with zipfile.ZipFile(path) as archive:
-        if "SystemStructure.ssd" not in archive.namelist():
-            raise FMUError(f"{path} is not an SSP: it has no SystemStructure.ssd")
-        ssd_bytes = archive.read("SystemStructure.ssd")
+    members = {name: info for name, is_dir, info in check_archive(path, label, "SSP", unpack_limit, FMUError)
+               if not is_dir}
+    if "SystemStructure.ssd" not in members:
+        raise FMUError(f"{path} is not an SSP: it has no SystemStructure.ssd")
+    try:
+        with zipfile.ZipFile(path) as archive:
+            for name, info in members.items():
+                if name.lower().endswith(_XML_SUFFIXES):
+                    data = read_member(archive, info, label, error=FMUError)
+                    _check_xml(data, label, name)
+                    if name == "SystemStructure.ssd":
+                        ssd_bytes = data
+    except (zipfile.BadZipFile, OSError) as exc:
+        raise FMUError(f"{path} is not an SSP: {exc}") from None
     try:
         ssd = read_ssd(str(path), validate=True)
     except Exception as exc:
-        raise FMUError(f"{path}: SystemStructure.ssd is not valid SSP 1.0: {' '.join(str(exc).split())}") from None
+        raise FMUError(f"{path}: SystemStructure.ssd is not valid SSP 1.0: "
+                       f"{show(' '.join(str(exc).split()), 400)}") from None
+    start, stop, step = _default_experiment(ssd_bytes, path.name)
+
+    # Everything is checked before anything is written.
+    planned = []
+    for element in ssd.system.elements:
+        name = element.name
+        if not (isinstance(name, str) and _IDENTIFIER.fullmatch(name)):
+            raise FMUError(f"refusing {path}: component name {show(name)} is not an identifier "
+                           f"([A-Za-z_][A-Za-z0-9_]*, at most 64 characters)")
+        where = f"{path.name}: component {name}"
+        if not isinstance(element, Component):
+            raise FMUError(f"{where} is a nested system; rover-cosim runs flat systems of FMUs")
+        if (element.type or _FMU_TYPE) != _FMU_TYPE or not element.source:
+            raise FMUError(f"{where} has type {show(element.type)}; only FMUs ({_FMU_TYPE}) are supported")
+        if any(other == name for other, *_ in planned):
+            raise FMUError(f"refusing {path}: component name {name} appears twice")
+        source = element.source
+        if source not in members:
+            raise FMUError(f"{where}: source {show(source)} is not a file inside the archive")
+        params = {}
+        for binding in element.parameterBindings:
+            if binding.prefix:
+                raise FMUError(f"{where}: parameter binding prefixes are not supported")
+            if binding.parameterMapping:
+                raise FMUError(f"{where}: parameter mappings are not supported")
+            for pset in binding.parameterValues:
+                for p in pset.parameters:
+                    params[p.name] = _convert(p, where)
+        planned.append((name, source, members[source], params))
+    connections = []
+    for c in ssd.system.connections:
+        if getattr(c, "linearTransformation", None) is not None:
+            raise FMUError(f"{path.name}: connection {show(c.startElement)}.{show(c.startConnector)} -> "
+                           f"{show(c.endElement)}.{show(c.endConnector)}: linear transformations are not supported")
+        if c.startElement is None or c.endElement is None:
+            raise FMUError(f"{path.name}: connection to the system's own connector {show(c.startConnector)} -> "
+                           f"{show(c.endConnector)} is not supported; connect components only")
+        for element_name, connector in ((c.startElement, c.startConnector), (c.endElement, c.endConnector)):
+            if not any(other == element_name for other, *_ in planned):
+                raise FMUError(f"{path.name}: a connection names component {show(element_name)}, which the "
+                               f"system does not have")
+            _variable_name(connector, "connector", f"{path.name}: component {element_name}")
+        connections.append((f"{c.startElement}.{c.startConnector}", f"{c.endElement}.{c.endConnector}"))
 
     folder = Path(tempfile.mkdtemp(prefix="rover_cosim_ssp_"))
     try:
+        root = folder.resolve()
         instances = []
         with zipfile.ZipFile(path) as archive:
-            for element in ssd.system.elements:
-                where = f"{path.name}: component {element.name}"
-                if not isinstance(element, Component):
-                    raise FMUError(f"{where} is a nested system; rover-cosim runs flat systems of FMUs")
-                if (element.type or _FMU_TYPE) != _FMU_TYPE or not element.source:
-                    raise FMUError(f"{where} has type {element.type!r}; only FMUs ({_FMU_TYPE}) are supported")
-                source = element.source
-                if source not in archive.namelist():
-                    raise FMUError(f"{where}: source {source!r} is not inside the archive")
-                dest = folder / element.name / Path(source).name
-                dest.parent.mkdir(parents=True)
-                dest.write_bytes(archive.read(source))
-                params = {}
-                for binding in element.parameterBindings:
-                    if binding.prefix:
-                        raise FMUError(f"{where}: parameter binding prefixes are not supported")
-                    for pset in binding.parameterValues:
-                        for p in pset.parameters:
-                            params[p.name] = _convert(p, where)
-                instances.append(Instance(element.name, fmu=dest, parameters=params))
-        connections = tuple((f"{c.startElement}.{c.startConnector}", f"{c.endElement}.{c.endConnector}")
-                            for c in ssd.system.connections)
+            for name, source, info, params in planned:
+                dest = root / f"{name}.fmu"
+                if dest.resolve().parent != root:   # an identifier never leaves the folder; belt and braces
+                    raise FMUError(f"refusing {path}: component {name} would be written outside its folder")
+                try:
+                    write_member(archive, info, dest, label, FMUError)
+                except (zipfile.BadZipFile, EOFError, RuntimeError, NotImplementedError) as exc:
+                    raise FMUError(f"{path}: entry {show(source)} is damaged: {exc}") from None
+                try:
+                    read_fmu(dest, unpack_limit)
+                except FMUError as exc:   # name the FMU by where it is in the SSP, not by the temporary file
+                    raise FMUError(str(exc).replace(str(dest), f"{path}:{source}")) from None
+                instances.append(Instance(name, fmu=dest, parameters=params))
         names = [i.name for i in instances]
         order = FIGURE3_ORDER if sorted(names) == sorted(FIGURE3_ORDER) else tuple(names)
         try:
-            diagram = Diagram(instances, connections, order)
+            diagram = Diagram(instances, tuple(connections), order)
         except ValueError as exc:
             raise FMUError(f"{path.name}: {exc}") from None
-        start, stop, step = _default_experiment(ssd_bytes)
         return SSPSystem(diagram, start, stop, step, folder)
     except BaseException:
         shutil.rmtree(folder, ignore_errors=True)
