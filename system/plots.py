@@ -27,9 +27,12 @@ Conventions, the same in every figure:
 import json
 import math
 import os
+import re
 from pathlib import Path
 
 import numpy as np
+
+from .archive import show
 
 #: Rover 5 wheel limit from the paper (1 km/h), used only when a results file has no sidecar.
 PAPER_V_MAX = 0.27778
@@ -98,6 +101,7 @@ class Run:
 
     @classmethod
     def from_csv(cls, path):
+        """A results CSV and its sidecar, both checked as untrusted files (see :func:`check_values`, :func:`check_sidecar`)."""
         from .results import read_csv, sidecar_path
 
         path = Path(path)
@@ -108,15 +112,17 @@ class Run:
         except StopIteration:
             raise PlotError(f"results file {str(path)!r} is empty: expected a header row and data") from None
         except ValueError as exc:
-            raise PlotError(f"results file {str(path)!r} is not a rover-cosim results CSV ({str(exc).rstrip('.')})") from None
+            detail = " ".join(str(exc).split())[:200].rstrip(".")
+            raise PlotError(f"results file {str(path)!r} is not a rover-cosim results CSV ({detail})") from None
+        except OSError as exc:
+            raise PlotError(f"results file {str(path)!r} cannot be read: {exc.strerror or exc}") from None
         meta = {}
         side = sidecar_path(path)
         if side.is_file():
-            try:
-                meta = json.loads(side.read_text())
-            except ValueError as exc:
-                raise PlotError(f"sidecar {str(side)!r} is not valid JSON ({exc})") from None
-        return cls(columns, data, meta, source=str(path))
+            meta = read_sidecar(side)
+        run = cls(columns, data, meta, source=str(path))
+        check_values(run)
+        return run
 
     @classmethod
     def from_result(cls, result, metadata):
@@ -135,6 +141,116 @@ class Run:
             return float(self.metadata["parameters"]["plant"]["v_max"])
         except (KeyError, TypeError, ValueError):
             return None
+
+
+#: Largest sidecar read, bytes (ours are a few kB plus the failure reason).
+MAX_SIDECAR = 16 << 20
+#: Plotted values must lie within +/- this (m, rad, m/s): 1000 km, or a million radians, is no run
+#: of a rover, and beyond ~1.6e6 the 1e-9 floor of a flat signal's axis range is below one ulp
+#: (matplotlib then warns of identical limits).  Time within +/- MAX_TIME s.
+MAX_VALUE = 1e6
+MAX_TIME = 1e9
+#: Guidance names as a sidecar may give them (they go into figure titles, which matplotlib parses).
+_GUIDANCE_NAME = re.compile(r"[a-z][a-z0-9_-]{0,31}")
+
+
+def _real(value):
+    return isinstance(value, (int, float)) and not isinstance(value, bool)
+
+
+def read_sidecar(side):
+    """The sidecar ``side`` as a dict, checked: every value plotting uses has its type and range.
+
+    A sidecar is data from a file: a JSON object of at most MAX_SIDECAR bytes
+    whose ``path`` (used in figure file names) is one of the paper's paths,
+    ``guidance`` a plain name, ``time_scale`` and ``step`` finite numbers > 0,
+    ``parameters.plant.v_max`` a finite number > 0, ``parameters.controller.law``
+    0 or 1, and ``metrics`` numbers.  Anything else is a :class:`PlotError` naming
+    the key, the value and what is allowed (move the sidecar away to plot without it).
+    """
+    where = f"sidecar {str(side)!r}"
+    hint = "; move it away to plot without it"
+    try:
+        with open(side, "rb") as f:
+            text = f.read(MAX_SIDECAR + 1)
+    except OSError as exc:
+        raise PlotError(f"{where} cannot be read: {exc.strerror or exc}") from None
+    if len(text) > MAX_SIDECAR:
+        raise PlotError(f"{where} is larger than {MAX_SIDECAR >> 20} MiB; a sidecar is a few kB{hint}")
+    try:
+        meta = json.loads(text)
+    except RecursionError:
+        raise PlotError(f"{where} is not valid JSON (nested too deep){hint}") from None
+    except ValueError as exc:
+        raise PlotError(f"{where} is not valid JSON ({' '.join(str(exc).split())[:120]}){hint}") from None
+    if not isinstance(meta, dict):
+        raise PlotError(f"{where} holds a JSON {type(meta).__name__}, not an object{hint}")
+
+    def bad(key, value, allowed):
+        return PlotError(f"{where}: {key} = {show(value)} is not allowed: must be {allowed}{hint}")
+
+    def positive(key, value):
+        if not (_real(value) and math.isfinite(value) and value > 0):
+            raise bad(key, value, "a finite number > 0")
+
+    path = meta.get("path")
+    if path is not None and not (isinstance(path, str) and path in FIRST_FIGURE):
+        raise bad("path", path, f"one of {', '.join(FIRST_FIGURE)}")
+    guidance = meta.get("guidance")
+    if guidance is not None and not (isinstance(guidance, str) and _GUIDANCE_NAME.fullmatch(guidance)):
+        raise bad("guidance", guidance, "a name such as 'tracking' or 'paper'")
+    for key in ("time_scale", "step"):
+        if meta.get(key) is not None:
+            positive(key, meta[key])
+    parameters = meta.get("parameters")
+    if parameters is not None:
+        if not isinstance(parameters, dict):
+            raise bad("parameters", parameters, "an object")
+        for inst in ("plant", "controller"):
+            if parameters.get(inst) is not None and not isinstance(parameters[inst], dict):
+                raise bad(f"parameters.{inst}", parameters[inst], "an object")
+        plant = parameters.get("plant") or {}
+        if plant.get("v_max") is not None:
+            positive("parameters.plant.v_max", plant["v_max"])
+        law = (parameters.get("controller") or {}).get("law")
+        if law is not None and not (_real(law) and law in (0, 1)):
+            raise bad("parameters.controller.law", law, "0 (corrected) or 1 (as printed)")
+    metrics = meta.get("metrics")
+    if metrics is not None:
+        if not isinstance(metrics, dict):
+            raise bad("metrics", metrics, "an object")
+        if metrics:
+            for key in ("max_error_m", "rms_error_m", "max_wheel_speed_m_s", "v_max_m_s", "saturated_fraction"):
+                if not _real(metrics.get(key)):
+                    raise bad(f"metrics.{key}", metrics.get(key), "a number")
+    return meta
+
+
+def check_values(run):
+    """Refuse a run whose plotted columns hold non-finite or absurd values, or whose time does not increase.
+
+    rover-cosim never writes such a file (a run stops at the step that would
+    record a non-finite value); the figures' axis ranges need finite data.
+    """
+    source = run.source or "results"
+    columns = [c for c in (*REQUIRED_COLUMNS, "z1", "z2") if c in run.columns]
+    t = run["time"]
+    for name in columns:
+        values = run[name]
+        limit = MAX_TIME if name == "time" else MAX_VALUE
+        with np.errstate(invalid="ignore"):
+            bad = ~np.isfinite(values) | (np.abs(values) > limit)
+        if bad.any():
+            row = int(np.argmax(bad))
+            at = f"t = {t[row]:.9g} s, " if name != "time" and math.isfinite(t[row]) else ""
+            raise PlotError(f"{source}: column {name} holds {float(values[row])!r} ({at}data row {row + 1}); plotted values "
+                            f"must be finite and within ±{limit:g}")
+    steps = np.diff(t)
+    if (steps <= 0).any():
+        row = int(np.argmax(steps <= 0)) + 1
+        raise PlotError(f"{source}: time does not increase at data row {row + 1} ({float(t[row - 1])!r} then "
+                        f"{float(t[row])!r}); "
+                        f"a results file's time increases strictly")
 
 
 def figure_stems(path=None):

@@ -147,12 +147,35 @@ def write_csv(path, columns, data):
 
 
 def read_csv(path):
-    """Read a results CSV; return (columns, data)."""
+    """Read a results CSV; return (columns, data).
+
+    Raises
+    ------
+    StopIteration
+        The file is empty.
+    ValueError
+        With one line: not text, a header that is not unique non-empty names, a
+        row that is not numbers, or rows whose length is not the header's.
+    """
+    import warnings
+
     with open(path, newline="") as f:
-        columns = next(csv.reader(f))
-        data = np.loadtxt(f, delimiter=",", ndmin=2)
+        try:
+            columns = next(csv.reader(f))
+        except csv.Error as exc:
+            raise ValueError(f"its header is not CSV: {exc}") from None
+        if not columns or any(not c or not c.isprintable() for c in columns):
+            raise ValueError("its header must be non-empty, printable column names")
+        doubled = sorted({c for c in columns if columns.count(c) > 1})
+        if doubled:
+            raise ValueError(f"column {doubled[0][:60]!r} appears more than once in the header")
+        with warnings.catch_warnings():   # "input contained no data": an empty table is said below
+            warnings.simplefilter("ignore", UserWarning)
+            data = np.loadtxt(f, delimiter=",", ndmin=2)
     if data.size == 0:
         data = np.empty((0, len(columns)))
+    if data.shape[1] != len(columns):
+        raise ValueError(f"its rows have {data.shape[1]} values, its header {len(columns)} names")
     return columns, data
 
 

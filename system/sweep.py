@@ -28,6 +28,7 @@ import math
 import os
 import shutil
 import signal
+import stat
 import sys
 import tempfile
 import threading
@@ -573,6 +574,66 @@ class Progress:
             self.stream.flush()
 
 
+#: Largest cache entry read, bytes.  Ours are under 1 kB plus the failure reason.
+MAX_CACHE_ENTRY = 1 << 20
+
+
+def _real(value):
+    return isinstance(value, (int, float)) and not isinstance(value, bool)
+
+
+def read_cache_entry(entry, point):
+    """The outcome cached in ``entry`` for ``point``, or None if it is missing or damaged.
+
+    A cache file is data from disk, so nothing in it is trusted: it must be a
+    regular file of at most MAX_CACHE_ENTRY bytes holding a JSON object with
+    ``status`` "complete" or "failed", ``reason`` None or a string, a finite
+    ``wall_time_s`` >= 0, for a complete case the finite, non-negative metrics of
+    summary.csv (for a failed one none), and the point's own ``coords``.  Anything
+    else (a list, wrong types, NaN, a FIFO, a huge file) is treated as damaged: the
+    case is run again and the entry rewritten.
+    """
+    try:
+        fd = os.open(entry, os.O_RDONLY | os.O_NONBLOCK | getattr(os, "O_CLOEXEC", 0))
+    except OSError:
+        return None
+    try:
+        info = os.fstat(fd)
+        if not stat.S_ISREG(info.st_mode) or info.st_size > MAX_CACHE_ENTRY:
+            return None
+        with os.fdopen(fd, "rb") as f:
+            fd = None
+            text = f.read(MAX_CACHE_ENTRY + 1)
+    except OSError:
+        return None
+    finally:
+        if fd is not None:
+            os.close(fd)
+    if len(text) > MAX_CACHE_ENTRY:
+        return None
+    try:
+        stored = json.loads(text)
+    except (ValueError, RecursionError):   # not JSON (UnicodeDecodeError is a ValueError), or nested too deep
+        return None
+    if not isinstance(stored, dict):
+        return None
+    status, reason, wall, metrics = (stored.get(k) for k in ("status", "reason", "wall_time_s", "metrics"))
+    if status not in STATUSES or not (reason is None or isinstance(reason, str)):
+        return None
+    if not (_real(wall) and math.isfinite(wall) and wall >= 0):
+        return None
+    if status == "complete":
+        if not (isinstance(metrics, dict)
+                and all(_real(metrics.get(m)) and math.isfinite(metrics[m]) and metrics[m] >= 0 for m in METRICS)):
+            return None
+        metrics = {m: float(metrics[m]) for m in METRICS}
+    elif metrics is not None:
+        return None
+    if stored.get("coords") != json.loads(json.dumps(point.coords)):   # another case's entry under this id
+        return None
+    return {"status": status, "reason": reason, "wall_time_s": float(wall), "metrics": metrics}
+
+
 def run_sweep(plan_, out_dir, workers=None, dask=None, keep_results=False, client=None, progress=True):
     """Run every point of ``plan_`` not yet cached under ``out_dir``; write ``out_dir/summary.csv``.
 
@@ -611,13 +672,11 @@ def run_sweep(plan_, out_dir, workers=None, dask=None, keep_results=False, clien
         if point.case is None:
             rows[point.index] = _row(point, {"status": "failed", "reason": point.error, "wall_time_s": 0.0})
         else:
-            entry = cache_dir / f"{point.case_id}.json"
-            try:
-                stored = json.loads(entry.read_text())
-                row = _row(point, stored)
-            except (OSError, ValueError, KeyError, TypeError):   # missing or damaged: run it
+            stored = read_cache_entry(cache_dir / f"{point.case_id}.json", point)
+            if stored is None:   # missing or damaged: run it (and write the entry afresh)
                 todo.append(point)
                 continue
+            row = _row(point, stored)
             if keep_results and row["status"] == "complete" and not (results_dir / f"{point.case_id}.csv").is_file():
                 todo.append(point)       # cached without its results, which are wanted now
                 continue
