@@ -157,6 +157,25 @@ def _check_model_identifiers(path, md):
                            f"FMU's library file")
 
 
+def _fmi_version(path, xml):
+    """The fmiVersion of modelDescription.xml's root element, parsed only up to that element."""
+    from xml.etree.ElementTree import ParseError, XMLPullParser
+
+    parser = XMLPullParser(events=("start",))
+    try:
+        for offset in range(0, max(len(xml), 1), 1 << 16):
+            parser.feed(xml[offset:offset + (1 << 16)])
+            for _, element in parser.read_events():
+                if element.tag != "fmiModelDescription":
+                    raise FMUError(f"{path} is not an FMU: the root element of its modelDescription.xml is "
+                                   f"{show(element.tag)}, not fmiModelDescription")
+                return element.get("fmiVersion")
+        parser.close()
+    except ParseError as exc:
+        raise FMUError(f"{path}: cannot read modelDescription.xml: {exc}") from None
+    raise FMUError(f"{path}: cannot read modelDescription.xml: it has no root element")
+
+
 def read_fmu(path, unpack_limit=None):
     """Check that ``path`` is an FMI 2.0 co-simulation FMU; return its model description.
 
@@ -201,13 +220,15 @@ def read_fmu(path, unpack_limit=None):
         if not (isinstance(name, str) and name.isidentifier()):
             raise FMUError(f"refusing {path}: its resources/slavemodule.txt names module {show(name)}, which is "
                            f"not a Python identifier (pythonfmu imports the model script by that name)")
+    # The version decides how fmpy parses the rest: read it first, from the root element alone.
+    version = _fmi_version(path, xml)
+    if version != "2.0":
+        shown = version if re.fullmatch(r"[0-9][0-9.]{0,9}", str(version)) else show(version)
+        raise FMUError(f"{path} is an FMI {shown} FMU; rover-cosim runs FMI 2.0 co-simulation FMUs")
     try:
         md = read_model_description(str(path), validate=False)
     except Exception as exc:
         raise FMUError(f"{path}: cannot read modelDescription.xml: {show(' '.join(str(exc).split()), 300)}") from None
-    if md.fmiVersion != "2.0":
-        version = md.fmiVersion if re.fullmatch(r"[0-9][0-9.]{0,9}", str(md.fmiVersion)) else show(md.fmiVersion)
-        raise FMUError(f"{path} is an FMI {version} FMU; rover-cosim runs FMI 2.0 co-simulation FMUs")
     if md.coSimulation is None:
         raise FMUError(f"{path} is a Model Exchange-only FMU; rover-cosim needs FMI 2.0 co-simulation")
     _check_model_identifiers(path, md)

@@ -193,7 +193,7 @@ def load_ssp(path, unpack_limit=None):
                            f"([A-Za-z_][A-Za-z0-9_]*, at most 64 characters)")
         where = f"{path.name}: component {name}"
         if not isinstance(element, Component):
-            raise FMUError(f"{where} is a nested system; rover-cosim runs flat systems of FMUs")
+            raise FMUError(f"{where} is a {type(element).__name__}; rover-cosim runs flat systems of FMU components")
         if (element.type or _FMU_TYPE) != _FMU_TYPE or not element.source:
             raise FMUError(f"{where} has type {show(element.type)}; only FMUs ({_FMU_TYPE}) are supported")
         if any(other == name for other, *_ in planned):
@@ -211,11 +211,16 @@ def load_ssp(path, unpack_limit=None):
                 for p in pset.parameters:
                     params[p.name] = _convert(p, where)
         planned.append((name, source, members[source], params))
+    # fmpy looks for transformations as ssd:LinearTransformation, the schema has ssc:...: read them here
+    transformed = [conn for conn in ElementTree.fromstring(ssd_bytes).iter(f"{{{SSD_NS}}}Connection")
+                   if any(child.tag.endswith("Transformation") for child in conn)]
+    if transformed:
+        c = transformed[0]
+        raise FMUError(f"{path.name}: connection {show(c.get('startElement'))}.{show(c.get('startConnector'))} -> "
+                       f"{show(c.get('endElement'))}.{show(c.get('endConnector'))}: transformations (linear, "
+                       f"mappings) are not supported")
     connections = []
     for c in ssd.system.connections:
-        if getattr(c, "linearTransformation", None) is not None:
-            raise FMUError(f"{path.name}: connection {show(c.startElement)}.{show(c.startConnector)} -> "
-                           f"{show(c.endElement)}.{show(c.endConnector)}: linear transformations are not supported")
         if c.startElement is None or c.endElement is None:
             raise FMUError(f"{path.name}: connection to the system's own connector {show(c.startConnector)} -> "
                            f"{show(c.endConnector)} is not supported; connect components only")
