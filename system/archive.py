@@ -32,7 +32,9 @@ environment variable :data:`UNPACK_LIMIT_ENV` (MiB), which child processes
 import os
 import re
 import stat
+import struct
 import zipfile
+import zlib
 from pathlib import Path
 
 MiB = 1 << 20
@@ -61,6 +63,10 @@ MAX_PART = 255
 _ALLOWED_COMPRESSION = (zipfile.ZIP_STORED, zipfile.ZIP_DEFLATED)
 _CHUNK = 1 << 20
 _CONTROL = re.compile(r"[\x00-\x1f\x7f]")
+#: What zipfile and zlib raise on a damaged archive (found by flipping bytes of our FMUs:
+#: zlib.error and NotImplementedError("zip file version ...") besides BadZipFile).
+ZIP_ERRORS = (zipfile.BadZipFile, zlib.error, EOFError, RuntimeError, NotImplementedError, ValueError,
+              struct.error, OverflowError)
 
 
 class ArchiveError(Exception):
@@ -194,10 +200,10 @@ def check_archive(source, label, kind="FMU", limit=None, error=ArchiveError):
                 opened.close()
     except error:
         raise
-    except zipfile.BadZipFile as exc:
-        raise error(f"{label} is not a valid {kind}: damaged zip archive ({exc})") from None
-    except (OSError, ValueError, EOFError) as exc:
-        raise error(f"{label}: cannot read the zip archive: {getattr(exc, 'strerror', None) or exc}") from None
+    except OSError as exc:
+        raise error(f"{label}: cannot read the zip archive: {exc.strerror or exc}") from None
+    except ZIP_ERRORS as exc:
+        raise error(f"{label} is not a valid {kind}: damaged zip archive ({show(str(exc), 200)})") from None
     if len(infos) > MAX_MEMBERS:
         raise error(f"refusing {label}: it has {len(infos)} entries; at most {MAX_MEMBERS} are allowed")
 
@@ -247,8 +253,8 @@ def read_member(archive, info, label, max_bytes=None, error=ArchiveError):
     try:
         with archive.open(info) as src:
             data = src.read(cap + 1)
-    except (zipfile.BadZipFile, OSError, EOFError, ValueError, RuntimeError, NotImplementedError) as exc:
-        raise error(f"{label}: entry {show(info.orig_filename)} is damaged: {exc}") from None
+    except (OSError, *ZIP_ERRORS) as exc:
+        raise error(f"{label}: entry {show(info.orig_filename)} is damaged: {show(str(exc), 200)}") from None
     if len(data) > cap:
         raise error(f"refusing {label}: its entry {show(info.orig_filename)} decompresses beyond its declared "
                     f"{info.file_size} bytes")
@@ -303,10 +309,8 @@ def extract(path, dest, label=None, kind="FMU", limit=None, error=ArchiveError):
                     write_member(archive, info, target, label, error)
     except error:
         raise
-    except zipfile.BadZipFile as exc:
-        raise error(f"{label} is damaged: {exc}") from None
-    except (EOFError, RuntimeError, NotImplementedError) as exc:
-        raise error(f"{label} is damaged: {exc}") from None
+    except ZIP_ERRORS as exc:
+        raise error(f"{label} is damaged: {show(str(exc), 200)}") from None
     except OSError as exc:
         raise error(f"{label}: cannot unpack into {dest}: {exc.strerror or exc}") from None
     return dest

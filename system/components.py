@@ -26,7 +26,7 @@ from pathlib import Path
 from fmpy import read_model_description
 from fmpy.fmi2 import FMU2Slave, fmi2CallbackFunctions, fmi2CallbackLoggerTYPE, fmi2CallbackAllocateMemoryTYPE, fmi2CallbackFreeMemoryTYPE
 
-from .archive import check_archive, extract, read_member, show
+from .archive import ZIP_ERRORS, check_archive, extract, read_member, show
 from .results import sha256
 
 log = logging.getLogger("rover_cosim.fmu")
@@ -205,8 +205,8 @@ def read_fmu(path, unpack_limit=None):
             module = members.get("resources/slavemodule.txt")
             module = None if module is None else \
                 read_member(archive, module, str(path), _MAX_SLAVE_MODULE, error=FMUError)
-    except (zipfile.BadZipFile, OSError) as exc:
-        raise FMUError(f"{path} is not an FMU: {exc}") from None
+    except (OSError, *ZIP_ERRORS) as exc:
+        raise FMUError(f"{path} is not an FMU: {show(str(exc), 200)}") from None
     if b"\x00" in xml:
         raise FMUError(f"refusing {path}: its modelDescription.xml is not UTF-8 text (it holds NUL bytes)")
     if b"<!DOCTYPE" in xml or b"<!ENTITY" in xml:
@@ -232,7 +232,22 @@ def read_fmu(path, unpack_limit=None):
     if md.coSimulation is None:
         raise FMUError(f"{path} is a Model Exchange-only FMU; rover-cosim needs FMI 2.0 co-simulation")
     _check_model_identifiers(path, md)
+    _check_variables(path, md)
     return md
+
+
+def _check_variables(path, md):
+    """Names unique, value references uint32 (ctypes would wrap others silently), parameters with a start."""
+    names = set()
+    for var in md.modelVariables:
+        if var.name in names:
+            raise FMUError(f"refusing {path}: variable {show(var.name)} is declared twice; FMI 2.0 names are unique")
+        names.add(var.name)
+        if not (isinstance(var.valueReference, int) and 0 <= var.valueReference <= 0xFFFFFFFF):
+            raise FMUError(f"refusing {path}: variable {show(var.name)} has valueReference {show(var.valueReference)}; "
+                           f"FMI 2.0 value references are in 0..4294967295")
+        if var.causality == "parameter" and var.start is None:
+            raise FMUError(f"refusing {path}: parameter {show(var.name)} has no start value; FMI 2.0 requires one")
 
 
 def slave_module(path):
@@ -240,7 +255,7 @@ def slave_module(path):
     try:
         with zipfile.ZipFile(path) as archive, archive.open("resources/slavemodule.txt") as f:
             return f.read(_MAX_SLAVE_MODULE).decode("utf-8").strip() or None
-    except (KeyError, OSError, zipfile.BadZipFile, UnicodeDecodeError):
+    except (KeyError, OSError, UnicodeDecodeError, *ZIP_ERRORS):
         return None
 
 

@@ -19,7 +19,8 @@ from dataclasses import dataclass
 from pathlib import Path
 from xml.etree import ElementTree
 
-from .archive import check_archive, read_member, show, write_member
+from .archive import UNPACK_LIMIT_ENV, ZIP_ERRORS, check_archive, read_member, show, write_member
+from .archive import unpack_limit as unpack_limit_bytes
 from .components import FMUError
 from .diagram import FIGURE3_ORDER, Diagram, Instance
 from .export import OSP_ANNOTATION, OSPA_NS, SSC_NS, SSD_NS
@@ -185,7 +186,9 @@ def load_ssp(path, unpack_limit=None):
     start, stop, step = _default_experiment(ssd_bytes, path.name)
 
     # Everything is checked before anything is written.
+    limit = unpack_limit_bytes(unpack_limit, FMUError)
     planned = []
+    copied = 0
     for element in ssd.system.elements:
         name = element.name
         if not (isinstance(name, str) and _IDENTIFIER.fullmatch(name)):
@@ -201,6 +204,11 @@ def load_ssp(path, unpack_limit=None):
         source = element.source
         if source not in members:
             raise FMUError(f"{where}: source {show(source)} is not a file inside the archive")
+        copied += members[source].file_size   # one copy per component, however often a source is named
+        if copied > limit:
+            raise FMUError(f"refusing {path}: its components' FMUs add up to more than {copied} bytes; the unpack "
+                           f"limit is {limit} bytes ({limit / (1 << 20):g} MiB; raise it with --unpack-limit MIB "
+                           f"or ${UNPACK_LIMIT_ENV})")
         params = {}
         for binding in element.parameterBindings:
             if binding.prefix:
@@ -242,8 +250,8 @@ def load_ssp(path, unpack_limit=None):
                     raise FMUError(f"refusing {path}: component {name} would be written outside its folder")
                 try:
                     write_member(archive, info, dest, label, FMUError)
-                except (zipfile.BadZipFile, EOFError, RuntimeError, NotImplementedError) as exc:
-                    raise FMUError(f"{path}: entry {show(source)} is damaged: {exc}") from None
+                except ZIP_ERRORS as exc:
+                    raise FMUError(f"{path}: entry {show(source)} is damaged: {show(str(exc), 200)}") from None
                 try:
                     read_fmu(dest, unpack_limit)
                 except FMUError as exc:   # name the FMU by where it is in the SSP, not by the temporary file

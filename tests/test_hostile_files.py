@@ -216,6 +216,26 @@ def test_ssp_unsupported_features_are_refused(good_ssp, tmp_path, tmpdir_):
     assert list(tmpdir_.iterdir()) == []
 
 
+def test_ssp_naming_one_source_many_times_is_bounded_by_the_unpack_limit(good_ssp, tmp_path, tmpdir_):
+    """Each component is a copy of its source: 40 components of one FMU would write 40 copies."""
+    extra = "".join(f'<ssd:Component name="copy{i}" source="resources/IntegralController.fmu" '
+                    f'type="application/x-fmu-sharedlibrary"/>' for i in range(40))
+    evil = hostile_ssp(good_ssp, tmp_path / "evil.ssp", "<ssd:Elements>", "<ssd:Elements>" + extra)
+    limit = 2 * MiB     # the archive itself (0.7 MB) is within it
+    refused(lambda: ssp.load_ssp(evil, unpack_limit=limit), "its components' FMUs add up to more than",
+            "the unpack limit is 2097152 bytes")
+    assert list(tmpdir_.iterdir()) == []
+
+
+def test_fmu_variables_are_checked(controller_fmu, tmp_path):
+    for old, new, fragment in (
+            ('valueReference="0"', 'valueReference="4294967296"', "has valueReference 4294967296"),
+            ('name="zeta"', 'name="omega_n"', "variable 'omega_n' is declared twice"),
+            ('<Real start="100"', '<Real', "parameter 'omega_n' has no start value")):
+        evil = rezip(controller_fmu, tmp_path / "evil.fmu", {"modelDescription.xml": edit(old, new)})
+        refused(lambda: read_fmu(evil), fragment)
+
+
 def test_ssp_holding_a_hostile_fmu_is_refused_naming_it_inside_the_ssp(good_ssp, controller_fmu, tmp_path, tmpdir_):
     evil_fmu = rezip(controller_fmu, tmp_path / "IntegralController.fmu", {"modelDescription.xml": edit(
         'modelIdentifier="IntegralController"', 'modelIdentifier="../../../../tmp/evil"')})
