@@ -11,8 +11,9 @@ the value and the allowed range, any archive that
   file and a folder (zip slip and its relatives);
 * has an entry that is a symbolic link or another special file (never followed,
   never created);
-* declares more than :data:`MAX_MEMBERS` entries, more than the unpack limit in
-  total (:data:`DEFAULT_UNPACK_LIMIT`), or a member larger than
+* is a file larger than the unpack limit, or declares more than
+  :data:`MAX_MEMBERS` entries, more than the unpack limit in total
+  (:data:`DEFAULT_UNPACK_LIMIT`), or a member larger than
   :data:`RATIO_FLOOR` that expands more than :data:`MAX_RATIO` times (zip
   bombs); or whose entries claim more compressed bytes than the file holds
   (overlapping entries, another bomb);
@@ -204,6 +205,9 @@ def check_archive(source, label, kind="FMU", limit=None, error=ArchiveError):
         raise error(f"{label}: cannot read the zip archive: {exc.strerror or exc}") from None
     except ZIP_ERRORS as exc:
         raise error(f"{label} is not a valid {kind}: damaged zip archive ({show(str(exc), 200)})") from None
+    if size is not None and size > limit:   # junk before or between entries still has to be read and shipped
+        raise error(f"refusing {label}: the file is {size} bytes; the unpack limit is {limit} bytes "
+                    f"({limit / MiB:g} MiB; raise it with --unpack-limit MIB or ${UNPACK_LIMIT_ENV})")
     if len(infos) > MAX_MEMBERS:
         raise error(f"refusing {label}: it has {len(infos)} entries; at most {MAX_MEMBERS} are allowed")
 

@@ -7,6 +7,7 @@ empty afterwards, and (through the CLI) exit 2, one stderr line, no traceback.
 """
 import json
 import os
+import shutil
 import stat
 import struct
 import subprocess
@@ -426,6 +427,13 @@ def test_the_unpack_limit_can_be_lowered_and_raised(controller_fmu, tmp_path, tm
     assert list(tmpdir_.iterdir()) == []
 
 
+def test_junk_around_the_entries_counts_too(controller_fmu, tmp_path):
+    """zipfile reads an archive with data before its first entry; the file is read whole (hash, Dask)."""
+    padded = tmp_path / "padded.fmu"
+    padded.write_bytes(bytes(3 * MiB) + controller_fmu.read_bytes())
+    refused(lambda: read_fmu(padded, unpack_limit=2 * MiB), "the file is", "the unpack limit is 2097152 bytes")
+
+
 def test_set_unpack_limit_is_what_a_command_line_option_calls(monkeypatch):
     monkeypatch.setenv(archive.UNPACK_LIMIT_ENV, "256")   # restored (removed) afterwards
     archive.set_unpack_limit("512", error=FMUError)
@@ -439,6 +447,45 @@ def test_our_own_fmus_are_well_inside_every_limit(fmu_dir):
         unpacked = sum(info.file_size for _, _, info in members)
         assert unpacked < archive.DEFAULT_UNPACK_LIMIT / 100, fmu.name
         assert all(info.file_size <= 10 * max(info.compress_size, 1) for _, _, info in members), fmu.name
+
+
+def test_damaged_zips_are_one_line(controller_fmu, tmp_path, tmpdir_):
+    """Bytes flipped in the central directory, the end record and the data (a seeded fuzz of our FMU)."""
+    import random
+
+    original = controller_fmu.read_bytes()
+    directory = original.find(b"PK\x01\x02")
+    rng = random.Random(11)
+    outcomes = set()
+    for i in range(300):
+        data = bytearray(original)
+        for _ in range(rng.randint(1, 6)):
+            at = rng.randrange(directory, len(data)) if rng.random() < 0.7 else rng.randrange(len(data))
+            data[at] = rng.randrange(256)
+        evil = tmp_path / "damaged.fmu"
+        evil.write_bytes(bytes(data))
+        folder = tempfile.mkdtemp()
+        try:   # read and unpack, but never dlopen a damaged library
+            read_fmu(evil)
+            archive.extract(evil, folder, error=FMUError)
+            outcomes.add("unpacked")
+        except FMUError as exc:
+            assert "\n" not in str(exc), str(exc)
+            outcomes.add("refused")
+        finally:
+            assert all(p.resolve().is_relative_to(Path(folder).resolve()) for p in Path(folder).rglob("*"))
+            shutil.rmtree(folder)
+        assert list(tmpdir_.iterdir()) == [], f"mutation {i}"
+    assert "refused" in outcomes
+
+
+def test_an_instance_name_never_becomes_a_path_in_the_extraction_folder(controller_fmu, tmp_path, tmpdir_):
+    loaded = LoadedFMU(controller_fmu, label="../../x/pwned")
+    try:
+        assert Path(loaded.unzip_dir).parent == tmpdir_ and "/" not in Path(loaded.unzip_dir).name
+    finally:
+        loaded.close()
+    assert list(tmpdir_.iterdir()) == [] and not (tmp_path / "x").exists()
 
 
 # -- the command line -------------------------------------------------------------------------------
