@@ -71,7 +71,7 @@ ZIP_ERRORS = (zipfile.BadZipFile, zlib.error, EOFError, RuntimeError, NotImpleme
 
 
 class ArchiveError(Exception):
-    """Raised as the caller's error type; see :func:`check_archive`."""
+    """The default error of this module; callers pass their own (``error=FMUError``)."""
 
 
 def show(value, limit=60):

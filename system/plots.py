@@ -106,7 +106,8 @@ class Run:
 
         path = Path(path)
         if not path.is_file():
-            raise PlotError(f"results file {str(path)!r} does not exist")
+            what = "is not a regular file" if path.exists() else "does not exist"   # a FIFO would block
+            raise PlotError(f"results file {str(path)!r} {what}")
         try:
             columns, data = read_csv(path)
         except StopIteration:

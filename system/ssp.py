@@ -219,6 +219,8 @@ def load_ssp(path, unpack_limit=None):
                 for p in pset.parameters:
                     params[p.name] = _convert(p, where)
         planned.append((name, source, members[source], params))
+    if not planned:
+        raise FMUError(f"{path}: its system has no components; rover-cosim runs a system of FMU components")
     # fmpy looks for transformations as ssd:LinearTransformation, the schema has ssc:...: read them here
     transformed = [conn for conn in ElementTree.fromstring(ssd_bytes).iter(f"{{{SSD_NS}}}Connection")
                    if any(child.tag.endswith("Transformation") for child in conn)]

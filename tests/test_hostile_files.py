@@ -217,6 +217,16 @@ def test_ssp_unsupported_features_are_refused(good_ssp, tmp_path, tmpdir_):
     assert list(tmpdir_.iterdir()) == []
 
 
+def test_an_ssp_without_components_is_refused(good_ssp, tmp_path):
+    import re
+
+    with zipfile.ZipFile(good_ssp) as z:
+        text = z.read("SystemStructure.ssd").decode()
+    empty = re.sub(r"\s*<ssd:(Elements|Connections)>.*</ssd:\1>", "", text, flags=re.S)
+    evil = rezip(good_ssp, tmp_path / "empty.ssp", {"SystemStructure.ssd": lambda _: empty.encode()})
+    refused(lambda: ssp.load_ssp(evil), "its system has no components")   # it ran, and exited 0, before
+
+
 def test_ssp_naming_one_source_many_times_is_bounded_by_the_unpack_limit(good_ssp, tmp_path, tmpdir_):
     """Each component is a copy of its source: 40 components of one FMU would write 40 copies."""
     extra = "".join(f'<ssd:Component name="copy{i}" source="resources/IntegralController.fmu" '
@@ -676,6 +686,14 @@ def test_sidecar_is_checked(tmp_path, what, sidecar, fragment):
         plots.Run.from_csv(path)
     message = str(caught.value)
     assert fragment in message and "\n" not in message and len(message) < 400, (what, message)
+
+
+def test_a_results_path_that_is_not_a_regular_file(tmp_path):
+    os.mkfifo(tmp_path / "fifo.csv")
+    for path, fragment in ((tmp_path / "fifo.csv", "is not a regular file"), (Path("/dev/zero"), "is not a regular file"),
+                           (tmp_path, "is not a regular file"), (tmp_path / "none.csv", "does not exist")):
+        with pytest.raises(plots.PlotError, match=fragment):
+            plots.Run.from_csv(path)
 
 
 def test_a_good_results_file_still_plots(tmp_path):
