@@ -309,18 +309,23 @@ def _run_keeping_results(run, progress):
 
 
 def _check_results_out(args):
-    """--out of run: checked (and its folder made) before anything runs."""
+    """--out of run: checked before anything runs (its folder is made when the run starts)."""
     from .outputs import results_file
 
     if args.out is not None:
-        args.out = results_file(args.out)
+        args.out = results_file(args.out, create=False)
 
 
 def _supervised(job, args, progress):
+    from .outputs import results_file
     from .supervise import run_supervised
 
-    return lambda: run_supervised(job, csv_path=args.out, timeout=args.timeout, progress=progress,
-                                  stop_signals=_STOP.get("signals"))
+    def run():
+        if args.out is not None:
+            results_file(args.out)
+        return run_supervised(job, csv_path=args.out, timeout=args.timeout, progress=progress,
+                              stop_signals=_STOP.get("signals"))
+    return run
 
 
 def _report_outcome(args, result, meta, code):
@@ -463,7 +468,7 @@ def _cmd_sweep(args):
         grid[key] = values
     from .outputs import output_folder
 
-    output_folder(args.out)
+    output_folder(args.out, create=False)   # made by run_sweep, once the plan holds
     base = _config_from(args)
     sweep_plan = plan(base, args.path, grid, log=lambda msg: print(msg, file=sys.stderr))
     where = f"Dask {args.dask}" if args.dask else f"{args.workers or len(os.sched_getaffinity(0))} local workers"

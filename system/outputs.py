@@ -51,11 +51,14 @@ def _probe(folder, option, path):
         raise OutputPathError(f"{option} {path}: cannot write in {folder}: {_reason(exc)}") from None
 
 
-def output_folder(path, option="--out", parents=False, shown=None):
+def output_folder(path, option="--out", parents=False, shown=None, create=True):
     """Check (and create if missing) an output folder; return it as a Path.
 
     ``parents``: create missing parent folders too (for built-in defaults).
     ``shown``: the path as the user gave it, for messages (default: ``path``).
+    ``create``: False only checks that the folder could be made (its parent is a
+    writable folder), so that a command refused later leaves nothing behind;
+    call again with True when the work starts.
     """
     path = Path(path)
     shown = path if shown is None else shown
@@ -69,6 +72,10 @@ def output_folder(path, option="--out", parents=False, shown=None):
             what = "is not a folder" if parent.exists() else "does not exist"
             raise OutputPathError(f"{option} {shown}: {parent} {what} (rover-cosim creates the output folder "
                                   f"if it is missing, not its parents)")
+        if not create:
+            if parent.is_dir():
+                _probe(parent, option, shown)
+            return path
         try:
             path.mkdir(parents=parents, exist_ok=True)
         except OSError as exc:
@@ -77,8 +84,11 @@ def output_folder(path, option="--out", parents=False, shown=None):
     return path
 
 
-def results_file(path, option="--out", sidecar=True):
-    """Check a results file path (and its sidecar's); create its folder if missing; return it as a Path."""
+def results_file(path, option="--out", sidecar=True, create=True):
+    """Check a results file path (and its sidecar's); create its folder if missing; return it as a Path.
+
+    ``create``: as for :func:`output_folder` (False only checks).
+    """
     from .results import sidecar_path
 
     path = Path(path)
@@ -97,5 +107,5 @@ def results_file(path, option="--out", sidecar=True):
             raise OutputPathError(f"{option} {path}: {what}{target} exists and is a "
                                   f"{_kind(target) if target.exists() else 'broken link'}; rover-cosim replaces "
                                   f"only regular files")
-    output_folder(path.parent, option=option, shown=path)
+    output_folder(path.parent, option=option, shown=path, create=create)
     return path
