@@ -37,6 +37,7 @@
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
+#include <wchar.h>
 
 #ifndef BUILD_LIBPYTHON
 #define BUILD_LIBPYTHON ""
@@ -211,19 +212,73 @@ static int find_loaded_libpython(struct dl_phdr_info *info, size_t size, void *d
     return 0;
 }
 
-/* After loading a libpython into a process that had none: pythonfmu will initialize
- * it with Py_Initialize, which takes the file-system encoding from the locale, ASCII
- * under the "C" locale of a bare host, and then cannot import from a resource folder
- * whose path is not ASCII.  The path comes from a URI, so it is UTF-8: ask for
- * Python's UTF-8 mode (the legacy global Py_UTF8Mode, still read by Py_Initialize). */
+/* After loading a libpython into a process that had none, before pythonfmu initializes
+ * it with Py_Initialize:
+ *  - Py_Initialize takes the file-system encoding from the locale, ASCII under the "C"
+ *    locale of a bare host, and then cannot import from a resource folder whose path is
+ *    not ASCII.  The path comes from a URI, so it is UTF-8: ask for Python's UTF-8 mode
+ *    (the legacy global Py_UTF8Mode, still read by Py_Initialize).
+ *  - its home: see set_home. */
+static void set_home(const char *library);
+
 static int loaded_python(void) {
     int (*is_initialized)(void) = (int (*)(void))dlsym(RTLD_DEFAULT, "Py_IsInitialized");
     if (!is_initialized)
         return 0;
-    int *utf8_mode = (int *)dlsym(RTLD_DEFAULT, "Py_UTF8Mode");
-    if (utf8_mode && !is_initialized())
-        *utf8_mode = 1;
+    if (!is_initialized()) {
+        int *utf8_mode = (int *)dlsym(RTLD_DEFAULT, "Py_UTF8Mode");
+        if (utf8_mode)
+            *utf8_mode = 1;
+        Dl_info info;
+        if (dladdr((void *)is_initialized, &info) && info.dli_fname)
+            set_home(info.dli_fname);
+    }
     return 1;
+}
+
+/* Python's home (sys.prefix) for the libpython at `library`, given to Py_Initialize.
+ *
+ * Without it, Python derives its home from a "python3" found on PATH: another
+ * installation's, whose standard library need not match this libpython (Debian's
+ * /usr/bin/python3 has `math` built in, so its lib-dynload lacks it).  The home is
+ * the nearest folder above the library holding lib/pythonX.Y/os.py; $PYTHONHOME,
+ * when set, wins. */
+static void set_home(const char *library) {
+    if (getenv("PYTHONHOME"))
+        return;
+    const char *base = strrchr(library, '/');
+    base = base ? base + 1 : library;
+    char version[16] = "";
+    if (sscanf(base, "libpython%15[0-9.]", version) != 1)
+        return;
+    size_t n = strlen(version);
+    while (n && version[n - 1] == '.')
+        version[--n] = '\0';
+    char dir[PATH_MAX];
+    if (!realpath(library, dir))
+        snprintf(dir, sizeof dir, "%s", library);
+    static char home[PATH_MAX];
+    for (char *slash = strrchr(dir, '/'); slash && slash != dir; slash = strrchr(dir, '/')) {
+        *slash = '\0';
+        char landmark[PATH_MAX + 64];
+        snprintf(landmark, sizeof landmark, "%s/lib/python%s/os.py", dir, version);
+        FILE *f = fopen(landmark, "r");
+        if (f) {
+            fclose(f);
+            snprintf(home, sizeof home, "%s", dir);
+            break;
+        }
+    }
+    if (!home[0])
+        return;
+    void (*set_python_home)(const wchar_t *) = (void (*)(const wchar_t *))dlsym(RTLD_DEFAULT, "Py_SetPythonHome");
+    wchar_t *(*decode)(const char *, size_t *) =
+        (wchar_t * (*)(const char *, size_t *)) dlsym(RTLD_DEFAULT, "Py_DecodeLocale");
+    wchar_t *wide = decode ? decode(home, NULL) : NULL;
+    if (set_python_home && wide)
+        set_python_home(wide); /* kept for the life of the process, as Python requires */
+    else
+        setenv("PYTHONHOME", home, 0);
 }
 
 /* 1 when the process has the C API now (it had it, or we loaded it), else 0 with `looked` filled. */

@@ -94,16 +94,25 @@ CONTROLLER_INPUTS = {"x_d": 0.3, "y_d": 1.9, "xdot_d": -0.05, "ydot_d": 0.22, "x
                      "x": 0.25, "y": 1.95, "theta": 1.7}
 
 
+#: Environments the C host runs in: nothing at all, and a PATH whose python3 is another
+#: installation than the FMU's libpython (Debian's /usr/bin/python3, with `math` built in).
+ENVIRONMENTS = {"empty": {}, "PATH with another python3": {"PATH": "/usr/bin:/bin"}}
+
+
+@pytest.mark.parametrize("environment", list(ENVIRONMENTS))
 @pytest.mark.parametrize("name, step, n, sets, gets", [
     ("RoverPlant", 0.01, 200, {"v_L_cmd": 0.1, "v_R_cmd": 0.2}, ("x", "y", "theta", "v_L", "v_R")),
     ("IntegralController", 0.001, 500, CONTROLLER_INPUTS, ("v_L_cmd", "v_R_cmd", "theta_des", "z1", "z2", "u1")),
     ("KanayamaController", 0.001, 500, CONTROLLER_INPUTS, ("v_L_cmd", "v_R_cmd", "theta_des", "e_x", "e_y")),
+    ("PIDController", 0.001, 500, CONTROLLER_INPUTS, ("v_L_cmd", "v_R_cmd", "theta_des", "z1", "z2")),
+    ("SlidingModeController", 0.001, 500, CONTROLLER_INPUTS, ("v_L_cmd", "v_R_cmd", "theta_des", "z1", "z2")),
     ("TrajectorySource", 0.001, 1500, {"time_scale": 2.0}, ("x_d", "y_d", "xdot_d", "yddot_d")),
+    ("PoseSensor", 0.001, 10, {"x": 0.3, "y": -1.2, "theta": 2.5}, ("x_meas", "y_meas", "theta_meas")),
 ])
 def test_every_fmu_runs_in_a_c_host_with_a_clean_environment_as_in_fmpy(host, fmu_dir, tmp_path, name, step, n,
-                                                                        sets, gets):
+                                                                        sets, gets, environment):
     fmu = fmu_dir / f"{name}.fmu"
-    got = values_of(run_host(host, fmu, tmp_path / "c", step, n, sets, gets))
+    got = values_of(run_host(host, fmu, tmp_path / "c", step, n, sets, gets, env=ENVIRONMENTS[environment]))
     expected = run_fmpy(fmu, tmp_path / "py", step, n, sets, gets)
     assert len(got) == len(gets)
     assert all(math.isclose(g, e, rel_tol=0, abs_tol=1e-12) for g, e in zip(got, expected)), (got, expected)
