@@ -45,6 +45,15 @@ def _float(text):
         raise argparse.ArgumentTypeError(f"{text!r} is not a number") from None
 
 
+def _unpack_limit(text):
+    from .archive import parse_unpack_limit_mib
+
+    try:
+        return parse_unpack_limit_mib(text, what="", error=ValueError)
+    except ValueError as exc:
+        raise argparse.ArgumentTypeError(str(exc).strip()) from None
+
+
 def _seconds(text):
     try:
         value = float(text)
@@ -112,6 +121,9 @@ def _add_run_options(p, several_paths=False, export=False):
     g.add_argument("--plant", type=Path, metavar="FMU", help="plant FMU (default: build/fmus/RoverPlant.fmu, built if missing)")
     g.add_argument("--controller", type=Path, metavar="FMU",
                    help="controller FMU with the IntegralController ports (default: build/fmus/IntegralController.fmu)")
+    g.add_argument("--unpack-limit", type=_unpack_limit, metavar="MIB",
+                   help="largest size an FMU or SSP may unpack to, MiB (default 256, or $ROVER_COSIM_UNPACK_LIMIT_MIB); "
+                        "beyond 1 MiB a member may expand at most 200:1 whatever the limit (zip bombs)")
 
 
 def build_parser():
@@ -566,6 +578,9 @@ def main(argv=None):
         if args.command is None:
             parser.print_help()
             return EXIT_USAGE
+        if getattr(args, "unpack_limit", None) is not None:
+            from .archive import set_unpack_limit
+            set_unpack_limit(args.unpack_limit)   # for this process and the ones it starts
         return _dispatch(args)
     except (UsageError, ConfigError, FMUError, OutputPathError, UnsafeTempDir) as exc:
         print(f"rover-cosim: {exc}" if not str(exc).startswith("rover-cosim") else str(exc), file=sys.stderr)

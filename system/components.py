@@ -83,6 +83,10 @@ _CALLOC, _FREE = _libc_memory()
 _SINKS = {}
 
 
+#: Longest FMU log message kept, bytes (the rest is cut, saying how much).
+MAX_MESSAGE = 2000
+
+
 def message_text(raw, first_argument=None):
     """An FMU's log message as text.  It is data, never formatted with arguments.
 
@@ -97,6 +101,8 @@ def message_text(raw, first_argument=None):
     """
     if raw == b"%s" and first_argument:
         raw = ctypes.string_at(first_argument)
+    if raw and len(raw) > MAX_MESSAGE:   # a message is kept and reported: an FMU cannot make it huge
+        raw = raw[:MAX_MESSAGE] + f" ... ({len(raw) - MAX_MESSAGE} more bytes)".encode()
     text = raw.decode("utf-8", "replace") if raw else ""
     return text.replace("%%", "%") if "%" in text else text
 
@@ -435,13 +441,18 @@ class FMUComponent:
                 status = self._fmu.fmi2SetReal(self._c, (ctypes.c_uint * 1)(var.valueReference), 1,
                                                (ctypes.c_double * 1)(float(value)))
             elif var.type in ("Integer", "Enumeration"):
-                if float(value) != int(float(value)):
-                    raise FMUError(f"parameter {self.name}.{name} = {value!r} must be an integer")
+                number = float(value)
+                if not (math.isfinite(number) and number == int(number) and -2 ** 31 <= number < 2 ** 31):
+                    raise FMUError(f"parameter {self.name}.{name} = {value!r} must be a whole number that fits "
+                                   f"an fmi2Integer")
                 status = self._fmu.fmi2SetInteger(self._c, (ctypes.c_uint * 1)(var.valueReference), 1,
-                                                  (ctypes.c_int * 1)(int(float(value))))
+                                                  (ctypes.c_int * 1)(int(number)))
             elif var.type == "Boolean":
                 status = self._fmu.fmi2SetBoolean(self._c, (ctypes.c_uint * 1)(var.valueReference), 1,
                                                   (ctypes.c_int * 1)(1 if value else 0))
+            elif var.type == "String":
+                status = self._fmu.fmi2SetString(self._c, (ctypes.c_uint * 1)(var.valueReference), 1,
+                                                 (ctypes.c_char_p * 1)(str(value).encode("utf-8")))
             else:
                 raise FMUError(f"parameter {self.name}.{name} has unsupported type {var.type}")
             self._check(status, f"fmi2Set{var.type}({name})", 0.0)

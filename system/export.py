@@ -84,7 +84,7 @@ def _typed(fmu_path, values):
         if kind is None:
             raise ConfigError(f"{fmu_path}: has no parameter {name!r}")
         out[name] = (kind, int(value) if kind in ("Integer", "Enumeration") else
-                     bool(value) if kind == "Boolean" else float(value))
+                     bool(value) if kind == "Boolean" else str(value) if kind == "String" else float(value))
     return out
 
 
@@ -124,6 +124,8 @@ def _value(kind, value):
         return repr(float(value))   # shortest string that reads back to the same double
     if kind == "Boolean":
         return "true" if value else "false"
+    if kind == "String":
+        return str(value)
     return str(int(value))
 
 

@@ -501,9 +501,9 @@ def _save(fig, out, fmt, dpi):
     with Image.open(buffer) as image:
         palette = image.convert("RGB").quantize(colors=256, method=Image.Quantize.MEDIANCUT,
                                                 dither=Image.Dither.NONE)
-    tmp = Path(out).with_name(Path(out).name + ".part")
-    palette.save(tmp, format="png", optimize=True)
-    os.replace(tmp, out)
+    from .results import atomic_file
+    with atomic_file(out, "wb") as f:
+        palette.save(f, format="png", optimize=True)
 
 
 def plot_run(run, out_dir, fmt="png", path=None, dpi=DEFAULT_DPI, overview=True, figures=True):

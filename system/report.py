@@ -318,9 +318,8 @@ def run_report(out_dir=DEFAULT_OUT, paths=tuple(PATHS), fmt="png", dpi=plots.DEF
 
 
 def _write(path, text):
-    tmp = path.with_name(path.name + ".part")
-    tmp.write_text(text)
-    os.replace(tmp, path)
+    from .results import write_atomic
+    write_atomic(path, text)
 
 
 # -- writing ---------------------------------------------------------------------------------------

@@ -178,20 +178,56 @@ class CsvSink:
         self.file.flush()
 
 
+class atomic_file:
+    """``with atomic_file(path, "w") as f: ...``: ``path`` appears complete, or not at all.
+
+    The content goes to a new temporary file beside ``path`` (created exclusively,
+    with a random name, so that nothing planted at a predictable name is written
+    through, and concurrent writers never share one), which replaces ``path`` on
+    success and is removed on failure.
+    """
+
+    def __init__(self, path, mode="w"):
+        self.path, self.mode = Path(path), mode
+
+    def __enter__(self):
+        import tempfile
+
+        fd, self.tmp = tempfile.mkstemp(dir=self.path.parent, prefix=f".{self.path.name}.", suffix=".part")
+        os.fchmod(fd, 0o644)
+        self.file = os.fdopen(fd, self.mode, **({} if "b" in self.mode else {"newline": ""}))
+        return self.file
+
+    def __exit__(self, kind, exc, tb):
+        self.file.close()
+        if kind is None:
+            os.replace(self.tmp, self.path)
+        else:
+            try:
+                os.unlink(self.tmp)
+            except OSError:
+                pass
+
+
+def write_atomic(path, content):
+    """Write ``content`` (str or bytes) to ``path`` through :class:`atomic_file`; return ``path``."""
+    with atomic_file(path, "wb" if isinstance(content, bytes) else "w") as f:
+        f.write(content)
+    return Path(path)
+
+
 def write_csv(path, columns, data):
     """Write a results CSV atomically: quoted header, ``time`` first, %.17g values.
 
-    The file appears complete or not at all (written to a temporary name, then renamed).
+    The file appears complete or not at all (see :class:`atomic_file`).
     """
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(path.name + ".part")
-    with open(tmp, "w", newline="") as f:
+    with atomic_file(path) as f:
         writer = csv.writer(f, quoting=csv.QUOTE_NONNUMERIC, lineterminator="\n")
         writer.writerow(columns)
         if len(data):
             np.savetxt(f, np.asarray(data), delimiter=",", fmt="%.17g")
-    os.replace(tmp, path)
     return path
 
 
@@ -242,8 +278,4 @@ def sidecar_path(csv_path):
 
 def write_sidecar(csv_path, metadata):
     """Write ``<csv>.json`` next to the CSV (sorted keys, so identical runs give identical bytes)."""
-    path = sidecar_path(csv_path)
-    tmp = path.with_name(path.name + ".part")
-    tmp.write_text(json.dumps(metadata, indent=2, sort_keys=True, allow_nan=True) + "\n")
-    os.replace(tmp, path)
-    return path
+    return write_atomic(sidecar_path(csv_path), json.dumps(metadata, indent=2, sort_keys=True, allow_nan=True) + "\n")

@@ -94,13 +94,67 @@ def ensure_fmus(out_dir=DEFAULT_FMU_DIR, names=("RoverPlant", "IntegralControlle
     return {name: out_dir / f"{name}.fmu" for name in names}
 
 
+#: fmi2Integer is a C int.
+INT32 = (-2 ** 31, 2 ** 31 - 1)
+
+
+def _typed_start(var):
+    """A parameter's start value as Python: float, int, bool or str by its FMI type."""
+    text = var.start
+    if var.type == "Real":
+        return float(text)
+    if var.type in ("Integer", "Enumeration"):
+        return int(text)
+    if var.type == "Boolean":
+        return str(text).strip().lower() in ("true", "1")
+    return str(text)
+
+
+def parameter_types(fmu_path):
+    """{parameter: its FMI type} of an FMU."""
+    return {v.name: v.type for v in read_fmu(fmu_path).modelVariables if v.causality == "parameter"}
+
+
 def parameter_defaults(fmu_path):
-    md = read_fmu(fmu_path)
-    out = {}
-    for v in md.modelVariables:
-        if v.causality == "parameter":
-            out[v.name] = int(v.start) if v.type == "Integer" else float(v.start)
-    return out
+    """{parameter: start value} of an FMU, typed (Real float, Integer int, Boolean bool, String str)."""
+    return {v.name: _typed_start(v) for v in read_fmu(fmu_path).modelVariables if v.causality == "parameter"}
+
+
+def check_parameter_value(what, kind, value, var=None):
+    """A number from the command line as a value of an FMU parameter of type ``kind``; ConfigError if it is not one.
+
+    Real: any float (the FMU judges its own range; a min/max its model
+    description declares is checked here).  Integer and Enumeration: an exact
+    whole number that fits a C int.  Boolean: 0 or 1.  String: refused (--set
+    and --grid take numbers).
+    """
+    if kind == "Real":
+        value = float(value)
+        low, high = (_bound(var, "min"), _bound(var, "max")) if var is not None else (None, None)
+        if math.isfinite(value) and ((low is not None and value < low) or (high is not None and value > high)):
+            raise ConfigError(f"{what} = {value!r} is out of range: the FMU declares "
+                              f"{'' if low is None else f'min {low!r}'}{', ' if low is not None and high is not None else ''}"
+                              f"{'' if high is None else f'max {high!r}'}")
+        return value
+    if kind in ("Integer", "Enumeration"):
+        if not (math.isfinite(value) and value == int(value) and INT32[0] <= value <= INT32[1]):
+            raise ConfigError(f"{what} = {value!r} is out of range: it is an {kind} parameter, so it must be a "
+                              f"whole number in {INT32[0]}..{INT32[1]}")
+        return int(value)
+    if kind == "Boolean":
+        if value not in (0, 1):
+            raise ConfigError(f"{what} = {value!r} is out of range: it is a Boolean parameter, so it must be 0 or 1")
+        return bool(value)
+    raise ConfigError(f"{what}: it is a {kind} parameter, which rover-cosim cannot set (it sets numbers)")
+
+
+def _bound(var, attr):
+    text = getattr(var, attr, None)
+    try:
+        value = float(text) if text is not None else None
+    except (TypeError, ValueError):
+        return None
+    return value if value is not None and math.isfinite(value) else None
 
 
 def parse_set(text):
@@ -156,7 +210,10 @@ def prepare(config, log=None):
         fmus["plant"] = Path(config.plant)
     if config.controller is not None:
         fmus["controller"] = Path(config.controller)
-    defaults = {inst: parameter_defaults(path) for inst, path in fmus.items()}
+    descriptions = {inst: read_fmu(path) for inst, path in fmus.items()}
+    defaults = {inst: {v.name: _typed_start(v) for v in md.modelVariables if v.causality == "parameter"}
+                for inst, md in descriptions.items()}
+    variables = {inst: {v.name: v for v in md.modelVariables} for inst, md in descriptions.items()}
 
     sets = {inst: {} for inst in INSTANCES}
     for key, value in config.sets.items():
@@ -166,7 +223,8 @@ def prepare(config, log=None):
         if param not in defaults[inst]:
             raise ConfigError(f"--set {key}: {inst} has no parameter {param!r}; "
                               f"it has: {', '.join(defaults[inst])}")
-        sets[inst][param] = value
+        var = variables[inst][param]
+        sets[inst][param] = check_parameter_value(f"parameter {key}", var.type, value, var)
 
     b = sets["plant"].get("b", defaults["plant"].get("b"))
     v_max = sets["plant"].get("v_max", defaults["plant"].get("v_max"))

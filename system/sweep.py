@@ -26,6 +26,7 @@ import itertools
 import json
 import math
 import os
+import re
 import shutil
 import signal
 import stat
@@ -39,8 +40,9 @@ from pathlib import Path
 from . import __version__
 from .components import FMUCache, FMUError, StepFailed, read_fmu
 from .master import SimulationFailed
-from .results import sha256, write_csv, write_sidecar
-from .scenario import INSTANCES, ConfigError, ensure_fmus, parameter_defaults, prepare, run_case
+from .results import atomic_file, sha256, write_atomic, write_csv, write_sidecar
+from .scenario import (INSTANCES, ConfigError, check_parameter_value, ensure_fmus, parameter_defaults,
+                       prepare, run_case)
 
 #: Metric columns of summary.csv, from TrackingMetrics.as_dict().
 METRICS = ("max_error_m", "rms_error_m", "max_wheel_speed_m_s", "saturated_fraction")
@@ -153,6 +155,9 @@ def plan(base, paths, grid, log=None):
             raise ConfigError(f"--grid {key}: {inst} has no parameter {param!r}; it has: {', '.join(defaults[inst])}")
         if key in base.sets:
             raise ConfigError(f"--grid {key} and --set {key} both give {key}; use one of them")
+        var = next(v for v in descriptions[inst].modelVariables if v.name == param)
+        for value in grid[key]:
+            check_parameter_value(f"--grid {key}: {param}", var.type, value, var)
         units[key] = next((v.unit for v in descriptions[inst].modelVariables if v.name == param), None)
     digests = {inst: sha256(path) for inst, path in fmus.items()}
 
@@ -242,25 +247,46 @@ def _pool_init():
     _quiet_fmus()
 
 
-def _fmu_store():
-    try:
-        from distributed import get_worker
-        root = Path(get_worker().local_directory)
-    except (ImportError, ValueError, AttributeError):
-        root = Path(tempfile.gettempdir())
-    return root / "rover_cosim_fmus"
+def _fmu_store(dask_worker=None):
+    """This process's folder for shipped FMUs: the Dask worker's own directory, else a private temporary one.
+
+    In a task the worker is found with ``get_worker()``; a function run with
+    ``client.run`` is handed it as ``dask_worker`` (get_worker() fails there).
+    """
+    if dask_worker is None:
+        try:
+            from distributed import get_worker
+            dask_worker = get_worker()
+        except (ImportError, ValueError, AttributeError):
+            dask_worker = None
+    if dask_worker is not None:
+        return Path(dask_worker.local_directory) / "rover_cosim_fmus"
+    if _STATE.get("store") is None:
+        _STATE["store"] = Path(tempfile.mkdtemp(prefix="rover_cosim_fmus_"))
+    return _STATE["store"]
+
+
+#: Store files whose SHA-256 this process checked.
+_VERIFIED = set()
 
 
 def _materialize(digest, name, blob):
-    """Write shipped FMU bytes to this worker's store (once per SHA-256); return the path."""
+    """Write shipped FMU bytes to this worker's store (once per SHA-256); return the path.
+
+    The file is read back and checked against ``digest`` once per process,
+    whoever wrote it: a store is a folder on disk, and what is in it is not trusted.
+    """
+    if hashlib.sha256(blob).hexdigest() != digest:
+        raise FMUError(f"{name}: the bytes shipped to this worker do not have SHA-256 {digest}")
+    if not re.fullmatch(r"[0-9a-f]{64}", digest) or Path(name).name != name or name in ("", ".", ".."):
+        raise FMUError(f"refusing shipped FMU {name!r} ({digest}): not a plain file name and SHA-256")
     path = _fmu_store() / digest / name
-    if not path.is_file():
-        if hashlib.sha256(blob).hexdigest() != digest:
-            raise FMUError(f"{name}: the bytes shipped to this worker do not have SHA-256 {digest}")
+    if path in _VERIFIED and path.is_file():
+        return path
+    if not (path.is_file() and not path.is_symlink() and sha256(path) == digest):
         path.parent.mkdir(parents=True, exist_ok=True)
-        tmp = path.with_name(f"{name}.{os.getpid()}.part")
-        tmp.write_bytes(blob)
-        os.replace(tmp, path)
+        write_atomic(path, blob)
+    _VERIFIED.add(path)
     return path
 
 
@@ -279,15 +305,17 @@ def dask_point(case, shipped, keep_results=False, version=__version__, timeout=N
         return run_point(replace(case, fmus=fmus), keep_results)
 
 
-def dask_cleanup():
-    """Run on every Dask worker after a sweep: unload the FMUs, delete the shipped files.
+def dask_cleanup(dask_worker=None):
+    """Run on every Dask worker after a sweep (``client.run``): unload the FMUs, delete the shipped files.
 
     A sweep still running on the same cluster loses nothing but time: its next
     case writes its FMUs again and reloads them.
     """
     with _LOCK:
         close_cache()
-        shutil.rmtree(_fmu_store(), ignore_errors=True)
+        shutil.rmtree(_fmu_store(dask_worker), ignore_errors=True)
+        _VERIFIED.clear()
+        _STATE["store"] = None
 
 
 # -- backends: yield (index, outcome) as cases finish ---------------------------------
@@ -519,8 +547,12 @@ def _dask_client(address, workers):
         previous = signal.signal(signal.SIGINT, signal.SIG_IGN) \
             if threading.current_thread() is threading.main_thread() else None
         try:
+            # The workers' log is Dask's too: CRITICAL only (unless -v).  A worker whose
+            # heartbeat meets the scheduler closing its stream while the cluster scales
+            # down logs that at ERROR, with a traceback, a benign race a busy machine makes likely.
+            quiet = logging.DEBUG if logging.getLogger().isEnabledFor(logging.DEBUG) else logging.CRITICAL
             cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True, host="127.0.0.1",
-                                   dashboard_address=None, silence_logs=logging.ERROR)
+                                   dashboard_address=None, silence_logs=quiet)
         finally:
             if previous is not None:
                 signal.signal(signal.SIGINT, previous)
@@ -639,21 +671,17 @@ def _row(point, outcome):
 
 def _write_json(path, data):
     path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(path.name + ".part")
-    tmp.write_text(json.dumps(data, sort_keys=True, allow_nan=True) + "\n")
-    os.replace(tmp, path)
+    write_atomic(path, json.dumps(data, sort_keys=True, allow_nan=True) + "\n")
 
 
 def write_summary(path, columns, rows):
     """summary.csv: quoted header, strings quoted, numbers as repr (17 digits, round-trip exact)."""
     path = Path(path)
-    tmp = path.with_name(path.name + ".part")
-    with open(tmp, "w", newline="") as f:
+    with atomic_file(path) as f:
         writer = csv.writer(f, quoting=csv.QUOTE_NONNUMERIC, lineterminator="\n")
         writer.writerow(columns)
         for row in rows:
             writer.writerow([row[c] for c in columns])
-    os.replace(tmp, path)
     return path
 
 

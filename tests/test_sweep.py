@@ -332,7 +332,9 @@ def test_existing_dask_cluster_gets_the_fmus_shipped_and_cleans_up(fmus, tmp_pat
     assert "4 cases: 4 run, 0 from the cache, 0 failed" in p.stdout
     assert p.stderr == "", p.stderr
     # The workers deleted the shipped FMUs and unloaded theirs; the cluster stays up.
-    assert set(client.run(lambda: sweep._fmu_store().exists()).values()) == {False}
+    stores = client.run(lambda dask_worker: str(sweep._fmu_store(dask_worker)))
+    assert all("dask-scratch-space" in store or "worker-" in store for store in stores.values()), stores
+    assert set(client.run(lambda dask_worker: sweep._fmu_store(dask_worker).exists()).values()) == {False}
     assert len(client.scheduler_info()["workers"]) == 2
     local = tmp_path / "l"
     p = cli(*args[:-4], "--workers", "1", "--out", local)
