@@ -166,7 +166,7 @@ def main(argv=None):
             for name, kw in rows.items():
                 measure(name, **kw)
         cluster = LocalCluster(n_workers=2, threads_per_worker=1, processes=True, host="127.0.0.1",
-                               dashboard_address=None, silence_logs=logging.ERROR)
+                               dashboard_address=":0", silence_logs=logging.ERROR)
         client = Client(cluster)
         try:
             for _ in range(args.repeat):

@@ -15,7 +15,7 @@ from rover_models.trajectories import PATHS, Trajectory, auto_time_scale, refere
 from . import __version__
 from .components import read_fmu, slave_module
 from .diagram import Diagram, Instance
-from .master import Master, SimulationFailed, steps_between, interval_steps
+from .master import MAX_STEPS, Master, SimulationFailed, TooManySteps, interval_steps, steps_between
 from .results import TrackingMetrics, sha256
 
 DEFAULT_FMU_DIR = Path("build/fmus")
@@ -63,6 +63,9 @@ def resolve_time_scale(config, b, v_max):
 @functools.lru_cache(maxsize=256)
 def _time_scale(path, time_scale, b, v_max):
     s_auto = auto_time_scale(path, b, v_max)
+    if time_scale == "auto" and not math.isfinite(s_auto):
+        raise ConfigError(f"no time scale slows path {path} enough for plant.b = {b!r} and plant.v_max = {v_max!r} "
+                          f"(it would be infinite); give --time-scale")
     s = s_auto if time_scale == "auto" else _positive("time scale", time_scale)
     peak, _ = peak_wheel_demand(path, b, s)
     return s, s_auto, peak
@@ -235,17 +238,27 @@ def prepare(config, log=None):
     trajectory = Trajectory(config.path, s)
 
     if config.stop_time is None:
-        stop = round(trajectory.period / step) * step
+        period = trajectory.period
+        if not (math.isfinite(period) and period / step <= MAX_STEPS):
+            raise ConfigError(f"one period of path {config.path} at time scale {s:g} is {period:g} s, "
+                              f"{period / step:.3g} steps of {step!r}; a run has at most {MAX_STEPS:.0e}: "
+                              f"give --stop-time")
+        stop = max(1, round(period / step)) * step
     else:
         stop = _positive("stop time", config.stop_time)
     try:
         n = steps_between(0.0, stop, step)
+    except TooManySteps as exc:
+        raise ConfigError(str(exc)) from None
     except ValueError:
         raise ConfigError(f"stop time {stop!r} is not a whole number of steps of {step!r}") from None
     if config.output_interval is None:
         interval = max(1, round(n / DEFAULT_ROWS)) * step
     else:
         interval = _positive("output interval", config.output_interval)
+        if interval > stop:
+            raise ConfigError(f"output interval {interval!r} is out of range: must be at most the stop time "
+                              f"{stop!r} (the first and the last step are always recorded)")
         try:
             interval_steps(interval, step)
         except ValueError:

@@ -290,6 +290,21 @@ def _materialize(digest, name, blob):
     return path
 
 
+def _unpack_in_worker_directory():
+    """FMUs a Dask worker unpacks go into that worker's own directory, which Dask deletes with the worker.
+
+    (A worker killed while it runs a case, say when a sweep is stopped, cannot
+    delete them itself; they would stay in the machine's temporary folder.)
+    """
+    try:
+        from distributed import get_worker
+        folder = Path(get_worker().local_directory) / "rover_cosim_unpacked"
+    except (ImportError, ValueError, AttributeError):
+        return
+    folder.mkdir(parents=True, exist_ok=True)
+    tempfile.tempdir = str(folder)
+
+
 def dask_point(case, shipped, keep_results=False, version=__version__, timeout=None):
     """Dask task: ``shipped`` maps instance -> (SHA-256, file name, FMU bytes)."""
     _quiet_fmus()
@@ -299,6 +314,7 @@ def dask_point(case, shipped, keep_results=False, version=__version__, timeout=N
                 "wall_time_s": 0.0, "metrics": None}
     with _LOCK:   # not while another sweep's dask_cleanup deletes the store
         try:
+            _unpack_in_worker_directory()
             fmus = {inst: _materialize(digest, name, blob) for inst, (digest, name, blob) in shipped.items()}
         except (FMUError, OSError) as exc:
             return {"status": "failed", "reason": str(exc), "wall_time_s": 0.0, "metrics": None}
@@ -552,7 +568,7 @@ def _dask_client(address, workers):
             # down logs that at ERROR, with a traceback, a benign race a busy machine makes likely.
             quiet = logging.DEBUG if logging.getLogger().isEnabledFor(logging.DEBUG) else logging.CRITICAL
             cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True, host="127.0.0.1",
-                                   dashboard_address=None, silence_logs=quiet)
+                                   dashboard_address=":0", silence_logs=quiet)
         finally:
             if previous is not None:
                 signal.signal(signal.SIGINT, previous)

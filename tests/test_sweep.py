@@ -158,8 +158,7 @@ def test_six_case_grid_local_then_cache_then_dask_same_answers(fmus, tmp_path):
         assert p.returncode == 1 and "6 cases: 6 run" in p.stdout, (what, p.stdout, p.stderr)
         assert "Traceback" not in p.stderr and "distributed" not in p.stderr, (what, p.stderr)
         assert _without_wall_time(read_summary(other / "summary.csv")) == _without_wall_time(rows), what
-        if what != "dask":   # a Dask worker that crashed after a Fatal case leaves its folders (README)
-            assert not list(tmpdir.glob("rover_cosim_*")), f"{what}: FMU folders left behind"
+        assert not list(tmpdir.glob("rover_cosim_*")), f"{what}: FMU folders left behind"
         _assert_no_leftovers(mark, what)
 
 
@@ -310,7 +309,7 @@ def dask_cluster():
     import logging
 
     cluster = distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True, host="127.0.0.1",
-                                       dashboard_address=None, silence_logs=logging.ERROR)
+                                       dashboard_address=":0", silence_logs=logging.ERROR)
     client = distributed.Client(cluster)
     try:
         yield client

@@ -121,13 +121,16 @@ def peak_wheel_demand(name, b, time_scale=1.0, samples=4000):
 
 
 def auto_time_scale(name, b, v_max, margin=FEASIBILITY_MARGIN):
-    """Smallest s (rounded up to ``TIME_SCALE_QUANTUM``) keeping both wheels within margin*v_max.
+    """Smallest s (rounded up to ``TIME_SCALE_QUANTUM``, and at least that) keeping both wheels within margin*v_max.
 
-    Wheel speeds scale as 1/s, so s = peak(s=1) / (margin * v_max), rounded up.
+    Wheel speeds scale as 1/s, so s = peak(s=1) / (margin * v_max), rounded up;
+    inf when that is not a finite number.
     """
     peak, _ = peak_wheel_demand(name, b)
     exact = peak / (margin * v_max)
-    return round(math.ceil(exact / TIME_SCALE_QUANTUM - 1e-9) * TIME_SCALE_QUANTUM, 9)
+    if not math.isfinite(exact / TIME_SCALE_QUANTUM):   # no finite time scale is slow enough
+        return math.inf
+    return max(TIME_SCALE_QUANTUM, round(math.ceil(exact / TIME_SCALE_QUANTUM - 1e-9) * TIME_SCALE_QUANTUM, 9))
 
 
 def reference_start(trajectory, b, t=0.0):
