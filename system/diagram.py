@@ -21,11 +21,29 @@ FIGURE3_CONNECTIONS = (
     ("controller.v_R_cmd", "plant.v_R_cmd"),
 )
 
+#: The pose sensor (PoseSensor.fmu) between plant and controller: what replaces
+#: Figure 3's three pose connections when a ``sensor`` instance is in the loop.
+SENSOR_CONNECTIONS = (
+    ("plant.x", "sensor.x"),
+    ("plant.y", "sensor.y"),
+    ("plant.theta", "sensor.theta"),
+    ("sensor.x_meas", "controller.x"),
+    ("sensor.y_meas", "controller.y"),
+    ("sensor.theta_meas", "controller.theta"),
+)
+#: Figure 3 with the pose sensor: the reference and the commands as in Figure 3,
+#: the pose through the sensor.
+FIGURE3_SENSOR_CONNECTIONS = tuple(
+    c for c in FIGURE3_CONNECTIONS if not c[0].startswith("plant.")) + SENSOR_CONNECTIONS
+
 #: Gauss-Seidel order.  Each component's outputs hold at its own current time,
 #: and each is fed the newest outputs of the others.  With this order the
 #: controller sees pose and reference at the same instant t_k, the plant then
 #: gets the command just computed, and the (stateless) source moves on to t_k+1.
 FIGURE3_ORDER = ("controller", "plant", "trajectory")
+#: With the sensor: it steps first, so that the controller sees the pose at t_k
+#: through it (the sensor has direct feed-through and no delay).
+FIGURE3_SENSOR_ORDER = ("sensor",) + FIGURE3_ORDER
 
 
 @dataclass

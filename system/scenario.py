@@ -2,11 +2,18 @@
 
 :class:`RunConfig` holds every choice of a run; :func:`run_case` builds the
 diagram, runs the master and returns results, metrics and metadata.  The CLI
-is a thin layer over this module, and so are the report and the sweeps.
+is a thin layer over this module, and so are the report, the sweeps and the
+benchmark.
+
+A run may also start off the path (``RunConfig.offset``) and see its pose
+through a ``PoseSensor`` FMU placed between plant and controller
+(``RunConfig.sensor``); without them the diagram is Figure 3 exactly.
+:data:`SCENARIOS` names the disturbances the benchmark runs every controller
+through, as data; :func:`apply_scenario` turns one into a :class:`RunConfig`.
 """
 import functools
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 
 from rover_models import control_law
@@ -14,7 +21,8 @@ from rover_models.trajectories import PATHS, Trajectory, auto_time_scale, refere
 
 from . import __version__
 from .components import read_fmu, slave_module
-from .diagram import Diagram, Instance
+from .diagram import FIGURE3_CONNECTIONS, FIGURE3_ORDER, FIGURE3_SENSOR_CONNECTIONS, FIGURE3_SENSOR_ORDER, \
+    Diagram, Instance
 from .master import Master, SimulationFailed, steps_between, interval_steps
 from .results import TrackingMetrics, sha256
 
@@ -22,6 +30,8 @@ DEFAULT_FMU_DIR = Path("build/fmus")
 GUIDANCE = {"paper": control_law.GUIDANCE_PAPER, "tracking": control_law.GUIDANCE_TRACKING}
 STARTS = ("reference", "rest")
 INSTANCES = ("plant", "controller")
+#: The instance a pose sensor runs as, when a run has one (RunConfig.sensor).
+SENSOR = "sensor"
 #: Default number of output intervals per run.
 DEFAULT_ROWS = 2000
 
@@ -45,6 +55,18 @@ class RunConfig:
     sets: dict = field(default_factory=dict)   # {"controller.tau": 0.2, ...}
     plant: Path = None
     controller: Path = None
+    #: Start off the path: (lateral m, heading rad) added to the reference start,
+    #: lateral to the left of the direction of travel.  None: on the path.
+    offset: tuple = None
+    #: PoseSensor parameters ({} for its defaults, which pass the pose through
+    #: unchanged); None: no sensor, the diagram is Figure 3.
+    sensor: dict = None
+    sensor_fmu: Path = None              # default: build/fmus/PoseSensor.fmu
+    #: What watches every step: monitor(case) -> an object with ``ports``,
+    #: ``attach``, ``update`` and ``as_dict`` (see results.TrackingMetrics, the
+    #: default).  Its repr must name everything that sets its numbers: it is
+    #: part of a sweep's case id.
+    monitor: object = None
 
 
 def _positive(name, value):
@@ -132,8 +154,16 @@ class Case:
     stop_time: float
     output_interval: float
     fmus: dict
-    parameters: dict          # {"plant": {...all...}, "controller": {...all...}}
+    parameters: dict          # {"plant": {...all...}, "controller": {...all...}} (and "sensor")
     overrides: dict           # what rover-cosim sets, per instance (the rest are FMU defaults)
+    #: instance -> SHA-256 of its FMU, when a sweep's plan set it (a Dask worker finds the
+    #: case's FMUs among those shipped by it); None otherwise.
+    fmu_digests: dict = None
+
+    @property
+    def instances(self):
+        """The FMU instances: plant and controller, and the sensor when the run has one."""
+        return INSTANCES + ((SENSOR,) if SENSOR in self.fmus else ())
 
 
 def prepare(config, log=None):
@@ -156,13 +186,20 @@ def prepare(config, log=None):
         fmus["plant"] = Path(config.plant)
     if config.controller is not None:
         fmus["controller"] = Path(config.controller)
+    instances = INSTANCES
+    if config.sensor is not None:
+        if not isinstance(config.sensor, dict):
+            raise ConfigError(f"sensor = {config.sensor!r}: must be a dict of PoseSensor parameters, or None")
+        fmus[SENSOR] = Path(config.sensor_fmu) if config.sensor_fmu is not None else \
+            ensure_fmus(names=("PoseSensor",), log=log)["PoseSensor"]
+        instances = INSTANCES + (SENSOR,)
     defaults = {inst: parameter_defaults(path) for inst, path in fmus.items()}
 
-    sets = {inst: {} for inst in INSTANCES}
-    for key, value in config.sets.items():
+    sets = {inst: {} for inst in instances}
+    for key, value in [*((f"{SENSOR}.{k}", v) for k, v in (config.sensor or {}).items()), *config.sets.items()]:
         inst, _, param = key.partition(".")
         if inst not in sets:
-            raise ConfigError(f"--set {key}: unknown instance {inst!r}; instances are {', '.join(INSTANCES)}")
+            raise ConfigError(f"--set {key}: unknown instance {inst!r}; instances are {', '.join(instances)}")
         if param not in defaults[inst]:
             raise ConfigError(f"--set {key}: {inst} has no parameter {param!r}; "
                               f"it has: {', '.join(defaults[inst])}")
@@ -200,26 +237,52 @@ def prepare(config, log=None):
     start = reference_start(trajectory, b)
     if config.start == "rest":
         start["v_L0"] = start["v_R0"] = 0.0
+    if config.offset is not None:
+        start.update(offset_start(start, config.offset))
     overrides = {
         "plant": {k: start[k] for k in ("x0", "y0", "theta0") if k in defaults["plant"]},
         "controller": {k: v for k, v in (("v_L0", start["v_L0"]), ("v_R0", start["v_R0"]),
                                          ("guidance", GUIDANCE[config.guidance]))
                        if k in defaults["controller"]},
     }
-    for inst in INSTANCES:
+    if SENSOR in instances:
+        overrides[SENSOR] = {}
+    for inst in instances:
         overrides[inst].update(sets[inst])
-    parameters = {inst: {**defaults[inst], **overrides[inst]} for inst in INSTANCES}
+    parameters = {inst: {**defaults[inst], **overrides[inst]} for inst in instances}
     return Case(config, trajectory, s, s_auto, peak, stop, interval, fmus, parameters, overrides)
 
 
+def offset_start(start, offset):
+    """The start pose moved ``offset = (lateral, heading)`` off the reference start.
+
+    ``lateral`` (m) is along the left normal of the heading (so the initial
+    tracking error is exactly |lateral|), ``heading`` (rad) is added to theta0.
+    """
+    try:
+        lateral, turn = (float(v) for v in offset)
+    except (TypeError, ValueError):
+        raise ConfigError(f"offset = {offset!r}: must be (lateral m, heading rad)") from None
+    if not (math.isfinite(lateral) and math.isfinite(turn)):
+        raise ConfigError(f"offset = {offset!r} is out of range: both must be finite numbers")
+    theta = start["theta0"]
+    return {"x0": start["x0"] - lateral * math.sin(theta), "y0": start["y0"] + lateral * math.cos(theta),
+            "theta0": theta + turn}
+
+
 def diagram_for(case):
+    """Figure 3 for a prepared case; with a sensor, the pose goes through it (diagram.SENSOR_CONNECTIONS)."""
     from .components import TrajectoryBlock
 
-    return Diagram([
+    instances = [
         Instance("trajectory", block=TrajectoryBlock("trajectory", case.trajectory)),
         Instance("controller", fmu=case.fmus["controller"], parameters=case.overrides["controller"]),
         Instance("plant", fmu=case.fmus["plant"], parameters=case.overrides["plant"]),
-    ])
+    ]
+    if SENSOR not in case.fmus:
+        return Diagram(instances, FIGURE3_CONNECTIONS, FIGURE3_ORDER)
+    instances.append(Instance(SENSOR, fmu=case.fmus[SENSOR], parameters=case.overrides[SENSOR]))
+    return Diagram(instances, FIGURE3_SENSOR_CONNECTIONS, FIGURE3_SENSOR_ORDER)
 
 
 def metadata_for(case, result, metrics):
@@ -255,7 +318,8 @@ def run_case(case, progress=None, cache=None, sink=None, stop=None, on_chunk=Non
     ``cache`` (a :class:`rover_cosim.components.FMUCache`) keeps the FMUs loaded
     for the next case: a sweep then pays extraction and loading once.  ``sink``,
     ``stop``, ``on_chunk`` and ``timeout`` go to :meth:`rover_cosim.master.Master.run`;
-    ``metrics`` is the TrackingMetrics to fill (default: a new one).  To run a
+    ``metrics`` is the TrackingMetrics to fill (default: a new one, or what
+    ``case.config.monitor`` makes).  To run a
     case where a crashing FMU cannot take the caller along, see
     :func:`rover_cosim.supervise.run_supervised`.
 
@@ -269,7 +333,8 @@ def run_case(case, progress=None, cache=None, sink=None, stop=None, on_chunk=Non
         With ``.result``, ``.metrics`` and ``.metadata`` of the partial run attached.
     """
     if metrics is None:
-        metrics = TrackingMetrics(case.parameters["plant"]["v_max"])
+        metrics = case.config.monitor(case) if case.config.monitor is not None else \
+            TrackingMetrics(case.parameters["plant"]["v_max"])
     master = Master(diagram_for(case), cache=cache)
     try:
         result = master.run(case.stop_time, case.config.step, output_interval=case.output_interval,
@@ -280,3 +345,94 @@ def run_case(case, progress=None, cache=None, sink=None, stop=None, on_chunk=Non
         exc.metadata = metadata_for(case, exc.result, metrics)
         raise
     return result, metrics, metadata_for(case, result, metrics)
+
+
+# -- scenarios: the disturbances the benchmark runs every controller through ---------------
+
+
+@dataclass(frozen=True)
+class Scenario:
+    """A named change to the nominal Figure 3 run, as data.
+
+    Everything not named here stays as the run's :class:`RunConfig` gives it.
+    ``sets`` are FMU parameter values (``"plant.k_L"``: the plant only, so the
+    controller keeps its own idea of the robot; ``"controller.v_max"``: what
+    the controller is told), applied before the config's own ``sets``.
+    """
+
+    name: str
+    title: str
+    what: str                 # what it models, one sentence
+    sets: tuple = ()          # (("plant.k_L", 0.95), ...)
+    step: float = None        # communication step h, s (None: the config's)
+    offset: tuple = None      # (lateral m, heading rad) off the reference start
+    sensor: tuple = None      # PoseSensor parameters, (("sigma_x", 0.002), ...); None: no sensor
+    #: The benchmark metric the controllers are ranked by in this scenario (worst path, lower is better).
+    rank_by: str = "settled_rms_error_m"
+
+    def as_dict(self):
+        """The scenario as plain data (for results files)."""
+        return {"name": self.name, "title": self.title, "what": self.what, "sets": dict(self.sets),
+                "step": self.step, "offset": list(self.offset) if self.offset is not None else None,
+                "sensor": dict(self.sensor) if self.sensor is not None else None, "rank_by": self.rank_by}
+
+
+#: The benchmark's scenarios, in the order they are reported.  One lap at the
+#: nominal auto time scale (the path slowed down for the robot the controller
+#: was designed for: b = 0.277 m, v_max = 0.27778 m/s, so the fastest wheel
+#: needs 0.25 m/s), reference start, h = 1 ms, unless the scenario says otherwise.
+SCENARIOS = (
+    Scenario("nominal", "nominal",
+             "start on the path with the path's wheel speeds, exact pose, plant as the controller assumes"),
+    Scenario("offset", "initial offset",
+             "start 0.1 m to the left of the path, heading turned 0.3 rad further left",
+             offset=(0.1, 0.3), rank_by="tube_time_s"),
+    Scenario("noise", "pose noise",
+             "the controller sees the pose through PoseSensor with white Gaussian noise, a new sample every "
+             "step: sigma 2 mm in x and y, 0.01 rad in theta (seed 1)",
+             sensor=(("seed", 1), ("sigma_x", 0.002), ("sigma_y", 0.002), ("sigma_theta", 0.01))),
+    Scenario("bias", "pose bias",
+             "the controller sees the pose through PoseSensor with a constant bias: +5 mm in x, "
+             "+0.05 rad in theta",
+             sensor=(("bias_x", 0.005), ("bias_theta", 0.05))),
+    Scenario("mismatch", "actuator mismatch",
+             "the plant's left wheel 5 % slow (k_L = 0.95) and its wheel base 0.30 m; every controller "
+             "assumes k = 1 and b = 0.277 m",
+             sets=(("plant.k_L", 0.95), ("plant.b", 0.30))),
+    Scenario("tight", "tight actuators",
+             "wheel limit v_max = 0.24 m/s in the plant and the controller, below the 0.25 m/s the path "
+             "needs at its fastest",
+             sets=(("plant.v_max", 0.24), ("controller.v_max", 0.24))),
+    Scenario("h5", "control at 5 ms", "communication step h = 5 ms (a 200 Hz loop)", step=0.005),
+    Scenario("h20", "control at 20 ms", "communication step h = 20 ms (a 50 Hz loop)", step=0.02),
+)
+SCENARIO_BY_NAME = {s.name: s for s in SCENARIOS}
+
+
+def scenario_named(name):
+    """The :class:`Scenario` called ``name`` (ConfigError naming the known ones otherwise)."""
+    try:
+        return SCENARIO_BY_NAME[name]
+    except KeyError:
+        raise ConfigError(f"scenario {name!r} is unknown: must be one of {', '.join(SCENARIO_BY_NAME)}") from None
+
+
+def apply_scenario(scenario, config, log=None):
+    """``config`` with ``scenario`` (a :class:`Scenario` or its name) applied; a new :class:`RunConfig`.
+
+    An ``auto`` time scale is resolved first, for ``config`` as given, so that
+    a scenario that changes the plant (its wheel base or limit) runs the same
+    path as the nominal run instead of one slowed down for the changed plant.
+    The scenario's step, offset and sensor replace the config's; its ``sets``
+    come before the config's own, which win.
+    """
+    if isinstance(scenario, str):
+        scenario = scenario_named(scenario)
+    time_scale = config.time_scale
+    if time_scale == "auto":
+        time_scale = prepare(config, log=log).time_scale
+    return replace(config, time_scale=time_scale,
+                   step=scenario.step if scenario.step is not None else config.step,
+                   sets={**dict(scenario.sets), **config.sets},
+                   offset=scenario.offset if scenario.offset is not None else config.offset,
+                   sensor=dict(scenario.sensor) if scenario.sensor is not None else config.sensor)
