@@ -1,0 +1,221 @@
+"""Per-step benchmark metrics: settled tracking error, the 1 cm tube, wheel effort, command saturation.
+
+:class:`BenchmarkMonitor` is a monitor factory for ``RunConfig.monitor``: the
+master calls the :class:`BenchmarkMetrics` it makes at t0 and after every
+communication step, as it does :class:`rover_cosim.results.TrackingMetrics`
+(the default of ``rover-cosim run``, whose cost this leaves unchanged).
+
+With samples j = 0 (t0) ... n (after the last step), t_j = j h, the tracking
+error e_j = |p(t_j) - p_d(t_j)| (true pose, plant outputs; a pose sensor's
+noise is not in it) and the applied wheel speeds v_L, v_R over step j
+(plant outputs at sample j >= 1):
+
+* **settled error**: max and RMS of e_j over the samples with t_j >= T_s, the
+  settling window (every sample from the first at or after T_s to the end);
+* **tube**: the time from which e stays within the tube radius r to the end of
+  the run, t_tube = t_{J+1} with J the last sample with e_J > r (0 when e never
+  leaves the tube; None, "never", when the last sample is outside).  The first
+  entry, min{t_j : e_j <= r}, is kept too;
+* **effort**: sum over j = 1 .. n-1 of ((v_L,j+1 - v_L,j)^2 + (v_R,j+1 - v_R,j)^2) / h,
+  in m^2/s^3: the integral of the squared wheel accelerations, the wheel speed
+  being held over each step.  It starts at the first step, since a kinematic
+  plant has no wheel speed before its first command; for commands that jump
+  at every step (noise passed through) it grows as h shrinks;
+* **saturation**: the fraction of steps (j = 1 .. n) at which a wheel
+  *command* (controller outputs v_L_cmd, v_R_cmd, the ones the plant holds
+  over step j) is at or beyond +/- v_max of the plant.  Counted on the
+  commands because with wheel gains k != 1 the applied speed k clamp(cmd)
+  never reaches v_max when k < 1 and passes it when k > 1; the applied-speed
+  fraction is kept beside it;
+* **trace**: the largest e in each of ``bins`` equal runs of samples, for
+  the figures.
+
+Every one is updated in the step loop, from the exchanged values, without
+recording rows.
+"""
+import hashlib
+import math
+from dataclasses import dataclass
+from pathlib import Path
+
+from .results import SATURATION_TOL
+
+#: SHA-256 of this file: part of every BenchmarkMonitor's repr, so that a case cache
+#: made by other metric code is not served as if it were this one's.
+CODE_DIGEST = hashlib.sha256(Path(__file__).read_bytes()).hexdigest()
+
+
+@dataclass(frozen=True)
+class BenchmarkMonitor:
+    """Monitor factory: ``BenchmarkMonitor(settle_time, tube, bins)(case)`` -> :class:`BenchmarkMetrics`.
+
+    Parameters
+    ----------
+    settle_time : float
+        T_s, s: the settled error is taken over t >= T_s.
+    tube : float
+        r, m: radius of the tube the error has to enter and stay in.
+    bins : int
+        Number of bins of the error trace.
+    """
+
+    settle_time: float = 10.0
+    tube: float = 0.01
+    bins: int = 300
+
+    def __post_init__(self):
+        if not (math.isfinite(self.settle_time) and self.settle_time >= 0):
+            raise ValueError(f"settle_time = {self.settle_time!r} is out of range: must be a finite number >= 0")
+        if not (math.isfinite(self.tube) and self.tube > 0):
+            raise ValueError(f"tube = {self.tube!r} is out of range: must be a finite number > 0")
+        if not (isinstance(self.bins, int) and self.bins >= 1):
+            raise ValueError(f"bins = {self.bins!r} is out of range: must be an integer >= 1")
+
+    def __repr__(self):
+        return (f"BenchmarkMonitor(settle_time={self.settle_time!r}, tube={self.tube!r}, bins={self.bins!r}, "
+                f"code={CODE_DIGEST[:16]})")
+
+    def __call__(self, case):
+        step = case.config.step
+        return BenchmarkMetrics(case.parameters["plant"]["v_max"], step, round(case.stop_time / step),
+                                self.settle_time, self.tube, self.bins)
+
+
+class BenchmarkMetrics:
+    """The metrics of one run, updated after every step (see the module docstring).
+
+    Parameters
+    ----------
+    v_max : float
+        The plant's wheel limit, m/s.
+    step : float
+        Communication step h, s.
+    steps : int
+        Steps in the run, n (sets the trace's bins).
+    settle_time, tube, bins
+        As in :class:`BenchmarkMonitor`.
+    """
+
+    ports = ("plant.x", "plant.y", "trajectory.x_d", "trajectory.y_d", "plant.v_L", "plant.v_R",
+             "controller.v_L_cmd", "controller.v_R_cmd")
+
+    def __init__(self, v_max, step, steps, settle_time, tube, bins):
+        self.v_max, self.step, self.steps = v_max, step, steps
+        self.settle_time, self.tube, self.bins = settle_time, tube, bins
+        #: First sample of the settling window: the first j with j h >= T_s.
+        self.first_settled = max(0, math.ceil(settle_time / step - 1e-9))
+        self._state = None
+
+    def attach(self, refs):
+        """Bind to the exchanged values ``{port: (array, index)}``; sets ``self.update`` (a closure)."""
+        (ax, ix), (ay, iy), (axd, ixd), (ayd, iyd), (al, il), (ar, ir), (acl, icl), (acr, icr) = \
+            [refs[p] for p in self.ports]
+        limit = self.v_max * (1.0 - SATURATION_TOL)
+        tube2 = self.tube * self.tube
+        first_settled = self.first_settled
+        bins = self.bins
+        total = self.steps + 1
+        trace = [0.0] * bins
+        j = 0
+        max_e2 = sum_e2 = settled_max_e2 = settled_sum_e2 = 0.0
+        settled = 0
+        last_out = first_in = -1
+        effort = 0.0
+        previous_l = previous_r = 0.0
+        saturated = saturated_applied = 0
+        max_cmd = max_wheel = 0.0
+
+        def update():
+            nonlocal j, max_e2, sum_e2, settled_max_e2, settled_sum_e2, settled, last_out, first_in, effort, \
+                previous_l, previous_r, saturated, saturated_applied, max_cmd, max_wheel
+            dx = ax[ix] - axd[ixd]
+            dy = ay[iy] - ayd[iyd]
+            e2 = dx * dx + dy * dy
+            sum_e2 += e2
+            if e2 > max_e2:
+                max_e2 = e2
+            if j >= first_settled:
+                settled += 1
+                settled_sum_e2 += e2
+                if e2 > settled_max_e2:
+                    settled_max_e2 = e2
+            if e2 > tube2:
+                last_out = j
+            elif first_in < 0:
+                first_in = j
+            b = j * bins // total
+            if e2 > trace[b]:
+                trace[b] = e2
+            if j:
+                vl, vr = al[il], ar[ir]
+                if j > 1:
+                    dl = vl - previous_l
+                    dr = vr - previous_r
+                    effort += dl * dl + dr * dr
+                previous_l, previous_r = vl, vr
+                cl, cr = abs(acl[icl]), abs(acr[icr])
+                c = cl if cl > cr else cr
+                if c > max_cmd:
+                    max_cmd = c
+                if c >= limit:
+                    saturated += 1
+                w = abs(vl)
+                if abs(vr) > w:
+                    w = abs(vr)
+                if w > max_wheel:
+                    max_wheel = w
+                if w >= limit:
+                    saturated_applied += 1
+            j += 1
+
+        def state():
+            return {"samples": j, "max_e2": max_e2, "sum_e2": sum_e2, "settled": settled,
+                    "settled_max_e2": settled_max_e2, "settled_sum_e2": settled_sum_e2, "last_out": last_out,
+                    "first_in": first_in, "effort": effort, "saturated": saturated,
+                    "saturated_applied": saturated_applied, "max_cmd": max_cmd, "max_wheel": max_wheel,
+                    "trace": list(trace)}
+
+        self.update = update
+        self._state = state
+
+    def as_dict(self):
+        """Every metric as plain numbers (JSON-ready; None where a metric has no value)."""
+        s = self._state() if self._state is not None else None
+        if s is None or s["samples"] == 0:
+            return {"samples": 0}
+        h, n = self.step, s["samples"]
+        steps = n - 1
+
+        def rms(total, count):
+            return math.sqrt(total / count) if count else None
+
+        if s["last_out"] < 0:
+            tube_time = 0.0
+        elif s["last_out"] == n - 1:
+            tube_time = None
+        else:
+            tube_time = (s["last_out"] + 1) * h
+        return {
+            "samples": n,
+            "step_s": h,
+            "end_time_s": steps * h,
+            "settle_time_s": self.settle_time,
+            "settled_samples": s["settled"],
+            "tube_m": self.tube,
+            "v_max_m_s": self.v_max,
+            # the TrackingMetrics names, so that summary.csv has its columns (saturation: on the commands)
+            "max_error_m": math.sqrt(s["max_e2"]),
+            "rms_error_m": rms(s["sum_e2"], n),
+            "max_wheel_speed_m_s": s["max_wheel"],
+            "saturated_fraction": s["saturated"] / steps if steps else None,
+            "settled_max_error_m": math.sqrt(s["settled_max_e2"]) if s["settled"] else None,
+            "settled_rms_error_m": rms(s["settled_sum_e2"], s["settled"]),
+            "tube_time_s": tube_time,
+            "tube_first_entry_s": s["first_in"] * h if s["first_in"] >= 0 else None,
+            "effort_m2_s3": s["effort"] / h,
+            "max_command_m_s": s["max_cmd"],
+            "applied_saturated_fraction": s["saturated_applied"] / steps if steps else None,
+            "trace_bins": self.bins,
+            "trace_samples": n,
+            "trace_max_error_m": [math.sqrt(v) for v in s["trace"]],
+        }
