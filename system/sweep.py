@@ -98,16 +98,23 @@ class Point:
 
 
 def case_id(case, fmu_digests):
-    """SHA-256 of everything that determines a case's results."""
+    """SHA-256 of everything that determines a case's results.
+
+    A case with a monitor of its own (``RunConfig.monitor``) hashes its repr
+    too; a pose sensor is in ``parameters`` and ``fmu_digests``.  A case with
+    neither has the id it always had.
+    """
     c = case.config
-    text = json.dumps({
+    payload = {
         "rover_cosim_version": __version__,
         "path": c.path, "guidance": c.guidance, "start": c.start, "algorithm": c.algorithm,
         "time_scale": case.time_scale, "step": c.step, "stop_time": case.stop_time,
         "output_interval": case.output_interval, "parameters": case.parameters,
         "fmus": fmu_digests,
-    }, sort_keys=True)
-    return hashlib.sha256(text.encode()).hexdigest()
+    }
+    if c.monitor is not None:
+        payload["monitor"] = repr(c.monitor)
+    return hashlib.sha256(json.dumps(payload, sort_keys=True).encode()).hexdigest()
 
 
 @dataclass
@@ -168,6 +175,74 @@ def plan(base, paths, grid, log=None):
             point.error = str(exc)
         points.append(point)
     return Plan(points, dict(grid), list(paths), fmus, digests, units)
+
+
+def plan_each(items, log=None):
+    """Plan a sweep over configurations given one by one, each with its own FMUs and diagram.
+
+    For sweeps that a grid of parameters cannot express: several controllers,
+    scenarios that change the step, the start or add a pose sensor (the
+    benchmark's).  ``items`` is a list of ``(coords, RunConfig)``; coords is
+    ``{"path": ..., KEY: value, ...}``, with the same keys in the same order in
+    every item, and becomes the point's columns in summary.csv (strings or
+    numbers).  A config without ``plant`` or ``controller`` gets build/fmus/'s
+    (built if missing or stale).
+
+    The plan's ``fmus`` and ``digests`` hold every distinct FMU once, labelled
+    by file name (a Dask sweep ships each once per worker); each case knows
+    its own by SHA-256 (``Case.fmu_digests``).  A config that ``prepare``
+    refuses is a failed point; a bad FMU file raises.
+    """
+    if not items:
+        raise ConfigError("nothing to run: no configurations given")
+    keys = list(items[0][0])
+    if not keys or keys[0] != "path":
+        raise ConfigError(f"coords must start with 'path', got {keys}")
+    digest_of = {}      # resolved path -> SHA-256
+    fmus, digests = {}, {}
+    points = []
+    built = None
+    for index, (coords, config) in enumerate(items):
+        if list(coords) != keys:
+            raise ConfigError(f"point {index}: coords {list(coords)} differ from the first point's {keys}")
+        if config.plant is None or config.controller is None:
+            built = built or ensure_fmus(log=log)
+            config = replace(config, plant=config.plant or built["RoverPlant"],
+                             controller=config.controller or built["IntegralController"])
+        point = Point(index, dict(coords))
+        try:
+            case = prepare(config, log=log)
+        except ConfigError as exc:
+            point.error = str(exc)
+            points.append(point)
+            continue
+        case_digests = {}
+        for inst, path in case.fmus.items():
+            key = Path(path).resolve()
+            if key not in digest_of:
+                read_fmu(path)
+                digest_of[key] = sha256(path)
+                label = Path(path).stem
+                if label in fmus:
+                    label = f"{label}-{digest_of[key][:12]}"
+                fmus[label], digests[label] = Path(path), digest_of[key]
+            case_digests[inst] = digest_of[key]
+        case.fmu_digests = case_digests
+        point.case, point.case_id = case, case_id(case, case_digests)
+        points.append(point)
+    grid = {k: list(dict.fromkeys(p.coords[k] for p in points)) for k in keys[1:]}
+    paths = list(dict.fromkeys(p.coords["path"] for p in points))
+    return Plan(points, grid, paths, fmus, digests, {k: None for k in grid})
+
+
+def load_outcome(out_dir, point):
+    """The cached outcome of ``point`` in a sweep folder (status, reason, metrics, ...), or None."""
+    if point.case is None:
+        return None
+    try:
+        return json.loads((Path(out_dir) / "cache" / f"{point.case_id}.json").read_text())
+    except (OSError, ValueError):
+        return None
 
 
 # -- running one case (in whatever process) -----------------------------------------
@@ -264,7 +339,12 @@ def _materialize(digest, name, blob):
 
 
 def dask_point(case, shipped, keep_results=False, version=__version__, timeout=None):
-    """Dask task: ``shipped`` maps instance -> (SHA-256, file name, FMU bytes)."""
+    """Dask task: ``shipped`` maps a label -> (SHA-256, file name, FMU bytes), every FMU of the sweep.
+
+    The labels are instance names (:func:`plan`), or file names when the
+    cases differ in their FMUs (:func:`plan_each`): then each instance gets
+    the FMU with its SHA-256 in ``case.fmu_digests``.
+    """
     _quiet_fmus()
     _STATE["timeout"] = timeout
     if version != __version__:
@@ -272,7 +352,15 @@ def dask_point(case, shipped, keep_results=False, version=__version__, timeout=N
                 "wall_time_s": 0.0, "metrics": None}
     with _LOCK:   # not while another sweep's dask_cleanup deletes the store
         try:
-            fmus = {inst: _materialize(digest, name, blob) for inst, (digest, name, blob) in shipped.items()}
+            stored = {label: _materialize(digest, name, blob) for label, (digest, name, blob) in shipped.items()}
+            if case.fmu_digests:
+                by_digest = {digest: stored[label] for label, (digest, _, _) in shipped.items()}
+                missing = sorted(set(case.fmu_digests.values()) - set(by_digest))
+                if missing:
+                    raise FMUError(f"the FMUs with SHA-256 {', '.join(missing)} were not shipped to this worker")
+                fmus = {inst: by_digest[digest] for inst, digest in case.fmu_digests.items()}
+            else:
+                fmus = stored
         except (FMUError, OSError) as exc:
             return {"status": "failed", "reason": str(exc), "wall_time_s": 0.0, "metrics": None}
         return run_point(replace(case, fmus=fmus), keep_results)
@@ -805,8 +893,9 @@ def _run_sweep(plan_, out_dir, cache_dir, results_dir, workers, dask, keep_resul
             target = results_dir / f"{point.case_id}.csv"
             write_csv(target, outcome["columns"], outcome["data"])
             meta = outcome["metadata"]
-            for inst, path in plan_.fmus.items():      # where the FMUs are here, not on a worker
-                meta["fmus"][inst]["path"] = str(Path(path).resolve())
+            here = {plan_.digests[label]: path for label, path in plan_.fmus.items()}
+            for entry in meta["fmus"].values():      # where the FMUs are here, not on a worker
+                entry["path"] = str(Path(here.get(entry["sha256"], entry["path"])).resolve())
             write_sidecar(target, meta)
         if not outcome.get("transient"):
             _write_json(cache_dir / f"{point.case_id}.json",
