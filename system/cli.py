@@ -152,6 +152,7 @@ def build_parser():
                    help="trajectory source FMU (default: build/fmus/TrajectorySource.fmu, built if missing)")
     _add_plot_parser(sub)
     _add_report_parser(sub)
+    _add_benchmark_parser(sub)
 
     p = sub.add_parser("sweep", help="run many co-simulations over a parameter grid, in parallel",
                        description="Run the cartesian product of --path and every --grid, locally in a process "
@@ -216,6 +217,54 @@ def _add_report_parser(sub):
     p.add_argument("--out", type=Path, default=DEFAULT_OUT, metavar="DIR", help=f"output folder (default: {DEFAULT_OUT})")
     p.add_argument("--path", action="append", choices=list(PATHS), dest="paths",
                    help="only this path (repeatable; default: all)")
+    p.add_argument("--format", default="png", choices=list(FORMATS), help="figure format (default: png)")
+    p.add_argument("--dpi", type=_dpi, default=DEFAULT_DPI, metavar="N", help=f"PNG resolution (default: {DEFAULT_DPI})")
+
+
+def _names(text):
+    items = [t.strip() for t in text.split(",")]
+    if not all(items):
+        raise argparse.ArgumentTypeError(f"{text!r}: an empty name in the comma-separated list")
+    if len(set(items)) != len(items):
+        raise argparse.ArgumentTypeError(f"{text!r}: names repeat")
+    return items
+
+
+def _add_benchmark_parser(sub):
+    from .benchmark import CONTROLLERS, DEFAULT_CACHE, DEFAULT_OUT
+    from .plots import DEFAULT_DPI, FORMATS
+    from .scenario import SCENARIOS
+
+    p = sub.add_parser("benchmark", help="run every controller over every path and scenario; write BENCHMARK.md",
+                       description="Run the controllers (default: the four built here) over paths I-III in every "
+                                   "scenario (initial offset, pose noise and bias through a PoseSensor, actuator "
+                                   "mismatch, tight wheel limits, 5 and 20 ms control steps, and nominal), one lap "
+                                   "each, in parallel; measure settled error, time into a 1 cm tube, effort and "
+                                   "saturation at every step; write a ranking per scenario, figures, results.json "
+                                   "and BENCHMARK.md. Finished runs are cached: a rerun recomputes nothing, and "
+                                   "gives the same files byte for byte.",
+                       epilog="scenarios: " + "; ".join(f"{s.name}: {s.what}" for s in SCENARIOS))
+    p.add_argument("--out", type=Path, default=DEFAULT_OUT, metavar="DIR",
+                   help=f"BENCHMARK.md, results.json and figures/ (default: {DEFAULT_OUT}); created if missing, but "
+                        "not its parents")
+    p.add_argument("--cache", type=Path, default=DEFAULT_CACHE, metavar="DIR",
+                   help=f"the runs' sweep folder, summary.csv and cache/ (default: {DEFAULT_CACHE}); created if "
+                        "missing, but not its parents")
+    p.add_argument("--scenario", type=_names, metavar="NAME,...",
+                   help="only these scenarios (default: all): " + ", ".join(s.name for s in SCENARIOS))
+    p.add_argument("--controller", type=_names, metavar="NAME|FILE.fmu,...",
+                   help=f"only these controllers, or your own FMUs with the controller contract (default: "
+                        f"{', '.join(CONTROLLERS)})")
+    p.add_argument("--path", type=_paths, metavar="I,II,III", help="only these paths (default: all)")
+    p.add_argument("--stop-time", type=_seconds, metavar="T",
+                   help="stop every run at T s instead of after one lap (the report then says so)")
+    p.add_argument("--workers", type=int, metavar="N",
+                   help="local worker processes, or LocalCluster workers with --dask local (default: every core)")
+    p.add_argument("--dask", metavar="ADDRESS",
+                   help="run on the Dask scheduler at ADDRESS (e.g. tcp://host:8786), or 'local' for a "
+                        "LocalCluster; needs pip install 'rover-cosim[distributed]'")
+    p.add_argument("--timeout", type=_seconds, metavar="SECONDS",
+                   help="per run: a run that has taken this long (wall clock) counts as failed")
     p.add_argument("--format", default="png", choices=list(FORMATS), help="figure format (default: png)")
     p.add_argument("--dpi", type=_dpi, default=DEFAULT_DPI, metavar="N", help=f"PNG resolution (default: {DEFAULT_DPI})")
 
@@ -450,6 +499,55 @@ def _cmd_report(args):
     return EXIT_OK
 
 
+def _cmd_benchmark(args):
+    from rover_models.trajectories import PATHS
+
+    from .benchmark import CONTROLLERS, DEFAULT_CACHE, DEFAULT_OUT, REPORT_NAME, run_benchmark
+    from .outputs import output_folder
+    from .scenario import scenario_named
+    from .sweep import SweepInterrupted
+
+    if args.workers is not None and args.workers < 1:
+        raise UsageError(f"rover-cosim benchmark: --workers {args.workers} is out of range: must be an integer >= 1")
+    scenarios = [scenario_named(name) for name in args.scenario] if args.scenario else None
+    controllers = args.controller or None
+    for name in controllers or ():
+        if name.endswith(".fmu"):
+            if not Path(name).is_file():
+                raise UsageError(f"rover-cosim benchmark: --controller {name}: no such FMU file")
+        elif name not in CONTROLLERS:
+            raise UsageError(f"rover-cosim benchmark: --controller {name!r} is unknown: must be one of "
+                             f"{', '.join(CONTROLLERS)}, or an FMU file (*.fmu)")
+    if controllers and len({Path(c).stem for c in controllers}) != len(controllers):
+        raise UsageError(f"rover-cosim benchmark: --controller {','.join(controllers)}: two controllers with the "
+                         f"same name")
+    if args.out.resolve() == args.cache.resolve():
+        raise UsageError(f"rover-cosim benchmark: --out and --cache are both {args.out}; give them different folders")
+    out = output_folder(args.out, parents=args.out == DEFAULT_OUT)
+    cache = output_folder(args.cache, option="--cache", parents=args.cache == DEFAULT_CACHE)
+    say = (lambda msg: print(msg, file=sys.stderr))
+    kwargs = {"controllers": controllers} if controllers else {}
+    try:
+        results = run_benchmark(out, cache, paths=args.path or tuple(PATHS), scenarios=scenarios,
+                                workers=args.workers, dask=args.dask, stop_time=args.stop_time, fmt=args.format,
+                                dpi=args.dpi, timeout=args.timeout, stop_signals=_STOP.get("signals"), log=say,
+                                progress=sys.stderr.isatty(), **kwargs)
+    except SweepInterrupted as exc:
+        from .signals import exit_status
+
+        print(f"rover-cosim: {exc}; {out}/ was not written", file=sys.stderr)
+        return exit_status(exc.signum)
+    for name, ranks in results["rankings"].items():
+        order = ", ".join(r["controller"] for r in ranks)
+        print(f"{name:<9} {order}")
+    failed = [c for c in results["cases"] if c["status"] != "complete"]
+    if failed:
+        print(f"note: {len(failed)} of {len(results['cases'])} runs failed; {REPORT_NAME} lists them with the "
+              f"reasons", file=sys.stderr)
+    print(out / REPORT_NAME)
+    return EXIT_OK
+
+
 def _cmd_sweep(args):
     from .sweep import SweepInterrupted, best, parse_grid, plan, run_sweep
 
@@ -503,7 +601,7 @@ def _cmd_sweep(args):
 
 
 COMMANDS = {"build": _cmd_build, "run": _cmd_run, "export": _cmd_export, "plot": _cmd_plot,
-            "report": _cmd_report, "sweep": _cmd_sweep}
+            "report": _cmd_report, "sweep": _cmd_sweep, "benchmark": _cmd_benchmark}
 
 
 def _raise_terminated(signum, frame):

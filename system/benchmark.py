@@ -1,0 +1,718 @@
+"""The controller benchmark: every controller over every path and scenario, measured, ranked, drawn, written up.
+
+:func:`run_benchmark` plans one case per (scenario, controller, path)
+(:data:`rover_cosim.scenario.SCENARIOS`, one lap each), runs them through the
+sweep machinery (:func:`rover_cosim.sweep.plan_each`, :func:`~rover_cosim.sweep.run_sweep`:
+a local process pool or Dask, every finished case cached), measures each with
+:class:`rover_cosim.monitors.BenchmarkMetrics` at every step, and writes
+
+* ``results.json``: every measured number, the scenario table and the settings;
+* ``figures/error-<scenario>.png``: the controllers' tracking error over time, one figure per scenario;
+* ``BENCHMARK.md``, rendered from ``results.json`` alone (:func:`render_markdown`):
+  the rankings, the tables and the sentences are computed from the numbers.
+
+Nothing machine-specific (paths, wall times) goes into those files: the same
+code gives the same bytes, from a fresh run or from the cache.
+"""
+import json
+import math
+import os
+from functools import lru_cache
+from pathlib import Path
+
+from rover_models.trajectories import PATHS, Trajectory
+
+from . import __version__
+from .monitors import BenchmarkMonitor
+from .scenario import SCENARIOS, ConfigError, RunConfig, apply_scenario, ensure_fmus, scenario_named
+
+DEFAULT_OUT = Path("docs/benchmark")
+#: The sweep folder (summary.csv and the case cache); not part of the report.
+DEFAULT_CACHE = Path("build/benchmark")
+REPORT_NAME = "BENCHMARK.md"
+RESULTS_NAME = "results.json"
+FIGURE_DIR = "figures"
+#: The controllers rover-cosim builds, in the order they are listed.
+CONTROLLERS = ("IntegralController", "KanayamaController", "PIDController", "SlidingModeController")
+SHORT_NAMES = {"IntegralController": "Integral", "KanayamaController": "Kanayama", "PIDController": "PID",
+               "SlidingModeController": "Sliding mode"}
+#: What each controller is (the sources and the laws are in docs/INTERFACE.md).
+ABOUT = {
+    "IntegralController": "the paper's integral controller (reference-model inner loops, Table 1), guidance `tracking`",
+    "KanayamaController": "Kanayama et al. 1990 (the paper's ref. [2]), Kanayama's gains",
+    "PIDController": "PID on the robot-frame errors with feed-forward, after Hazry et al. 2006 (ref. [3]; a standard "
+                     "form, not the authors' law)",
+    "SlidingModeController": "integral sliding mode with boundary layers, after Defoort et al. (ref. [4]; a standard "
+                             "form, not the authors' law)",
+}
+#: The monitor of the committed benchmark: settling window T_s = 20 s, 1 cm tube.
+MONITOR = BenchmarkMonitor(settle_time=20.0, tube=0.01, bins=300)
+#: The metrics kept per case in results.json (the trace goes to the figures only).
+METRICS = ("settled_max_error_m", "settled_rms_error_m", "max_error_m", "rms_error_m", "tube_time_s",
+           "tube_first_entry_s", "effort_m2_s3", "saturated_fraction", "applied_saturated_fraction",
+           "max_command_m_s", "max_wheel_speed_m_s", "v_max_m_s", "samples", "settled_samples")
+#: Two values within this factor of each other are "about the same" in the sentences.
+SAME = 1.1
+#: Errors below this are round-off (as in rover_cosim.plots).
+ROUND_OFF_M = 1e-12
+
+
+# -- planning and running ------------------------------------------------------------------------
+
+
+def resolve_controllers(names, fmus=None, log=None):
+    """{label: FMU path} for controller names (the four built here) or FMU files (``*.fmu``, label = file stem)."""
+    fmus = dict(fmus or {})
+    out = {}
+    for name in names:
+        if str(name).endswith(".fmu"):
+            label = Path(name).stem
+            path = Path(name)
+        elif name in CONTROLLERS:
+            label = name
+            path = fmus.get(name)
+            if path is None:
+                path = ensure_fmus(names=(name,), log=log)[name]
+        else:
+            raise ConfigError(f"controller {name!r} is unknown: must be one of {', '.join(CONTROLLERS)} or an "
+                              f"FMU file (*.fmu)")
+        if label in out:
+            raise ConfigError(f"controller {label} is given twice")
+        out[label] = Path(path)
+    return out
+
+
+def benchmark_items(paths, controllers, scenarios, fmus=None, stop_time=None, monitor=MONITOR, log=None):
+    """The sweep items ``[(coords, RunConfig)]``: scenario-major, then controller, then path.
+
+    ``controllers`` maps label -> FMU path (:func:`resolve_controllers`);
+    ``fmus`` may give ``RoverPlant`` and ``PoseSensor`` (default: build/fmus/).
+    """
+    fmus = dict(fmus or {})
+    if "RoverPlant" not in fmus or "PoseSensor" not in fmus:
+        built = ensure_fmus(names=("RoverPlant", "PoseSensor"), log=log)
+        fmus = {**built, **fmus}
+    items = []
+    for scenario in scenarios:
+        for label, controller in controllers.items():
+            for path in paths:
+                base = RunConfig(path=path, stop_time=stop_time, plant=fmus["RoverPlant"], controller=controller,
+                                 sensor_fmu=fmus["PoseSensor"], monitor=monitor)
+                config = apply_scenario(scenario, base, log=log)
+                items.append(({"path": path, "controller": label, "scenario": scenario.name}, config))
+    return items
+
+
+def run_benchmark(out_dir=DEFAULT_OUT, cache_dir=DEFAULT_CACHE, paths=tuple(PATHS), controllers=CONTROLLERS,
+                  scenarios=None, workers=None, dask=None, client=None, stop_time=None, fmt="png", dpi=110,
+                  fmus=None, monitor=MONITOR, timeout=None, stop_signals=None, progress=True, log=None):
+    """Run the benchmark, write results.json, the figures and BENCHMARK.md into ``out_dir``; return the results.
+
+    ``scenarios``: names (default: all of :data:`~rover_cosim.scenario.SCENARIOS`);
+    ``controllers``: names or FMU files (see :func:`resolve_controllers`);
+    ``fmus``: {FMU name: path} to use instead of build/fmus/ (e.g. the tests' builds).
+    The runs go into the sweep folder ``cache_dir`` (summary.csv, cache/);
+    ``workers``, ``dask``, ``client``, ``timeout``, ``stop_signals`` are
+    :func:`rover_cosim.sweep.run_sweep`'s.
+
+    Raises
+    ------
+    rover_cosim.sweep.SweepInterrupted
+        On a stop request (nothing is written into ``out_dir`` then).
+    """
+    from .sweep import load_outcome, plan_each, run_sweep
+
+    say = log or (lambda msg: None)
+    scenarios = [scenario_named(s) if isinstance(s, str) else s for s in (scenarios or [s.name for s in SCENARIOS])]
+    order = [s.name for s in SCENARIOS]
+    scenarios.sort(key=lambda s: order.index(s.name) if s.name in order else len(order))
+    paths = [p for p in PATHS if p in paths]
+    labels = resolve_controllers(controllers, fmus, log=say)
+    items = benchmark_items(paths, labels, scenarios, fmus=fmus, stop_time=stop_time, monitor=monitor, log=say)
+    plan_ = plan_each(items, log=say)
+    summary = run_sweep(plan_, cache_dir, workers=workers, dask=dask, client=client, progress=progress,
+                        timeout=timeout, stop_signals=stop_signals)
+    say(f"{len(summary.rows)} runs: {summary.computed} run now, {summary.cached} from the cache in {cache_dir}/, "
+        f"{len(summary.failed)} failed")
+
+    cases, traces = [], {}
+    for point, row in zip(plan_.points, summary.rows):
+        outcome = load_outcome(cache_dir, point) or {}
+        metrics = outcome.get("metrics") if row["status"] == "complete" else None
+        c = point.case
+        entry = {**point.coords, "status": row["status"], "reason": row["reason"] or None,
+                 "time_scale": c.time_scale if c else None, "step": c.config.step if c else None,
+                 "stop_time": c.stop_time if c else None,
+                 "metrics": {k: metrics.get(k) for k in METRICS} if metrics else None}
+        cases.append(entry)
+        if metrics:
+            traces[_key(entry)] = {"values": metrics["trace_max_error_m"], "samples": metrics["trace_samples"],
+                                   "step": metrics["step_s"]}
+    results = {
+        "generated_by": "rover-cosim benchmark",
+        "rover_cosim_version": __version__,
+        "settings": {"settle_time_s": monitor.settle_time, "tube_m": monitor.tube, "trace_bins": monitor.bins,
+                     "stop_time_s": stop_time, "algorithm": "gauss-seidel", "start": "reference",
+                     "guidance": "tracking"},
+        "paths": paths,
+        "controllers": list(labels),
+        "scenarios": [s.as_dict() for s in scenarios],
+        "fmus": {label: plan_.digests[label] for label in sorted(plan_.digests)},
+        "path_facts": path_facts(plan_),
+        "cases": cases,
+    }
+    results["rankings"] = {s.name: ranking(results, s.name) for s in scenarios}
+    out_dir = Path(out_dir)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    results["figures"] = {}
+    for s in scenarios:
+        out = out_dir / FIGURE_DIR / f"error-{s.name}.{fmt}"
+        plot_scenario(results, traces, s.name, out, fmt=fmt, dpi=dpi)
+        results["figures"][s.name] = out.relative_to(out_dir).as_posix()
+    _write(out_dir / RESULTS_NAME, json.dumps(results, indent=1, sort_keys=True, allow_nan=False) + "\n")
+    _write(out_dir / REPORT_NAME, render_markdown(results))
+    return results
+
+
+def _key(case):
+    return f"{case['scenario']}/{case['controller']}/{case['path']}"
+
+
+def _write(path, text):
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_name(path.name + ".part")
+    tmp.write_text(text)
+    os.replace(tmp, path)
+
+
+@lru_cache(maxsize=64)
+def demand_over_limit(path, time_scale, b, v_max, k_L=1.0, k_R=1.0, samples=20000):
+    """Share of one lap in which following the path exactly needs a wheel command beyond +/- v_max.
+
+    The exact wheel speeds are v -/+ b omega / 2 (the path's own speed and turn
+    rate); the commands that give them through wheel gains k are those over k.
+    """
+    trajectory = Trajectory(path, time_scale)
+    over = 0
+    for i in range(samples):
+        v, omega = trajectory.body_velocity(trajectory.period * i / samples)
+        if max(abs(v - 0.5 * b * omega) / k_L, abs(v + 0.5 * b * omega) / k_R) > v_max:
+            over += 1
+    return over / samples
+
+
+def path_facts(plan_):
+    """Per path: time scale and lap; per scenario and path: the share of the lap the path needs beyond v_max."""
+    facts = {}
+    for point in plan_.points:
+        case = point.case
+        if case is None:
+            continue
+        path, scenario = point.coords["path"], point.coords["scenario"]
+        f = facts.setdefault(path, {"time_scale": case.time_scale, "period_s": case.trajectory.period,
+                                    "demand_over_limit": {}})
+        plant = case.parameters["plant"]
+        f["demand_over_limit"][scenario] = demand_over_limit(
+            path, case.time_scale, plant["b"], plant["v_max"], plant.get("k_L", 1.0), plant.get("k_R", 1.0))
+    return facts
+
+
+# -- ranking and sentences -------------------------------------------------------------------------
+
+#: What a ranking can be by: the metric, and how the sentences and tables name it.
+RANK_METRICS = {
+    "settled_rms_error_m": "RMS error after T_s",
+    "tube_time_s": "time into the tube",
+}
+
+
+def cases_for(results, scenario=None, controller=None, path=None):
+    return [c for c in results["cases"] if (scenario is None or c["scenario"] == scenario)
+            and (controller is None or c["controller"] == controller) and (path is None or c["path"] == path)]
+
+
+def ranking(results, scenario):
+    """The controllers of ``scenario``, best first, by the scenario's ``rank_by`` metric on the worst path.
+
+    For each controller the value is the largest over the paths (the worst
+    path); lower is better.  A controller with a failed run ranks after every
+    one without (then by its number of failed runs), one whose metric has no
+    value on some path (never in the tube, no settled samples) after those
+    whose metric has one everywhere.  Ties keep the listed order.
+    """
+    metric = _scenario(results, scenario)["rank_by"]
+    rows = []
+    for order, controller in enumerate(results["controllers"]):
+        cases = cases_for(results, scenario, controller)
+        failed = [c for c in cases if c["status"] != "complete"]
+        done = [c for c in cases if c["status"] == "complete"]
+        values = [c["metrics"][metric] for c in done]
+        worst = max(values) if values and None not in values else None
+        worst_path = next((c["path"] for c in done if c["metrics"][metric] == worst), None) \
+            if worst is not None else None
+        rows.append({"controller": controller, "metric": metric, "worst": worst, "worst_path": worst_path,
+                     "missing": [c["path"] for c in done if c["metrics"][metric] is None],
+                     "failed": len(failed), "runs": len(cases), "_order": order})
+    rows.sort(key=lambda r: (r["failed"], r["worst"] is None, r["worst"] or 0.0, r["_order"]))
+    for rank, r in enumerate(rows, 1):
+        r["rank"] = rank
+        del r["_order"]
+    return rows
+
+
+def _name(controller):
+    return SHORT_NAMES.get(controller, controller)
+
+
+def _m(value):
+    """A length: 3 significant digits (None: n/a)."""
+    if value is None:
+        return "n/a"
+    return f"{value:.2e} m"
+
+
+def _num(value, digits=3):
+    return "n/a" if value is None else f"{value:.{digits}g}"
+
+
+def _pct(fraction):
+    if fraction is None:
+        return "n/a"
+    if 0 < fraction < 0.0005:
+        return "< 0.1 %"
+    return f"{100 * fraction:.1f} %"
+
+
+def _s(value):
+    return "never" if value is None else f"{value:.2f} s"
+
+
+def _list(items):
+    items = list(items)
+    if len(items) <= 1:
+        return "".join(items)
+    return ", ".join(items[:-1]) + " and " + items[-1]
+
+
+def _times(ratio):
+    return f"{ratio:.3g}×" if ratio < 1000 else f"{ratio:.1e}×"
+
+
+def _e(value):
+    """A number for the tables: 3 significant digits in scientific notation."""
+    return "n/a" if value is None else f"{value:.2e}"
+
+
+def _capital(text):
+    return text[:1].upper() + text[1:]
+
+
+def _scenario(results, name):
+    return next(s for s in results["scenarios"] if s["name"] == name)
+
+
+def _value(metric, value):
+    return _s(value) if metric == "tube_time_s" else _m(value)
+
+
+def _settled(results, scenario, controller, path):
+    case = next(iter(cases_for(results, scenario, controller, path)), None)
+    if case is None or case["status"] != "complete":
+        return None
+    return case["metrics"]["settled_rms_error_m"]
+
+
+def _worst_settled(results, scenario, controller):
+    values = [_settled(results, scenario, controller, p) for p in results["paths"]]
+    return max(values) if values and None not in values else None
+
+
+def sentences(results, scenario):
+    """What the numbers of ``scenario`` show, each sentence computed from them."""
+    ranks = results["rankings"][scenario]
+    paths = results["paths"]
+    settle = results["settings"]["settle_time_s"]
+    tube = results["settings"]["tube_m"]
+    s = _scenario(results, scenario)
+    metric = s["rank_by"]
+    what = {"settled_rms_error_m": f"the worst path's RMS error after {settle:g} s",
+            "tube_time_s": f"the worst path's time into the {100 * tube:g} cm tube"}[metric]
+    out = []
+    ranked = [r for r in ranks if r["worst"] is not None and not r["failed"]]
+    if ranked:
+        first = ranked[0]
+        if metric == "settled_rms_error_m" and ranked[-1]["worst"] < ROUND_OFF_M:
+            out.append(f"Every settled error is round-off (below {ROUND_OFF_M:.0e} m): the order means nothing.")
+        text = f"Ranked by {what}, {_name(first['controller'])} comes first ({_value(metric, first['worst'])}, " \
+               f"path {first['worst_path']})"
+        rest = [f"{_name(r['controller'])} ({_value(metric, r['worst'])}, path {r['worst_path']})" for r in ranked[1:]]
+        if rest:
+            text += ", then " + _list(rest)
+        out.append(text + ".")
+        if len(ranked) > 1:
+            a, last = first["worst"], ranked[-1]
+            if a > 0 and last["worst"] > SAME * a:
+                ratio = _times(last["worst"] / a)
+                out.append(f"The last, {_name(last['controller'])}, takes {ratio} as long as the first."
+                           if metric == "tube_time_s" else
+                           f"The last, {_name(last['controller'])}, has {ratio} the first's error.")
+            close = [(x, y) for x, y in zip(ranked, ranked[1:]) if x["worst"] > 0 and y["worst"] <= SAME * x["worst"]]
+            if close:
+                out.append(f"Within {round(100 * (SAME - 1))} % of each other, so about the same on this measure: "
+                           + "; ".join(f"{_name(x['controller'])} and {_name(y['controller'])}" for x, y in close)
+                           + ".")
+    for r in ranks:
+        if r["failed"]:
+            out.append(f"{_name(r['controller'])} ranks after the others: {r['failed']} of its {r['runs']} runs failed "
+                       f"(reasons below).")
+        elif r["worst"] is None:
+            why = "it never enters the tube for good" if metric == "tube_time_s" else "its runs end before T_s"
+            out.append(f"{_name(r['controller'])} is not ranked by value on path{'s' if len(r['missing']) > 1 else ''} "
+                       f"{_list(r['missing'])}: {why} there.")
+
+    # the tube
+    done = [c for c in cases_for(results, scenario) if c["status"] == "complete"]
+    never = [c for c in done if c["metrics"]["tube_time_s"] is None]
+    if done and not never:
+        late = max(done, key=lambda c: c["metrics"]["tube_time_s"])
+        if late["metrics"]["tube_time_s"] == 0:
+            out.append(f"Every run stays within the {100 * tube:g} cm tube from the start to the end of the lap.")
+        elif metric != "tube_time_s":
+            out.append(f"Every run enters the {100 * tube:g} cm tube and stays in it to the end of the lap, the last "
+                       f"at {_s(late['metrics']['tube_time_s'])} ({_name(late['controller'])}, path {late['path']}).")
+    elif never:
+        by_controller = {}
+        for c in never:
+            by_controller.setdefault(c["controller"], []).append(c["path"])
+        groups = {}
+        for controller, where in by_controller.items():
+            groups.setdefault(tuple(where), []).append(controller)
+        parts = []
+        for where, controllers in groups.items():
+            who = "every controller" if len(controllers) == len(results["controllers"]) else \
+                _list(_name(c) for c in controllers)
+            parts.append(f"{who} on path{'s' if len(where) > 1 else ''} {_list(where)}")
+        out.append(f"The lap ends outside the {100 * tube:g} cm tube for {'; '.join(parts)}.")
+
+    # saturation and effort
+    if done:
+        top = max(done, key=lambda c: c["metrics"]["saturated_fraction"] or 0.0)
+        frac = top["metrics"]["saturated_fraction"] or 0.0
+        if frac == 0:
+            out.append("No wheel command reaches the limit.")
+        else:
+            share = "fewer than 0.1 %" if frac < 0.0005 else f"up to {_pct(frac)}"
+            out.append(f"Wheel commands are at the limit on {share} of the steps "
+                       f"({_name(top['controller'])}, path {top['path']}).")
+        effort = {}
+        for c in done:
+            effort.setdefault(c["controller"], []).append(c["metrics"]["effort_m2_s3"])
+        full = {k: sum(v) for k, v in effort.items() if len(v) == len(paths)}
+        if len(full) > 1:
+            lo, hi = min(full, key=full.get), max(full, key=full.get)
+            if full[lo] > 0 and full[hi] <= SAME * full[lo]:
+                out.append(f"Effort, summed over the paths, is about the same for all ({_num(full[lo])} to "
+                           f"{_num(full[hi])} m²/s³).")
+            else:
+                text = (f"Effort, summed over the paths, is least for {_name(lo)} ({_num(full[lo])} m²/s³) and most "
+                        f"for {_name(hi)} ({_num(full[hi])} m²/s³")
+                text += f", {_times(full[hi] / full[lo])} as much)." if full[lo] > 0 else ")."
+                out.append(text)
+
+    # what the scenario itself implies, checked against the numbers
+    nominal = any(x["name"] == "nominal" for x in results["scenarios"]) and scenario != "nominal"
+    if s["offset"] is not None and nominal and done:
+        def forgotten(c):
+            ref = _settled(results, "nominal", c["controller"], c["path"])
+            value = c["metrics"]["settled_rms_error_m"]
+            return ref is not None and value is not None and (abs(value - ref) <= 0.05 * ref or
+                                                              max(value, ref) < ROUND_OFF_M)
+        keep = [c for c in done if not forgotten(c)]
+        what = f"its nominal run's, or both are round-off (below {ROUND_OFF_M:.0e} m)"
+        if not keep:
+            out.append(f"After {settle:g} s the offset is forgotten: every run's RMS error after {settle:g} s is "
+                       f"within 5 % of {what}.")
+        else:
+            out.append(f"After {settle:g} s the offset is forgotten except by "
+                       + _list(f"{_name(c['controller'])} on path {c['path']} ({_m(c['metrics']['settled_rms_error_m'])}"
+                               f" against {_m(_settled(results, 'nominal', c['controller'], c['path']))} nominal)"
+                               for c in keep)
+                       + f": every other run's RMS error after {settle:g} s is within 5 % of {what}.")
+    bias = math.hypot((s["sensor"] or {}).get("bias_x", 0.0), (s["sensor"] or {}).get("bias_y", 0.0))
+    if bias > 0 and done:
+        def near_bias(controller):
+            cases = cases_for(results, scenario, controller)
+            return len(cases) == len(paths) and all(
+                c["status"] == "complete" and c["metrics"]["settled_rms_error_m"] is not None
+                and abs(c["metrics"]["settled_rms_error_m"] / bias - 1) <= 0.05 for c in cases)
+        near = [c for c in results["controllers"] if near_bias(c)]
+        text = (f"A position bias of {1e3 * bias:g} mm cannot be seen in the measured pose: a controller that puts the "
+                f"measured pose on the path leaves exactly that error")
+        if near:
+            text += (f"; {_list(_name(c) for c in near)} settle{'s' if len(near) == 1 else ''} within 5 % of it on "
+                     f"every path")
+        out.append(text + ".")
+    facts = results["path_facts"]
+    over = {p: facts[p]["demand_over_limit"].get(scenario, 0.0) for p in paths if p in facts}
+    if any(over.values()):
+        out.append("Following the path exactly would need a wheel command beyond the limit for "
+                   + _list(f"{_pct(v)} of the lap on path {p}" for p, v in over.items()) + ".")
+    if s["step"] is not None and nominal:
+        parts = []
+        for c in results["controllers"]:
+            here, ref = _worst_settled(results, scenario, c), _worst_settled(results, "nominal", c)
+            if here is not None and ref:
+                parts.append(f"{_name(c)} {_times(here / ref)}")
+        if parts:
+            out.append(f"Against h = 1 ms (nominal), the worst path's RMS error after {settle:g} s is multiplied "
+                       f"by: {', '.join(parts)}.")
+    return [_capital(t) for t in out]
+
+
+# -- the figures --------------------------------------------------------------------------------
+
+COLORS = {"IntegralController": "#1f5fbf", "KanayamaController": "#e69f00", "PIDController": "#009e73",
+          "SlidingModeController": "#c0392b"}
+EXTRA_COLORS = ("#7b3294", "#555555", "#a6611a", "#018571")
+
+
+def plot_scenario(results, traces, scenario, out, fmt="png", dpi=110):
+    """One figure: a panel per path, each controller's tracking error over the lap (max per bin, log axis)."""
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    import numpy as np
+
+    from . import plots
+
+    s = _scenario(results, scenario)
+    settle = results["settings"]["settle_time_s"]
+    tube = results["settings"]["tube_m"]
+    paths = results["paths"]
+    import textwrap
+
+    step = s["step"] or 0.001
+    bins = results["settings"]["trace_bins"]
+    title = [f"{s['title']}: tracking error, largest in each of {bins} bins of the lap (h = {1e3 * step:g} ms)",
+             *textwrap.wrap(s["what"], 100)]
+    header = 0.2 * len(title) + 0.35          # inches: title lines, then the legend
+    height = 2.35 * len(paths) + header + 0.5
+    with plt.rc_context(plots.STYLE):
+        fig, axes = plt.subplots(len(paths), 1, figsize=(7.6, height), squeeze=False)
+        for ax, path in zip(axes[:, 0], paths):
+            lows, highs, end, failed = [], [], 0.0, []
+            for i, controller in enumerate(results["controllers"]):
+                case = next(iter(cases_for(results, scenario, controller, path)), None)
+                color = COLORS.get(controller, EXTRA_COLORS[i % len(EXTRA_COLORS)])
+                trace = traces.get(f"{scenario}/{controller}/{path}")
+                if case is None:
+                    continue
+                if case["status"] != "complete" or trace is None:
+                    failed.append(_name(controller))
+                    continue
+                values = np.array(trace["values"])
+                bins = len(values)
+                edges = np.arange(bins + 1) * (trace["samples"] / bins) * trace["step"]
+                edges[-1] = (trace["samples"] - 1) * trace["step"]
+                end = max(end, edges[-1])
+                shown = np.where(values > 0, values, np.nan)
+                ax.stairs(shown, edges, color=color, lw=1.3, baseline=None)
+                positive = values[values > 0]
+                if positive.size:
+                    lows.append(positive.min())
+                    highs.append(positive.max())
+            if not highs:
+                ax.text(0.5, 0.5, "no completed run", transform=ax.transAxes, ha="center")
+                continue
+            ax.set_yscale("log")
+            low = max(min(lows) / 3, 1e-16)
+            high = max(max(highs) * 3, tube * 3)
+            ax.set_ylim(low, high)
+            ax.set_xlim(0, end)
+            ax.axvspan(0, min(settle, end), color="0.92", zorder=0, lw=0)
+            ax.axhline(tube, color="0.35", ls="--", lw=0.9)
+            notes = [f"shaded: first {settle:g} s (not in the settled error)", f"dashed: {100 * tube:g} cm tube"]
+            if low < ROUND_OFF_M:
+                ax.axhspan(low, ROUND_OFF_M, color="0.8", alpha=0.5, lw=0, zorder=0)
+                notes.append(f"band: round-off (< {ROUND_OFF_M:.0e} m)")
+            ax.set_title("; ".join(notes), loc="right", fontsize=7, color="0.35")
+            scale = results["path_facts"].get(path, {}).get("time_scale")
+            ax.set_title(f"path {path}" + (f" (s = {scale:g})" if scale else ""), loc="left")
+            ax.set_ylabel("|p − p_d| (m)")
+            if failed:
+                ax.text(0.99, 0.97, f"failed: {', '.join(failed)}", transform=ax.transAxes, ha="right", va="top",
+                        fontsize=7, color="0.2")
+        axes[-1, 0].set_xlabel("time (s)")
+        handles = [plt.Line2D([], [], color=COLORS.get(c, EXTRA_COLORS[i % len(EXTRA_COLORS)]), lw=1.6)
+                   for i, c in enumerate(results["controllers"])]
+        fig.suptitle("\n".join(title), fontsize=9, y=1 - 0.05 / height, va="top")
+        fig.legend(handles, [_name(c) for c in results["controllers"]], loc="upper center", ncol=len(handles),
+                   bbox_to_anchor=(0.5, 1 - (0.2 * len(title) + 0.08) / height), frameon=False, fontsize=8)
+        fig.subplots_adjust(top=1 - (header + 0.25) / height, bottom=0.5 / height, left=0.1, right=0.98,
+                            hspace=0.5)
+        out = Path(out)
+        out.parent.mkdir(parents=True, exist_ok=True)
+        plots._save(fig, out, fmt, dpi)
+        plt.close(fig)
+    return out
+
+
+# -- the Markdown -----------------------------------------------------------------------------------
+
+
+def _cells(results, scenario, controller, fn):
+    parts = []
+    for path in results["paths"]:
+        case = next(iter(cases_for(results, scenario, controller, path)), None)
+        if case is None:
+            parts.append("–")
+        elif case["status"] != "complete":
+            parts.append("failed")
+        else:
+            parts.append(fn(case["metrics"]))
+    return " / ".join(parts)
+
+
+def _sets_text(s):
+    parts = [f"{k} = {v:g}" for k, v in s["sets"].items()]
+    if s["step"] is not None:
+        parts.append(f"h = {1e3 * s['step']:g} ms")
+    if s["offset"] is not None:
+        parts.append(f"offset {s['offset'][0]:g} m, {s['offset'][1]:g} rad")
+    if s["sensor"] is not None:
+        parts.append("PoseSensor " + (", ".join(f"{k} = {v:g}" for k, v in s["sensor"].items()) or "at its defaults"))
+    return "; ".join(parts) or "nothing"
+
+
+def render_markdown(results):
+    """BENCHMARK.md from the results dict alone (every number below comes from ``results``)."""
+    st = results["settings"]
+    settle, tube = st["settle_time_s"], st["tube_m"]
+    paths = results["paths"]
+    facts = results["path_facts"]
+    L = []
+    add = L.append
+    add("# Controller benchmark: four tracking laws for a differential-drive robot")
+    add("")
+    add("<!-- Generated by `rover-cosim benchmark`. Do not edit: every number comes from results.json, "
+        "written by the same run. -->")
+    add("")
+    add("Regenerate everything on this page (figures, `results.json`, this file) with:")
+    add("")
+    add("```sh")
+    add("rover-cosim benchmark         # writes docs/benchmark/; the runs are cached in build/benchmark/")
+    add("```")
+    add("")
+    laps = ", ".join(f"path {p}: s = {facts[p]['time_scale']:g}, {facts[p]['period_s']:.6g} s" for p in paths
+                     if p in facts)
+    add(f"rover-cosim {results['rover_cosim_version']}. Every controller runs every path in every scenario below: "
+        f"one lap of the path at the time scale that keeps the fastest wheel at 90 % of the Rover 5's limit "
+        f"({laps}), from the reference start (on the path, heading along it, wheels at the path's speeds), "
+        f"Gauss-Seidel, h = 1 ms unless the scenario says otherwise, default gains. "
+        f"{len(results['cases'])} runs, each measured at every communication step."
+        + (f" **Every run stops at t = {st['stop_time_s']:g} s**, not after a lap (`--stop-time`)."
+           if st["stop_time_s"] is not None else ""))
+    add("")
+    add("| controller | what it is |")
+    add("| --- | --- |")
+    for c in results["controllers"]:
+        add(f"| {c} | {ABOUT.get(c, 'an FMU given to `rover-cosim benchmark --controller`')} |")
+    add("")
+
+    add("## How it is measured")
+    add("")
+    add("With e(t) = |p(t) − p_d(t)| the distance between the robot (the plant's true pose, not what a sensor "
+        "reports) and the desired point, at t0 and after every step:")
+    add("")
+    add(f"- **Settled error**: max and RMS of e over t ≥ T_s = {settle:g} s, the settling window: the first "
+        f"{settle:g} s are left out, so that correcting a start off the path does not count.")
+    add(f"- **Into the {100 * tube:g} cm tube**: the time from which e ≤ {tube:g} m holds to the end of the lap "
+        "(enter *and stay*); 0 when e never leaves the tube, *never* when the lap ends outside it.")
+    add("- **Effort**: ∫ (a_L² + a_R²) dt in m²/s³, a = the applied wheel speed's change over a step divided by h "
+        "(the wheel speed is held over each step), from the first step on. A command that jumps at every step, as "
+        "noise passed through does, makes this large and grows as h shrinks.")
+    add("- **Saturated**: the share of steps at which a wheel *command* is at or beyond ±v_max of the plant "
+        "(counted on the commands, since with a wheel gain k < 1 the applied speed k·v_max never reaches the "
+        "limit).")
+    add("- **Failed**: a run that did not complete (an FMU error, a rejected parameter); it is listed with its "
+        "reason.")
+    add(f"- **Rank**: by the worst path's RMS error after {settle:g} s (the largest of the paths' values), or, in a "
+        f"scenario that tests how fast a controller recovers (an offset start), by the worst path's time into the "
+        f"tube; lower is better. A controller with a failed run ranks after those without, one that never enters "
+        f"the tube for good after those that do.")
+    add("")
+    add("Cells with one value per path give them in the order " + " / ".join(paths) + ".")
+    add("")
+
+    add("## Scenarios")
+    add("")
+    add("Defined once, as data (`rover_cosim.scenario.SCENARIOS`; `apply_scenario(name, RunConfig(...))` gives the "
+        "run of any of them, for any path and controller). A scenario changes only what it names: the controllers "
+        "keep their defaults (b = 0.277 m, unit wheel gains), and the path keeps the nominal time scale.")
+    add("")
+    add("| scenario | what it models | what it sets |")
+    add("| --- | --- | --- |")
+    for s in results["scenarios"]:
+        add(f"| {s['name']} | {s['title']}: {s['what']} | {_sets_text(s)} |")
+    add("")
+
+    add("## Rankings")
+    add("")
+    n = len(results["controllers"])
+    add("Best first, with the value each is ranked by (worst path).")
+    add("")
+    add("| scenario | ranked by | " + " | ".join(f"{i}." for i in range(1, n + 1)) + " |")
+    add("| --- | --- |" + " --- |" * n)
+    for s in results["scenarios"]:
+        cells = []
+        metric = s["rank_by"]
+        for r in results["rankings"][s["name"]]:
+            value = f"{r['failed']} failed" if r["failed"] else (
+                _value(metric, r["worst"]) if r["worst"] is not None else "never" if metric == "tube_time_s" else "n/a")
+            cells.append(f"{_name(r['controller'])} ({value})")
+        by = RANK_METRICS[metric].replace("T_s", f"{settle:g} s")
+        add(f"| [{s['name']}](#{s['name']}) | {by} | " + " | ".join(cells) + " |")
+    add("")
+
+    for s in results["scenarios"]:
+        name = s["name"]
+        add(f"## {name}")
+        add("")
+        add(f"**{_capital(s['title'])}**: {s['what']}.")
+        add("")
+        add(" ".join(sentences(results, name)))
+        add("")
+        add(f"| rank | controller | max error after {settle:g} s | RMS error after {settle:g} s | into the "
+            f"{100 * tube:g} cm tube | effort (m²/s³) | commands saturated | failed |")
+        add("| --- | --- | --- | --- | --- | --- | --- | --- |")
+        for r in results["rankings"][name]:
+            c = r["controller"]
+            add(f"| {r['rank']} | {c} "
+                f"| {_cells(results, name, c, lambda m: _e(m['settled_max_error_m']))} "
+                f"| {_cells(results, name, c, lambda m: _e(m['settled_rms_error_m']))} "
+                f"| {_cells(results, name, c, lambda m: _s(m['tube_time_s']))} "
+                f"| {_cells(results, name, c, lambda m: _e(m['effort_m2_s3']))} "
+                f"| {_cells(results, name, c, lambda m: _pct(m['saturated_fraction']))} "
+                f"| {r['failed']} of {r['runs']} |")
+        add("")
+        add("Errors in m, paths " + " / ".join(paths) + ".")
+        add("")
+        if name in results["figures"]:
+            add(f"![{s['title']}: tracking error over the lap, per path]({results['figures'][name]})")
+            add("")
+
+    add("## Failed runs")
+    add("")
+    failed = [c for c in results["cases"] if c["status"] != "complete"]
+    if not failed:
+        add(f"None: all {len(results['cases'])} runs completed.")
+    for c in failed:
+        add(f"- {c['scenario']}, {c['controller']}, path {c['path']}: {c['reason']}")
+    add("")
+    add("## Reading the figures")
+    add("")
+    add(f"One figure per scenario, one panel per path: each controller's tracking error e(t) over the lap, on a log "
+        f"axis, as the largest e in each of {st['trace_bins']} equal parts of the lap (so spikes and noise show at "
+        f"their full height). The shaded start is the settling window, the dashed line the {100 * tube:g} cm tube; "
+        f"errors below {ROUND_OFF_M:.0e} m are round-off.")
+    return "\n".join(L).rstrip() + "\n"
