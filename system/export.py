@@ -1,13 +1,15 @@
 """Write a prepared Figure 3 case as a system file other tools run: OSP or SSP.
 
 Three FMU instances, ``trajectory`` (TrajectorySource.fmu), ``controller`` and
-``plant``, joined by :data:`rover_cosim.diagram.FIGURE3_CONNECTIONS`, with every
+``plant``, joined by :data:`rover_cosim.diagram.FIGURE3_CONNECTIONS` (and a fourth,
+``sensor``, PoseSensor.fmu, between plant and controller when the case has one:
+:data:`~rover_cosim.diagram.FIGURE3_SENSOR_CONNECTIONS`), with every
 parameter written out explicitly (the resolved values of
 :func:`rover_cosim.scenario.prepare`, including the ``--start`` pose and wheel
 speeds), so that the file does not depend on the FMUs' defaults.
 
 * OSP (Open Simulation Platform, libcosim): ``DIR/OspSystemStructure.xml`` beside
-  copies of the three FMUs.  libcosim's ``fixedStep`` algorithm is Jacobi.
+  copies of the FMUs.  libcosim's ``fixedStep`` algorithm is Jacobi.
 * SSP 1.0: ``FILE.ssp``, a zip holding ``SystemStructure.ssd`` (parameters as
   inline ParameterBindings, the step in libcosim's ``com.opensimulationplatform``
   DefaultExperiment annotation and in OMSimulator's ``org.openmodelica`` system
@@ -30,8 +32,8 @@ from xml.etree.ElementTree import Element, SubElement, indent, tostring
 from rover_models.trajectories import PATH_NAMES
 
 from .components import read_fmu
-from .diagram import FIGURE3_CONNECTIONS, split_port
-from .scenario import ConfigError, ensure_fmus
+from .diagram import FIGURE3_CONNECTIONS, FIGURE3_SENSOR_CONNECTIONS, split_port
+from .scenario import SENSOR, ConfigError, ensure_fmus
 
 FORMATS = ("osp", "ssp")
 #: Instance name -> FMU model identifier of the trajectory source.
@@ -57,7 +59,7 @@ class SystemSpec:
     """A Figure 3 system ready to be written: instances, typed parameters, connections, timing.
 
     ``instances`` maps instance name -> (FMU path, {parameter: (type, value)}),
-    in the order trajectory, controller, plant.
+    in the order trajectory, controller, plant (then sensor, if any).
     """
 
     instances: dict
@@ -112,11 +114,15 @@ def system_for(case, trajectory_fmu=None):
         "controller": (case.fmus["controller"], _typed(case.fmus["controller"], case.parameters["controller"])),
         "plant": (case.fmus["plant"], _typed(case.fmus["plant"], case.parameters["plant"])),
     }
+    connections = FIGURE3_CONNECTIONS
+    if SENSOR in case.fmus:
+        instances[SENSOR] = (case.fmus[SENSOR], _typed(case.fmus[SENSOR], case.parameters[SENSOR]))
+        connections = FIGURE3_SENSOR_CONNECTIONS
     names = [Path(fmu).name for fmu, _ in instances.values()]
     if len(set(names)) != len(names):
         raise ConfigError(f"FMU file names must differ to sit side by side in the export, got "
                           f"{', '.join(f'{i}: {Path(f)}' for i, (f, _) in instances.items())}")
-    return SystemSpec(instances, FIGURE3_CONNECTIONS, 0.0, case.stop_time, case.config.step)
+    return SystemSpec(instances, connections, 0.0, case.stop_time, case.config.step)
 
 
 def _value(kind, value):

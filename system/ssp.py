@@ -18,7 +18,7 @@ from pathlib import Path
 from xml.etree import ElementTree
 
 from .components import FMUError
-from .diagram import FIGURE3_ORDER, Diagram, Instance
+from .diagram import FIGURE3_ORDER, FIGURE3_SENSOR_ORDER, Diagram, Instance
 from .export import OSP_ANNOTATION, OSPA_NS, SSC_NS, SSD_NS
 
 _FMU_TYPE = "application/x-fmu-sharedlibrary"
@@ -128,7 +128,7 @@ def load_ssp(path):
         connections = tuple((f"{c.startElement}.{c.startConnector}", f"{c.endElement}.{c.endConnector}")
                             for c in ssd.system.connections)
         names = [i.name for i in instances]
-        order = FIGURE3_ORDER if sorted(names) == sorted(FIGURE3_ORDER) else tuple(names)
+        order = next((o for o in (FIGURE3_ORDER, FIGURE3_SENSOR_ORDER) if sorted(names) == sorted(o)), tuple(names))
         try:
             diagram = Diagram(instances, connections, order)
         except ValueError as exc:

@@ -200,3 +200,71 @@ def test_export_refuses_what_the_files_cannot_hold(fmu_dir, tmp_path, capsys, op
 def test_export_takes_algorithm_jacobi(fmu_dir, tmp_path, capsys):
     assert main(_export_args(fmu_dir, "IntegralController", "osp", tmp_path / "osp") + ["--algorithm", "jacobi"]) == 0
     assert (tmp_path / "osp" / "OspSystemStructure.xml").is_file()
+
+
+# -- with a pose sensor between plant and controller ---------------------------------------------
+
+#: A noisy, biased sensor: what the export must carry, parameters and all.
+SENSOR = {"seed": 7, "sigma_x": 0.002, "sigma_y": 0.002, "sigma_theta": 0.01, "bias_theta": 0.02}
+
+
+def _sensor_case(fmu_dir, algorithm):
+    return prepare(RunConfig(path="II", stop_time=STOP, step=STEP, algorithm=algorithm, output_interval=STEP,
+                             plant=fmu_dir / "RoverPlant.fmu", controller=fmu_dir / "PIDController.fmu",
+                             sensor=dict(SENSOR), sensor_fmu=fmu_dir / "PoseSensor.fmu"))
+
+
+def _sensor_osp(fmu_dir, tmp_path):
+    from rover_cosim.export import export
+
+    case = _sensor_case(fmu_dir, "jacobi")
+    return case, export(case, "osp", tmp_path / "osp", trajectory_fmu=fmu_dir / "TrajectorySource.fmu").parent
+
+
+def test_osp_export_carries_the_pose_sensor(fmu_dir, tmp_path):
+    from xml.etree import ElementTree
+
+    from rover_cosim.diagram import FIGURE3_SENSOR_CONNECTIONS
+    from rover_cosim.export import OSP_NS
+
+    _, out = _sensor_osp(fmu_dir, tmp_path)
+    assert sorted(p.name for p in out.iterdir()) == sorted(
+        ["OspSystemStructure.xml", "RoverPlant.fmu", "PIDController.fmu", "TrajectorySource.fmu", "PoseSensor.fmu"])
+    root = ElementTree.parse(out / "OspSystemStructure.xml").getroot()
+    sims = {s.get("name"): s for s in root.iter(f"{{{OSP_NS}}}Simulator")}
+    assert list(sims) == ["trajectory", "controller", "plant", "sensor"]
+    values = {v.get("variable"): v[0].get("value") for v in sims["sensor"].iter(f"{{{OSP_NS}}}InitialValue")}
+    assert values["seed"] == "7" and float(values["sigma_theta"]) == 0.01 and float(values["bias_theta"]) == 0.02
+    conns = [tuple(f"{v.get('simulator')}.{v.get('name')}" for v in c)
+             for c in root.iter(f"{{{OSP_NS}}}VariableConnection")]
+    assert conns == list(FIGURE3_SENSOR_CONNECTIONS), "the pose goes through the sensor"
+
+
+@pytest.mark.xfail(strict=True, reason="master.py's Jacobi start: the outputs exchanged at t0 are pulled before any "
+                   "input is set, so a component with direct feed-through (the sensor) hands the controller its output "
+                   "for its inputs' start values, not the plant's pose, in the first step; libcosim propagates them first. "
+                   "Seen: 1.5e-5 m apart after 0.5 s; with the inputs set and the outputs pulled once more at t0, "
+                   "7e-16 m. Remove this mark when the master does that.")
+def test_libcosim_runs_the_osp_export_with_a_pose_sensor_like_our_jacobi_master(fmu_dir, tmp_path):
+    case, out = _sensor_osp(fmu_dir, tmp_path)
+    ours, _, _ = run_case(case)
+    _compare(_libcosim("osp", out), ours, "OSP with a pose sensor")
+
+
+def test_ssp_with_the_pose_sensor_runs_in_our_master_like_the_case(fmu_dir, tmp_path, capsys):
+    """`run --system` orders sensor, controller, plant, trajectory (Gauss-Seidel), as `run` does."""
+    from rover_cosim.export import export
+
+    case = _sensor_case(fmu_dir, "gauss-seidel")
+    ref, _, _ = run_case(case)
+    ssp = export(case, "ssp", tmp_path / "s.ssp", trajectory_fmu=fmu_dir / "TrajectorySource.fmu")
+    ssd = read_ssd(str(ssp), validate=True)
+    assert [e.name for e in ssd.system.elements] == ["trajectory", "controller", "plant", "sensor"]
+    assert len(ssd.system.connections) == 14
+    out = tmp_path / "sys.csv"
+    assert main(["run", "--system", str(ssp), "--output-interval", str(STEP), "--out", str(out)]) == 0
+    capsys.readouterr()
+    import numpy as np
+    data = np.genfromtxt(out, delimiter=",", names=True)
+    for name in ("x", "y", "theta", "x_meas"):
+        assert data[name].tobytes() == np.ascontiguousarray(ref[name]).tobytes(), f"run --system: {name}, bit for bit"
