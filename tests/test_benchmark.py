@@ -1,0 +1,355 @@
+"""The controller benchmark (issue 12, parts 2 and 3).
+
+Scenarios as data, the pose sensor in the diagram, the per-step monitor, the
+sweep planning over several controllers, `rover-cosim benchmark` on a tiny
+subset (local pool and Dask, fresh and cached: the same bytes), and the
+committed docs/benchmark/ against its results.json, without rerunning it
+(a few cheap committed runs are rerun and compared).
+"""
+import json
+import math
+from dataclasses import replace
+from pathlib import Path
+
+import pytest
+from numpy.testing import assert_allclose
+
+from rover_cosim import benchmark
+from rover_cosim.diagram import FIGURE3_CONNECTIONS, FIGURE3_ORDER, FIGURE3_SENSOR_CONNECTIONS, FIGURE3_SENSOR_ORDER
+from rover_cosim.monitors import BenchmarkMetrics, BenchmarkMonitor
+from rover_cosim.results import TrackingMetrics
+from rover_cosim.scenario import (SCENARIOS, ConfigError, RunConfig, apply_scenario, diagram_for, prepare, run_case,
+                                  scenario_named)
+
+REPO = Path(__file__).resolve().parents[1]
+COMMITTED = REPO / "docs" / "benchmark"
+CONTROLLERS = benchmark.CONTROLLERS
+
+
+@pytest.fixture
+def fmus(fmu_dir):
+    """Every FMU the benchmark needs, from the session's build."""
+    return {name: fmu_dir / f"{name}.fmu" for name in ("RoverPlant", "PoseSensor") + CONTROLLERS}
+
+
+def _config(fmus, controller="IntegralController", **kw):
+    return RunConfig(plant=fmus["RoverPlant"], controller=fmus[controller], sensor_fmu=fmus["PoseSensor"], **kw)
+
+
+# -- the diagram and the scenarios ----------------------------------------------------------------
+
+
+def test_figure3_is_unchanged_without_a_sensor(fmus):
+    case = prepare(_config(fmus, path="II", stop_time=1))
+    d = diagram_for(case)
+    assert d.connections == FIGURE3_CONNECTIONS and d.order == FIGURE3_ORDER
+    assert [i.name for i in d.instances] == ["trajectory", "controller", "plant"]
+    assert set(case.parameters) == {"plant", "controller"} and case.fmu_digests is None
+
+
+def test_a_sensor_goes_between_plant_and_controller(fmus):
+    case = prepare(_config(fmus, path="II", stop_time=1, sensor={"seed": 3, "sigma_x": 0.001},
+                           sets={"sensor.bias_y": 0.002}))
+    d = diagram_for(case)
+    assert d.connections == FIGURE3_SENSOR_CONNECTIONS and d.order == FIGURE3_SENSOR_ORDER
+    assert ("plant.x", "sensor.x") in d.connections and ("sensor.x_meas", "controller.x") in d.connections
+    assert not any(src.startswith("plant.") and dst.startswith("controller.") for src, dst in d.connections), \
+        "no pose reaches the controller around the sensor"
+    assert {k: v for k, v in case.parameters["sensor"].items() if v} == {"seed": 3, "sigma_x": 0.001, "bias_y": 0.002}
+    with pytest.raises(ConfigError, match="sensor has no parameter 'gain'; it has: seed, sigma_x"):
+        prepare(_config(fmus, stop_time=1, sensor={"gain": 1.0}))
+    with pytest.raises(ConfigError, match="unknown instance 'sensor'; instances are plant, controller"):
+        prepare(_config(fmus, stop_time=1, sets={"sensor.sigma_x": 0.1}))
+
+
+@pytest.mark.parametrize("path", ["I", "II", "III"])
+def test_offset_start_is_the_lateral_offset_away_from_the_path_to_the_left(fmus, path):
+    on = prepare(_config(fmus, path=path, stop_time=1)).parameters["plant"]
+    off = prepare(_config(fmus, path=path, stop_time=1, offset=(0.1, 0.3))).parameters["plant"]
+    dx, dy = off["x0"] - on["x0"], off["y0"] - on["y0"]
+    assert math.hypot(dx, dy) == pytest.approx(0.1, abs=1e-15), f"path {path}: initial error 0.1 m"
+    assert math.cos(on["theta0"]) * dy - math.sin(on["theta0"]) * dx == pytest.approx(0.1, abs=1e-15), \
+        f"path {path}: to the left of the heading"
+    assert off["theta0"] == on["theta0"] + 0.3
+    with pytest.raises(ConfigError, match="offset"):
+        prepare(_config(fmus, stop_time=1, offset=(0.1, math.nan)))
+
+
+def test_scenarios_are_data_and_change_only_what_they_name(fmus):
+    names = [s.name for s in SCENARIOS]
+    assert names == ["nominal", "offset", "noise", "bias", "mismatch", "tight", "h5", "h20"]
+    nominal = prepare(_config(fmus, path="II"))
+    for s in SCENARIOS:
+        case = prepare(apply_scenario(s.name, _config(fmus, path="II")))
+        assert case.time_scale == nominal.time_scale, f"{s.name}: the nominal path"
+        assert case.config.step == (s.step or 0.001), s.name
+        assert ("sensor" in case.parameters) == (s.sensor is not None), s.name
+        changed = {f"{inst}.{k}" for inst in ("plant", "controller") for k, v in case.parameters[inst].items()
+                   if v != nominal.parameters[inst][k]}
+        expected = set(dict(s.sets)) | ({"plant.x0", "plant.y0", "plant.theta0"} if s.offset else set())
+        if s.name == "mismatch":   # the wheel base also sets the start's wheel speeds (v -/+ b omega / 2)
+            expected |= {"controller.v_L0", "controller.v_R0"}
+        if s.offset:   # along the normal: on path II the start heads along y, so y0 moves by 6e-18 m, i.e. not at all
+            assert expected - {"plant.y0"} <= changed <= expected, s.name
+        else:
+            assert changed == expected, s.name
+    assert dict(scenario_named("mismatch").sets) == {"plant.k_L": 0.95, "plant.b": 0.30}, "the controller keeps b"
+    assert dict(scenario_named("tight").sets) == {"plant.v_max": 0.24, "controller.v_max": 0.24}
+    with pytest.raises(ConfigError, match="scenario 'fog' is unknown: must be one of nominal, offset"):
+        scenario_named("fog")
+
+
+def test_a_scenario_keeps_the_users_own_settings(fmus):
+    config = apply_scenario("tight", _config(fmus, path="I", sets={"plant.v_max": 0.26}, time_scale=60.0))
+    assert config.sets == {"plant.v_max": 0.26, "controller.v_max": 0.24} and config.time_scale == 60.0
+
+
+# -- the monitor ------------------------------------------------------------------------------------
+
+
+class _Loop:
+    """Drive a monitor by hand: ``feed(e, v_L, v_R, cmd_L, cmd_R)`` is one sample (t0, then after each step)."""
+
+    def __init__(self, monitor):
+        self.values = [0.0] * 8
+        monitor.attach({p: (self.values, i) for i, p in enumerate(BenchmarkMetrics.ports)})
+        self.monitor = monitor
+
+    def feed(self, e, v_L=0.0, v_R=0.0, cmd_L=None, cmd_R=None):
+        self.values[:] = [e, 0.0, 0.0, 0.0, v_L, v_R, v_L if cmd_L is None else cmd_L, v_R if cmd_R is None else cmd_R]
+        self.monitor.update()
+
+
+def _metrics(errors, step=0.1, settle=0.25, tube=0.01, v_max=0.3, **wheels):
+    m = BenchmarkMetrics(v_max, step, len(errors) - 1, settle, tube, bins=2)
+    loop = _Loop(m)
+    for j, e in enumerate(errors):
+        loop.feed(e, **{k: v[j] for k, v in wheels.items()})
+    return m.as_dict()
+
+
+def test_settled_error_is_taken_from_the_settling_window_on():
+    d = _metrics([0.5, 0.4, 0.3, 0.02, 0.01, 0.03])   # t = 0, 0.1, ..., 0.5; window t >= 0.25: samples 3, 4, 5
+    assert d["settled_samples"] == 3
+    assert d["settled_max_error_m"] == pytest.approx(0.03, rel=1e-15)
+    assert d["settled_rms_error_m"] == pytest.approx(math.sqrt((0.02 ** 2 + 0.01 ** 2 + 0.03 ** 2) / 3), rel=1e-15)
+    assert d["max_error_m"] == pytest.approx(0.5, rel=1e-15)
+    assert d["trace_max_error_m"] == pytest.approx([0.5, 0.03]), "the largest error in each bin"
+
+
+@pytest.mark.parametrize("errors, entered, first", [
+    ([0.05, 0.005, 0.02, 0.004, 0.003], 0.3, 0.1),   # in at 0.1 s, out again, in for good at 0.3 s
+    ([0.005, 0.004, 0.003], 0.0, 0.0),               # never out: 0
+    ([0.05, 0.005, 0.02], None, 0.1),                # ends outside: never
+    ([0.05, 0.04], None, None),
+])
+def test_tube_time_is_when_the_error_enters_for_good(errors, entered, first):
+    d = _metrics(errors)
+    assert d["tube_time_s"] == (pytest.approx(entered) if entered is not None else None), errors
+    assert d["tube_first_entry_s"] == (pytest.approx(first) if first is not None else None), errors
+
+
+def test_effort_sums_the_squared_wheel_changes_from_the_first_step_over_h():
+    # sample 0 (t0) is before any command; changes between the steps' speeds: 0.1 (left), then 0.05 (right)
+    d = _metrics([0, 0, 0, 0], step=0.01, v_L=[9.0, 0.1, 0.2, 0.2], v_R=[9.0, 0.1, 0.1, 0.15])
+    assert d["effort_m2_s3"] == pytest.approx((0.1 ** 2 + 0.05 ** 2) / 0.01, rel=1e-12)
+
+
+def test_saturation_counts_the_commands_not_the_applied_speeds():
+    # wheel gain 0.9: the command is at the limit, the applied speed 0.9 of it never is
+    d = _metrics([0, 0, 0, 0, 0], v_max=0.25, v_L=[0, 0.225, 0.225, 0.2, 0.2], v_R=[0.0] * 5,
+                 cmd_L=[0, 0.25, 0.25, 0.2, 0.3], cmd_R=[0.0] * 5)
+    assert d["saturated_fraction"] == 0.75, "3 of the 4 steps: at and beyond the limit"
+    assert d["applied_saturated_fraction"] == 0.0
+    assert d["max_command_m_s"] == 0.3
+
+
+def test_in_the_loop_the_monitor_agrees_with_tracking_metrics_and_run_keeps_its_default(fmus):
+    config = _config(fmus, path="I", stop_time=2, offset=(0.1, 0.3), sets={"plant.k_L": 0.9, "plant.k_R": 0.9})
+    plain = run_case(prepare(config))[1]
+    assert isinstance(plain, TrackingMetrics), "without RunConfig.monitor, run_case keeps TrackingMetrics"
+    d = run_case(prepare(replace(config, monitor=BenchmarkMonitor(0.5, 0.01, 10))))[1].as_dict()
+    t = plain.as_dict()
+    assert d["max_error_m"] == t["max_error_m"] and d["rms_error_m"] == t["rms_error_m"], "the same error, bit for bit"
+    assert d["samples"] == t["samples"] == 2001
+    assert d["applied_saturated_fraction"] == 0.0 == t["saturated_fraction"], "k = 0.9: applied speeds under v_max"
+    assert d["saturated_fraction"] > 0.1, "while the commands are at the limit on part of the steps"
+
+
+# -- planning over several controllers --------------------------------------------------------------
+
+
+def test_plan_each_gives_every_case_its_own_fmus_and_keeps_plain_ids(fmus):
+    from rover_cosim.results import sha256
+    from rover_cosim.sweep import plan, plan_each
+
+    items = benchmark.benchmark_items(["I"], {c: fmus[c] for c in CONTROLLERS[:2]},
+                                      [scenario_named("nominal"), scenario_named("noise")], fmus=fmus, stop_time=1)
+    p = plan_each(items)
+    assert [pt.coords for pt in p.points][:2] == [
+        {"path": "I", "controller": "IntegralController", "scenario": "nominal"},
+        {"path": "I", "controller": "KanayamaController", "scenario": "nominal"}]
+    assert p.columns[:3] == ["path", "controller", "scenario"]
+    assert sorted(p.fmus) == ["IntegralController", "KanayamaController", "PoseSensor", "RoverPlant"]
+    for pt in p.points:
+        assert pt.case.fmu_digests == {inst: sha256(path) for inst, path in pt.case.fmus.items()}
+    assert len({pt.case_id for pt in p.points}) == 4
+    # without a monitor or sensor, a case has the id plan() gives it
+    config = _config(fmus, path="I", stop_time=1)
+    assert plan_each([({"path": "I"}, config)]).points[0].case_id == plan(config, ["I"], {}).points[0].case_id
+    with_monitor = plan_each([({"path": "I"}, replace(config, monitor=benchmark.MONITOR))])
+    assert with_monitor.points[0].case_id != plan(config, ["I"], {}).points[0].case_id
+
+
+def test_a_dask_task_finds_its_cases_fmus_by_digest(fmus):
+    """dask_point with every FMU of the sweep shipped: the case runs with its own (no cluster needed)."""
+    from rover_cosim.sweep import dask_cleanup, dask_point, plan_each, run_point
+
+    items = benchmark.benchmark_items(["II"], {"PIDController": fmus["PIDController"]}, [scenario_named("bias")],
+                                      fmus=fmus, stop_time=0.5)
+    p = plan_each(items)
+    shipped = {label: (p.digests[label], path.name, path.read_bytes()) for label, path in p.fmus.items()}
+    case = p.points[0].case
+    try:
+        local = run_point(case)
+        remote = dask_point(replace(case, fmus={}), shipped)
+    finally:
+        # unload this process's FMUs: a sweep forked from here later would inherit them (see the report)
+        dask_cleanup()
+    assert remote["status"] == local["status"] == "complete", remote["reason"]
+    assert remote["metrics"] == local["metrics"]
+
+
+# -- `rover-cosim benchmark` on a tiny subset ----------------------------------------------------------
+
+
+def _tiny(fmus, out, cache, log=None, **kw):
+    return benchmark.run_benchmark(out, cache, paths=("I",), controllers=("IntegralController", "PIDController"),
+                                   scenarios=("noise", "offset"), stop_time=3.0, fmus=fmus,
+                                   monitor=BenchmarkMonitor(settle_time=1.0, tube=0.01, bins=40), progress=False,
+                                   log=log, **kw)
+
+
+def _files(folder):
+    return {p.relative_to(folder).as_posix(): p.read_bytes() for p in sorted(folder.rglob("*")) if p.is_file()}
+
+
+def test_benchmark_writes_a_report_from_its_results_and_the_same_bytes_fresh_cached_or_on_dask(fmus, tmp_path):
+    said = []
+    results = _tiny(fmus, tmp_path / "a", tmp_path / "cache", log=said.append, workers=2)
+    files = _files(tmp_path / "a")
+    assert sorted(files) == ["BENCHMARK.md", "figures/error-noise.png", "figures/error-offset.png", "results.json"]
+    assert files["figures/error-offset.png"][:8] == b"\x89PNG\r\n\x1a\n"
+    assert json.loads(files["results.json"]) == results
+    assert files["BENCHMARK.md"].decode() == benchmark.render_markdown(results)
+    assert [s["name"] for s in results["scenarios"]] == ["offset", "noise"], "in the table's order"
+    assert len(results["cases"]) == 4 and all(c["status"] == "complete" for c in results["cases"])
+    assert "4 runs: 4 run now, 0 from the cache" in said[-1]
+    assert b"**Every run stops at t = 3 s**" in files["BENCHMARK.md"]
+
+    said.clear()
+    _tiny(fmus, tmp_path / "b", tmp_path / "cache", log=said.append, workers=1)   # from the cache
+    assert "4 runs: 0 run now, 4 from the cache" in said[-1]
+    assert _files(tmp_path / "b") == files, "cached: the same bytes"
+    _tiny(fmus, tmp_path / "c", tmp_path / "cache2", workers=1)                     # fresh, one worker
+    assert _files(tmp_path / "c") == files, "fresh, another worker count: the same bytes"
+    pytest.importorskip("distributed")
+    _tiny(fmus, tmp_path / "d", tmp_path / "cache3", dask="local", workers=2)
+    assert _files(tmp_path / "d") == files, "on Dask: the same bytes"
+
+
+def test_benchmark_command_help_and_bad_input(tmp_path, capsys, monkeypatch):
+    from rover_cosim.cli import main
+
+    with pytest.raises(SystemExit) as exit_:
+        main(["benchmark", "--help"])
+    assert exit_.value.code == 0
+    text = capsys.readouterr().out
+    assert "--scenario NAME,..." in text and "mismatch:" in text and "--dask ADDRESS" in text
+    monkeypatch.chdir(tmp_path)
+    for args, fragment in [
+        (["--scenario", "fog"], "scenario 'fog' is unknown: must be one of nominal, offset"),
+        (["--controller", "Bang"], "--controller 'Bang' is unknown: must be one of IntegralController"),
+        (["--controller", "mine.fmu"], "--controller mine.fmu: no such FMU file"),
+        (["--workers", "0"], "--workers 0 is out of range"),
+        (["--path", "IV"], "unknown path 'IV'"),
+        (["--out", "no/such/dir"], "no/such does not exist"),
+        (["--stop-time", "-1"], "must be a finite number of seconds > 0"),
+        (["--out", "x", "--cache", "x"], "--out and --cache are both x"),
+    ]:
+        assert main(["benchmark", *args]) == 2, args
+        err = capsys.readouterr().err
+        assert fragment in err and len(err.strip().splitlines()) == 1, (args, err)
+    assert not (tmp_path / "docs").exists() and not (tmp_path / "build").exists(), "nothing written"
+
+
+# -- the committed report -----------------------------------------------------------------------------
+
+
+@pytest.fixture(scope="module")
+def committed():
+    path = COMMITTED / benchmark.RESULTS_NAME
+    if not path.is_file():
+        pytest.fail(f"{path} is missing: run `rover-cosim benchmark` and commit docs/benchmark/")
+    return json.loads(path.read_text())
+
+
+def test_committed_markdown_is_rendered_from_committed_results(committed):
+    assert (COMMITTED / benchmark.REPORT_NAME).read_text() == benchmark.render_markdown(committed), \
+        "docs/benchmark/BENCHMARK.md differs from render_markdown(results.json): run `rover-cosim benchmark`"
+
+
+def test_committed_report_is_the_full_benchmark_with_todays_scenarios(committed):
+    assert committed["paths"] == ["I", "II", "III"]
+    assert committed["controllers"] == list(CONTROLLERS)
+    assert committed["scenarios"] == [s.as_dict() for s in SCENARIOS], "the scenario table changed: rerun"
+    assert committed["settings"] == {"settle_time_s": benchmark.MONITOR.settle_time, "tube_m": benchmark.MONITOR.tube,
+                                     "trace_bins": benchmark.MONITOR.bins, "stop_time_s": None,
+                                     "algorithm": "gauss-seidel", "start": "reference", "guidance": "tracking"}
+    keys = [(c["scenario"], c["controller"], c["path"]) for c in committed["cases"]]
+    assert sorted(keys) == sorted((s.name, c, p) for s in SCENARIOS for c in CONTROLLERS for p in ("I", "II", "III"))
+    for c in committed["cases"]:
+        if c["status"] == "complete":
+            assert set(c["metrics"]) == set(benchmark.METRICS), c
+    for name, f in committed["figures"].items():
+        assert (COMMITTED / f).is_file(), f"{f} is listed in results.json but not committed"
+        assert (COMMITTED / f).stat().st_size < 250_000, f"{f} is large"
+    assert sorted(committed["figures"]) == sorted(s.name for s in SCENARIOS)
+
+
+def test_committed_rankings_follow_from_the_committed_numbers(committed):
+    for s in SCENARIOS:
+        assert committed["rankings"][s.name] == benchmark.ranking(committed, s.name), s.name
+        ranks = committed["rankings"][s.name]
+        values = [r["worst"] for r in ranks if r["worst"] is not None and not r["failed"]]
+        assert values == sorted(values), f"{s.name}: best first"
+
+
+@pytest.mark.parametrize("scenario, controller, path", [
+    ("h20", "IntegralController", "I"), ("h20", "SlidingModeController", "II"), ("h5", "KanayamaController", "I"),
+])
+def test_committed_numbers_are_what_the_code_gives_now(committed, fmus, scenario, controller, path):
+    """Cheap committed runs (coarse steps: 2687 to 10 750 steps), rerun."""
+    (_, config), = benchmark.benchmark_items([path], {controller: fmus[controller]}, [scenario_named(scenario)],
+                                             fmus=fmus)
+    metrics = run_case(prepare(config))[1].as_dict()
+    (old,) = [c for c in committed["cases"] if (c["scenario"], c["controller"], c["path"]) == (scenario, controller,
+                                                                                            path)]
+    for name in benchmark.METRICS:
+        if old["metrics"][name] is None:
+            assert metrics[name] is None, name
+        else:
+            assert_allclose(metrics[name], old["metrics"][name], rtol=1e-9, atol=1e-15,
+                            err_msg=f"{scenario}, {controller}, path {path}: {name}")
+
+
+def test_readme_quotes_the_committed_ranking(committed):
+    text = (REPO / "README.md").read_text()
+    assert "## Controller benchmark" in text
+    section = text.split("## Controller benchmark", 1)[1].split("\n## ", 1)[0]
+    assert "docs/benchmark/BENCHMARK.md" in section
+    for s in SCENARIOS:
+        first = committed["rankings"][s.name][0]["controller"]
+        line = next((l for l in section.splitlines() if l.startswith(f"| {s.name} |")), None)
+        assert line is not None, f"README: no row for {s.name}"
+        assert line.split("|")[3].strip().startswith(benchmark.SHORT_NAMES[first]), f"README {s.name}: {line}"
