@@ -169,7 +169,9 @@ def run_benchmark(out_dir=DEFAULT_OUT, cache_dir=DEFAULT_CACHE, paths=tuple(PATH
         out = out_dir / FIGURE_DIR / f"error-{s.name}.{fmt}"
         plot_scenario(results, traces, s.name, out, fmt=fmt, dpi=dpi)
         results["figures"][s.name] = out.relative_to(out_dir).as_posix()
-    _write(out_dir / RESULTS_NAME, json.dumps(results, indent=1, sort_keys=True, allow_nan=False) + "\n")
+    text = json.dumps(results, indent=1, sort_keys=True, allow_nan=False) + "\n"
+    results = json.loads(text)   # the Markdown is rendered from what results.json holds, key order included
+    _write(out_dir / RESULTS_NAME, text)
     _write(out_dir / REPORT_NAME, render_markdown(results))
     return results
 
@@ -258,6 +260,17 @@ def ranking(results, scenario):
         r["rank"] = rank
         del r["_order"]
     return rows
+
+
+def ranking_cells(results, scenario):
+    """The cells of a row of the rankings table: what it is ranked by, then each controller, best first."""
+    metric = _scenario(results, scenario)["rank_by"]
+    cells = [RANK_METRICS[metric].replace("T_s", f"{results['settings']['settle_time_s']:g} s")]
+    for r in results["rankings"][scenario]:
+        value = f"{r['failed']} failed" if r["failed"] else (
+            _value(metric, r["worst"]) if r["worst"] is not None else "never" if metric == "tube_time_s" else "n/a")
+        cells.append(f"{_name(r['controller'])} ({value})")
+    return cells
 
 
 def _name(controller):
@@ -603,12 +616,13 @@ def render_markdown(results):
     add("rover-cosim benchmark         # writes docs/benchmark/; the runs are cached in build/benchmark/")
     add("```")
     add("")
-    laps = ", ".join(f"path {p}: s = {facts[p]['time_scale']:g}, {facts[p]['period_s']:.6g} s" for p in paths
+    laps = "; ".join(f"path {p}: s = {facts[p]['time_scale']:g}, a lap of {facts[p]['period_s']:.6g} s" for p in paths
                      if p in facts)
     add(f"rover-cosim {results['rover_cosim_version']}. Every controller runs every path in every scenario below: "
         f"one lap of the path at the time scale that keeps the fastest wheel at 90 % of the Rover 5's limit "
         f"({laps}), from the reference start (on the path, heading along it, wheels at the path's speeds), "
-        f"Gauss-Seidel, h = 1 ms unless the scenario says otherwise, default gains. "
+        f"Gauss-Seidel, h = 1 ms unless the scenario says otherwise, each controller with its default gains "
+        f"([docs/INTERFACE.md](../INTERFACE.md) gives the laws and the gains). "
         f"{len(results['cases'])} runs, each measured at every communication step."
         + (f" **Every run stops at t = {st['stop_time_s']:g} s**, not after a lap (`--stop-time`)."
            if st["stop_time_s"] is not None else ""))
@@ -625,7 +639,9 @@ def render_markdown(results):
         "reports) and the desired point, at t0 and after every step:")
     add("")
     add(f"- **Settled error**: max and RMS of e over t ≥ T_s = {settle:g} s, the settling window: the first "
-        f"{settle:g} s are left out, so that correcting a start off the path does not count.")
+        f"{settle:g} s are left out, so that correcting a start off the path does not count"
+        + (" ([offset](#offset) says whether that is long enough)." if any(
+            x["name"] == "offset" for x in results["scenarios"]) else "."))
     add(f"- **Into the {100 * tube:g} cm tube**: the time from which e ≤ {tube:g} m holds to the end of the lap "
         "(enter *and stay*); 0 when e never leaves the tube, *never* when the lap ends outside it.")
     add("- **Effort**: ∫ (a_L² + a_R²) dt in m²/s³, a = the applied wheel speed's change over a step divided by h "
@@ -664,14 +680,7 @@ def render_markdown(results):
     add("| scenario | ranked by | " + " | ".join(f"{i}." for i in range(1, n + 1)) + " |")
     add("| --- | --- |" + " --- |" * n)
     for s in results["scenarios"]:
-        cells = []
-        metric = s["rank_by"]
-        for r in results["rankings"][s["name"]]:
-            value = f"{r['failed']} failed" if r["failed"] else (
-                _value(metric, r["worst"]) if r["worst"] is not None else "never" if metric == "tube_time_s" else "n/a")
-            cells.append(f"{_name(r['controller'])} ({value})")
-        by = RANK_METRICS[metric].replace("T_s", f"{settle:g} s")
-        add(f"| [{s['name']}](#{s['name']}) | {by} | " + " | ".join(cells) + " |")
+        add(f"| [{s['name']}](#{s['name']}) | " + " | ".join(ranking_cells(results, s["name"])) + " |")
     add("")
 
     for s in results["scenarios"]:
@@ -709,10 +718,33 @@ def render_markdown(results):
     for c in failed:
         add(f"- {c['scenario']}, {c['controller']}, path {c['path']}: {c['reason']}")
     add("")
+    add("## One run on its own")
+    add("")
+    add("Any run of the tables, e.g. the " + (f"{results['scenarios'][-1]['name']}" if results["scenarios"] else "")
+        + " scenario with the PID controller on path II, with the monitor that measured it:")
+    add("")
+    add("```python")
+    add("from rover_cosim.monitors import BenchmarkMonitor")
+    add("from rover_cosim.scenario import RunConfig, apply_scenario, prepare, run_case")
+    add("")
+    add(f"monitor = BenchmarkMonitor(settle_time={settle!r}, tube={tube!r}, bins={st['trace_bins']!r})")
+    name = results["scenarios"][-1]["name"] if results["scenarios"] else "nominal"
+    stop = f", stop_time={st['stop_time_s']!r}" if st["stop_time_s"] is not None else ""
+    add(f"config = apply_scenario(\"{name}\", RunConfig(path=\"II\", controller=\"build/fmus/PIDController.fmu\"{stop}, "
+        f"monitor=monitor))")
+    add("result, metrics, metadata = run_case(prepare(config))")
+    add("print(metrics.as_dict()[\"settled_rms_error_m\"])")
+    add("```")
+    add("")
+    example = next((c for c in cases_for(results, name, "PIDController", "II") if c["status"] == "complete"), None)
+    if example is not None:
+        add(f"prints {example['metrics']['settled_rms_error_m']!r} (m), the table's "
+            f"{_e(example['metrics']['settled_rms_error_m'])}.")
+        add("")
     add("## Reading the figures")
     add("")
     add(f"One figure per scenario, one panel per path: each controller's tracking error e(t) over the lap, on a log "
         f"axis, as the largest e in each of {st['trace_bins']} equal parts of the lap (so spikes and noise show at "
-        f"their full height). The shaded start is the settling window, the dashed line the {100 * tube:g} cm tube; "
+        f"their full height). The shaded start is the part left out of the settled error, the dashed line the {100 * tube:g} cm tube; "
         f"errors below {ROUND_OFF_M:.0e} m are round-off.")
     return "\n".join(L).rstrip() + "\n"

@@ -160,11 +160,6 @@ class Case:
     #: case's FMUs among those shipped by it); None otherwise.
     fmu_digests: dict = None
 
-    @property
-    def instances(self):
-        """The FMU instances: plant and controller, and the sensor when the run has one."""
-        return INSTANCES + ((SENSOR,) if SENSOR in self.fmus else ())
-
 
 def prepare(config, log=None):
     """Resolve defaults, check everything, and return a :class:`Case` (no simulation yet)."""

@@ -345,11 +345,26 @@ def test_committed_numbers_are_what_the_code_gives_now(committed, fmus, scenario
 
 def test_readme_quotes_the_committed_ranking(committed):
     text = (REPO / "README.md").read_text()
-    assert "## Controller benchmark" in text
-    section = text.split("## Controller benchmark", 1)[1].split("\n## ", 1)[0]
+    assert "\n## Controller benchmark\n" in text
+    assert text.index("\n## Controller benchmark\n") > text.index("\n## Reproduction report\n")
+    section = text.split("\n## Controller benchmark\n", 1)[1].split("\n## ", 1)[0]
     assert "docs/benchmark/BENCHMARK.md" in section
     for s in SCENARIOS:
-        first = committed["rankings"][s.name][0]["controller"]
         line = next((l for l in section.splitlines() if l.startswith(f"| {s.name} |")), None)
         assert line is not None, f"README: no row for {s.name}"
-        assert line.split("|")[3].strip().startswith(benchmark.SHORT_NAMES[first]), f"README {s.name}: {line}"
+        assert [c.strip() for c in line.split("|")[2:-1]] == benchmark.ranking_cells(committed, s.name), \
+            f"README, {s.name}: not the committed ranking"
+
+
+def test_the_committed_reports_python_example_prints_its_number(committed, fmus, tmp_path, monkeypatch, capsys):
+    import shutil
+
+    text = (COMMITTED / benchmark.REPORT_NAME).read_text()
+    code = text.split("## One run on its own", 1)[1].split("```python\n", 1)[1].split("```", 1)[0]
+    printed = text.split("## One run on its own", 1)[1].split("\nprints ", 1)[1].split(" ", 1)[0]
+    (tmp_path / "build" / "fmus").mkdir(parents=True)
+    for path in fmus.values():   # the FMUs under test where the example looks for them
+        shutil.copy(path, tmp_path / "build" / "fmus")
+    monkeypatch.chdir(tmp_path)
+    exec(compile(code, "BENCHMARK.md", "exec"), {})
+    assert float(capsys.readouterr().out) == pytest.approx(float(printed), rel=1e-9)
