@@ -234,7 +234,7 @@ def _files(folder):
     return {p.relative_to(folder).as_posix(): p.read_bytes() for p in sorted(folder.rglob("*")) if p.is_file()}
 
 
-def test_benchmark_writes_a_report_from_its_results_and_the_same_bytes_fresh_cached_or_on_dask(fmus, tmp_path):
+def test_benchmark_writes_a_report_from_its_results_and_the_same_bytes_fresh_or_cached(fmus, tmp_path):
     said = []
     results = _tiny(fmus, tmp_path / "a", tmp_path / "cache", log=said.append, workers=2)
     files = _files(tmp_path / "a")
@@ -253,9 +253,30 @@ def test_benchmark_writes_a_report_from_its_results_and_the_same_bytes_fresh_cac
     assert _files(tmp_path / "b") == files, "cached: the same bytes"
     _tiny(fmus, tmp_path / "c", tmp_path / "cache2", workers=1)                     # fresh, one worker
     assert _files(tmp_path / "c") == files, "fresh, another worker count: the same bytes"
+
+
+def test_benchmark_command_on_dask_writes_the_same_bytes_as_the_local_pool(fmus, tmp_path):
+    """`rover-cosim benchmark --dask local` in its own process (a LocalCluster leaves threads behind in this one)."""
+    import shutil
+    import subprocess
+    import sys
+
     pytest.importorskip("distributed")
-    _tiny(fmus, tmp_path / "d", tmp_path / "cache3", dask="local", workers=2)
-    assert _files(tmp_path / "d") == files, "on Dask: the same bytes"
+    (tmp_path / "build" / "fmus").mkdir(parents=True)
+    for path in fmus.values():   # the FMUs under test, where the command looks for them
+        shutil.copy(path, tmp_path / "build" / "fmus")
+    subset = ["--path", "II", "--controller", "KanayamaController,SlidingModeController", "--scenario", "bias,h20",
+              "--stop-time", "2"]
+    p = subprocess.run([sys.executable, "-m", "rover_cosim.cli", "benchmark", *subset, "--dask", "local",
+                        "--workers", "2", "--out", "dask", "--cache", "dask-cache"],
+                       cwd=tmp_path, capture_output=True, text=True, timeout=300)
+    assert p.returncode == 0, p.stderr
+    assert p.stdout.splitlines()[-1] == "dask/BENCHMARK.md" and "Traceback" not in p.stderr, p.stderr
+    assert [line.split()[0] for line in p.stdout.splitlines()[:2]] == ["bias", "h20"], "a ranking per scenario"
+    benchmark.run_benchmark(tmp_path / "local", tmp_path / "local-cache", paths=("II",),
+                            controllers=("KanayamaController", "SlidingModeController"), scenarios=("bias", "h20"),
+                            stop_time=2.0, fmus=fmus, workers=2, progress=False)
+    assert _files(tmp_path / "dask") == _files(tmp_path / "local"), "on Dask: the same bytes"
 
 
 def test_benchmark_command_help_and_bad_input(tmp_path, capsys, monkeypatch):
