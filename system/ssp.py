@@ -22,7 +22,7 @@ from xml.etree import ElementTree
 from .archive import UNPACK_LIMIT_ENV, ZIP_ERRORS, check_archive, read_member, show, write_member
 from .archive import unpack_limit as unpack_limit_bytes
 from .components import FMUError
-from .diagram import FIGURE3_ORDER, Diagram, Instance
+from .diagram import FIGURE3_ORDER, FIGURE3_SENSOR_ORDER, Diagram, Instance
 from .export import OSP_ANNOTATION, OSPA_NS, SSC_NS, SSD_NS
 
 _FMU_TYPE = "application/x-fmu-sharedlibrary"
@@ -260,7 +260,7 @@ def load_ssp(path, unpack_limit=None):
                     raise FMUError(str(exc).replace(str(dest), f"{path}:{source}")) from None
                 instances.append(Instance(name, fmu=dest, parameters=params))
         names = [i.name for i in instances]
-        order = FIGURE3_ORDER if sorted(names) == sorted(FIGURE3_ORDER) else tuple(names)
+        order = next((o for o in (FIGURE3_ORDER, FIGURE3_SENSOR_ORDER) if sorted(names) == sorted(o)), tuple(names))
         try:
             diagram = Diagram(instances, tuple(connections), order)
         except ValueError as exc:

@@ -21,7 +21,6 @@ process and keeps, in the parent:
 The child dies with the parent (``PR_SET_PDEATHSIG``), so not even a parent
 killed by SIGKILL leaves a simulation running.
 """
-import math
 import multiprocessing
 import os
 import re
