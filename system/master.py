@@ -345,6 +345,13 @@ class Master:
         recorder = _Recorder(comps, sink, before=transfer_all)
         record = recorder.record
 
+        # Outputs at t0 that depend directly on inputs (the plant's applied wheel speeds,
+        # a pose sensor) are consistent only once the inputs are set: set them and read
+        # the outputs again, once per component, which settles any chain of feed-through.
+        for _ in order:
+            for comp in order:
+                comp.pull(t0)
+            transfer_all(t0)
         for comp in order:
             comp.pull(t0)
         if monitor is not None:

@@ -240,12 +240,9 @@ def test_osp_export_carries_the_pose_sensor(fmu_dir, tmp_path):
     assert conns == list(FIGURE3_SENSOR_CONNECTIONS), "the pose goes through the sensor"
 
 
-@pytest.mark.xfail(strict=True, reason="master.py's Jacobi start: the outputs exchanged at t0 are pulled before any "
-                   "input is set, so a component with direct feed-through (the sensor) hands the controller its output "
-                   "for its inputs' start values, not the plant's pose, in the first step; libcosim propagates them first. "
-                   "Seen: 1.5e-5 m apart after 0.5 s; with the inputs set and the outputs pulled once more at t0, "
-                   "7e-16 m. Remove this mark when the master does that.")
 def test_libcosim_runs_the_osp_export_with_a_pose_sensor_like_our_jacobi_master(fmu_dir, tmp_path):
+    """The sensor passes its input straight through: at t0 the master sets the inputs and reads the
+    outputs again before the first step, as libcosim does, so the controller's first pose is the plant's."""
     case, out = _sensor_osp(fmu_dir, tmp_path)
     ours, _, _ = run_case(case)
     _compare(_libcosim("osp", out), ours, "OSP with a pose sensor")
