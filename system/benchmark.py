@@ -24,16 +24,17 @@ from rover_models.trajectories import PATHS, Trajectory
 
 from . import __version__
 from .monitors import BenchmarkMonitor
+from .options import BENCHMARK_CACHE, BENCHMARK_CONTROLLERS, BENCHMARK_OUT
 from .scenario import SCENARIOS, ConfigError, RunConfig, apply_scenario, ensure_fmus, scenario_named
 
-DEFAULT_OUT = Path("docs/benchmark")
+DEFAULT_OUT = BENCHMARK_OUT
 #: The sweep folder (summary.csv and the case cache); not part of the report.
-DEFAULT_CACHE = Path("build/benchmark")
+DEFAULT_CACHE = BENCHMARK_CACHE
 REPORT_NAME = "BENCHMARK.md"
 RESULTS_NAME = "results.json"
 FIGURE_DIR = "figures"
 #: The controllers rover-cosim builds, in the order they are listed.
-CONTROLLERS = ("IntegralController", "KanayamaController", "PIDController", "SlidingModeController")
+CONTROLLERS = BENCHMARK_CONTROLLERS
 SHORT_NAMES = {"IntegralController": "Integral", "KanayamaController": "Kanayama", "PIDController": "PID",
                "SlidingModeController": "Sliding mode"}
 #: What each controller is (the sources and the laws are in docs/INTERFACE.md).

@@ -34,8 +34,38 @@ class Terminated(BaseException):
 
 
 class _Parser(argparse.ArgumentParser):
+    """argparse, refusing abbreviated options, and naming the subcommand and the closest option on a typo."""
+
+    def __init__(self, *args, **kwargs):
+        kwargs.setdefault("allow_abbrev", False)   # `--time 1` must not be taken for --time-scale
+        super().__init__(*args, **kwargs)
+
     def error(self, message):
         raise UsageError(f"{self.prog}: {message}")
+
+    def parse_args(self, args=None, namespace=None):
+        args, extras = self.parse_known_args(args, namespace)
+        if extras:
+            sub = self._subparser(args)
+            parser = sub or self
+            unknown = extras[0]
+            options = [o for action in parser._actions for o in action.option_strings]
+            import difflib
+            typed = unknown.partition("=")[0]
+            close = []
+            if typed.startswith("--"):   # an abbreviation first (they are refused), then a typing error
+                close = [o for o in options if o.startswith(typed)] or \
+                    difflib.get_close_matches(typed, options, n=1, cutoff=0.6)
+            hint = f"; did you mean {' or '.join(close)}?" if close else f"; see {parser.prog} --help"
+            raise UsageError(f"{parser.prog}: unrecognized argument{'s' if len(extras) > 1 else ''}: "
+                             f"{' '.join(extras)}{hint}")
+        return args
+
+    def _subparser(self, args):
+        for action in self._actions:
+            if isinstance(action, argparse._SubParsersAction):
+                return action.choices.get(getattr(args, action.dest, None))
+        return None
 
 
 def _float(text):
@@ -202,7 +232,7 @@ def _dpi(text):
 def _add_plot_parser(sub):
     from rover_models.trajectories import PATHS
 
-    from .plots import DEFAULT_DPI, FORMATS
+    from .options import DEFAULT_DPI, FIGURE_FORMATS as FORMATS
 
     p = sub.add_parser("plot", help="draw the paper's seven figures and an overview page for one run",
                        description="Draw Figs. 4-10 (path I), 11-17 (II) or 18-24 (III) and a one-page overview "
@@ -219,8 +249,7 @@ def _add_plot_parser(sub):
 def _add_report_parser(sub):
     from rover_models.trajectories import PATHS
 
-    from .plots import DEFAULT_DPI, FORMATS
-    from .report import DEFAULT_OUT
+    from .options import DEFAULT_DPI, FIGURE_FORMATS as FORMATS, REPORT_OUT as DEFAULT_OUT
 
     p = sub.add_parser("report", help="run every case of the paper and write the reproduction report",
                        description="Run paths I-III as printed (a), with the printed law (b) and tracking (c); draw "
@@ -243,9 +272,9 @@ def _names(text):
 
 
 def _add_benchmark_parser(sub):
-    from .benchmark import CONTROLLERS, DEFAULT_CACHE, DEFAULT_OUT
-    from .plots import DEFAULT_DPI, FORMATS
-    from .scenario import SCENARIOS
+    from .options import (BENCHMARK_CACHE as DEFAULT_CACHE, BENCHMARK_CONTROLLERS as CONTROLLERS,
+                          BENCHMARK_OUT as DEFAULT_OUT, DEFAULT_DPI, FIGURE_FORMATS as FORMATS)
+    from .scenarios import SCENARIOS
 
     p = sub.add_parser("benchmark", help="run every controller over every path and scenario; write BENCHMARK.md",
                        description="Run the controllers (default: the four built here) over paths I-III in every "
@@ -284,6 +313,9 @@ def _add_benchmark_parser(sub):
 def _cmd_build(args):
     from rover_cosim_build import build_fmus
 
+    from .outputs import output_folder
+
+    output_folder(args.out, parents=args.out == Path("build/fmus"))
     for path in build_fmus.build(args.out, log=lambda msg: print(msg, file=sys.stderr)):
         print(path)
     return EXIT_OK
@@ -330,10 +362,19 @@ def _metrics_lines(m):
     ]
 
 
+def _controller_name(case):
+    from .components import read_fmu
+
+    return read_fmu(case.fmus["controller"]).modelName or Path(case.fmus["controller"]).stem
+
+
 def summary(case, metrics, result):
     m = metrics
+    controller = _controller_name(case)
+    # --guidance reaches only a controller with that parameter (the integral controller)
+    guidance = f", guidance {case.config.guidance}" if "guidance" in case.parameters["controller"] else ""
     lines = [
-        f"path {case.config.path}, guidance {case.config.guidance}, start {case.config.start}, "
+        f"path {case.config.path}, controller {controller}{guidance}, start {case.config.start}, "
         f"{case.config.algorithm}, h = {case.config.step:g} s, {result.steps} steps to t = {result.end_time:.6g} s",
         f"time scale        s = {case.time_scale:g}  (auto: {case.auto_time_scale:g})",
         *_metrics_lines(m),
@@ -475,6 +516,14 @@ def _cmd_export(args):
         raise UsageError("rover-cosim export: --output-interval cannot be written: neither OSP nor SSP has a place "
                          "for it (the tool that runs the file chooses what it records); omit it")
     args.algorithm = "jacobi"
+    from .outputs import output_folder, results_file
+    if args.format == "osp" and args.out.suffix != ".ssp":
+        output_folder(args.out, create=False)
+    elif args.format == "ssp" and args.out.suffix == ".ssp":
+        results_file(args.out, sidecar=False, create=False)
+    if args.format == "osp" and args.out.suffix == ".ssp":
+        raise UsageError(f"rover-cosim export: --out {args.out}: --format osp writes a folder, and this name ends in "
+                         f".ssp; give a folder name, or --format ssp for an SSP archive")
     if args.format == "ssp" and args.out.suffix != ".ssp":
         raise UsageError(f"rover-cosim export: --out {args.out} must be a FILE.ssp for --format ssp")
     if args.format == "osp" and args.out.exists() and not args.out.is_dir():
@@ -491,8 +540,10 @@ def _cmd_export(args):
 
 
 def _cmd_plot(args):
+    from .outputs import output_folder
     from .plots import PlotError, Run, plot_run
 
+    output_folder(args.out, create=False)
     try:
         run = Run.from_csv(args.results)
         if not run.metadata and args.path is None:
@@ -510,6 +561,10 @@ def _cmd_report(args):
 
     from .report import REPORT_NAME, run_report
 
+    from .outputs import output_folder
+    from .options import REPORT_OUT
+
+    output_folder(args.out, parents=args.out == REPORT_OUT)
     paths = [p for p in PATHS if p in (args.paths or PATHS)]
     run_report(args.out, paths=paths, fmt=args.format, dpi=args.dpi, log=lambda msg: print(msg, file=sys.stderr))
     print(Path(args.out) / REPORT_NAME)
@@ -660,11 +715,8 @@ def _dispatch(args):
 def main(argv=None):
     from rover_cosim_build.build_fmus import BuildError
 
-    from .components import FMUError, StepFailed
-    from .outputs import OutputPathError
-    from .scenario import ConfigError
+    from .errors import ConfigError, FMUError, OutputPathError, SimulationError, StepFailed, UnsafeTempDir
     from .signals import exit_status
-    from .supervise import SimulationError, UnsafeTempDir
 
     parser = build_parser()
     try:

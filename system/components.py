@@ -35,37 +35,7 @@ _STATUS = {0: "OK", 1: "Warning", 2: "Discard", 3: "Error", 4: "Fatal", 5: "Pend
 _LEVEL = {0: logging.DEBUG, 1: logging.WARNING, 2: logging.WARNING, 3: logging.ERROR, 4: logging.CRITICAL}
 
 
-class FMUError(Exception):
-    """An FMU file that cannot be used: missing, not an FMU, wrong kind, wrong ports."""
-
-
-class StepFailed(Exception):
-    """A component returned a status worse than Warning.
-
-    Attributes
-    ----------
-    instance : str
-    time : float
-        The communication point at which the call failed.
-    status : str
-    messages : list of str
-        The FMU's own log messages around the failure.
-    """
-
-    def __init__(self, instance, function, time, status, messages):
-        self.instance = instance
-        self.function = function
-        self.time = time
-        self.status = status
-        self.messages = [" ".join(m.split()) for m in messages]
-        # pythonfmu adds a generic line for any Python exception; the FMU's own
-        # messages say more.
-        own = [m for m in self.messages if not m.startswith("Fatal py exception")]
-        detail = f": {'; '.join(own or self.messages)}" if self.messages else ""
-        if function == "initialization":
-            super().__init__(f"{instance}: initialization failed ({status}){detail}")
-        else:
-            super().__init__(f"{instance}: {function} failed ({status}) at t = {time:.9g} s{detail}")
+from .errors import FMUError, StepFailed  # noqa: E402,F401  (raised here; defined without imports)
 
 
 def _libc_memory():

@@ -103,7 +103,8 @@ def system_for(case, trajectory_fmu=None):
     if trajectory_fmu is None:
         source = ensure_fmus(DEFAULT_FMU_DIR, names=(TRAJECTORY_FMU,))[TRAJECTORY_FMU]
     else:
-        source = Path(trajectory_fmu)
+        from .scenario import built_if_ours
+        source = built_if_ours(trajectory_fmu)
     md = read_fmu(source)
     missing = [p for p in ("path", "time_scale") if p not in {v.name for v in md.modelVariables}]
     if missing:

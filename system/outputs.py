@@ -20,11 +20,9 @@ import stat
 import tempfile
 from pathlib import Path
 
+from .errors import OutputPathError  # noqa: F401  (part of this module's interface)
+
 CREATES = "its folder is created if missing, but not that folder's parents"
-
-
-class OutputPathError(ValueError):
-    """An output path that cannot or must not be written (a usage error)."""
 
 
 def _kind(path):
@@ -32,7 +30,8 @@ def _kind(path):
         mode = path.stat().st_mode
     except OSError:
         return "something that cannot be read"
-    for test, name in ((stat.S_ISDIR, "folder"), (stat.S_ISCHR, "character device"), (stat.S_ISBLK, "block device"),
+    for test, name in ((stat.S_ISREG, "file"), (stat.S_ISDIR, "folder"), (stat.S_ISCHR, "character device"),
+                       (stat.S_ISBLK, "block device"),
                        (stat.S_ISFIFO, "named pipe"), (stat.S_ISSOCK, "socket")):
         if test(mode):
             return name

@@ -38,6 +38,7 @@ from pathlib import Path
 import numpy as np
 
 from .archive import show
+from .options import DEFAULT_DPI, FIGURE_FORMATS
 
 #: Rover 5 wheel limit from the paper (1 km/h), used only when a results file has no sidecar.
 PAPER_V_MAX = 0.27778
@@ -53,7 +54,7 @@ PANELS = (
     ("theta", r"heading $\theta(t)$ and $\theta_{des}(t)$"),
     ("wheels", "wheel speeds $v_L(t)$, $v_R(t)$"),
 )
-FORMATS = ("png", "svg", "pdf")
+FORMATS = FIGURE_FORMATS
 #: Symlog error axes are linear within +/- this, m.
 ERROR_LINTHRESH = 1e-7
 #: Position errors below this are labelled round-off, m.  The paths are 2 m in
@@ -88,7 +89,6 @@ STYLE = {
 SINGLE_SIZE = (6.0, 3.4)      # inches
 XY_SIZE = (5.2, 4.6)
 OVERVIEW_SIZE = (10.0, 12.0)
-DEFAULT_DPI = 110
 ACTUAL_LW = 2.2
 
 
@@ -506,6 +506,44 @@ def _save(fig, out, fmt, dpi):
         palette.save(f, format="png", optimize=True)
 
 
+#: How far (m) a recorded desired position may be from a path's curve and still be on it.
+ON_PATH_TOLERANCE = 5e-3
+
+
+def _distance_to_path(xd, yd, name, samples=20000):
+    """Largest distance (m) of the points (xd, yd) from path ``name``'s curve, and where."""
+    from rover_models.trajectories import PATHS
+
+    (ax, wx, px), (ay, wy, py), period = PATHS[name]
+    tau = np.linspace(0.0, period, samples, endpoint=False)
+    curve = np.column_stack((ax * np.sin(wx * tau + px), ay * np.sin(wy * tau + py)))
+    points = np.column_stack((xd, yd))
+    worst, at = 0.0, 0
+    for start in range(0, len(points), 256):   # in blocks: points x samples distances
+        block = points[start:start + 256]
+        d = np.sqrt(((block[:, None, :] - curve[None, :, :]) ** 2).sum(axis=2)).min(axis=1)
+        i = int(np.argmax(d))
+        if d[i] > worst:
+            worst, at = float(d[i]), start + i
+    return worst, at
+
+
+def check_path(run, name):
+    """Refuse ``--path name`` for rows whose desired positions are not on that path (the time scale need not be known)."""
+    from rover_models.trajectories import PATHS
+
+    if "x_d" not in run.columns or "y_d" not in run.columns:
+        raise PlotError(f"--path {name}: {run.source or 'the results'} have no x_d, y_d columns to check it "
+                        f"against; rover-cosim plot draws results of rover-cosim run")
+    xd, yd = run["x_d"], run["y_d"]
+    worst, at = _distance_to_path(xd, yd, name)
+    if worst > ON_PATH_TOLERANCE:
+        fits = [other for other in PATHS if other != name and _distance_to_path(xd, yd, other)[0] <= ON_PATH_TOLERANCE]
+        hint = f"; they lie on path {fits[0]}: give --path {fits[0]}" if fits else ""
+        raise PlotError(f"--path {name}: the rows' desired positions are not on path {name} ({worst:.3g} m from it "
+                        f"at t = {run['time'][at]:.6g} s){hint}")
+
+
 def plot_run(run, out_dir, fmt="png", path=None, dpi=DEFAULT_DPI, overview=True, figures=True):
     """Draw the figure set (and the overview page) of ``run`` into ``out_dir``.
 
@@ -540,6 +578,8 @@ def plot_run(run, out_dir, fmt="png", path=None, dpi=DEFAULT_DPI, overview=True,
         raise PlotError(f"sidecar path {side_path!r} is unknown: must be one of {', '.join(FIRST_FIGURE)}")
     if path is not None and side_path is not None and path != side_path:
         raise PlotError(f"--path {path} contradicts the sidecar, which says path {side_path}")
+    if path is not None and side_path is None:
+        check_path(run, path)
     path = path or side_path
     v_max = run.v_max if run.v_max is not None else PAPER_V_MAX
 

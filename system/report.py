@@ -25,10 +25,11 @@ from rover_models.trajectories import PATHS, Trajectory
 
 from . import __version__
 from . import plots
+from .options import REPORT_OUT
 from .reference import simulate_reference
 from .scenario import RunConfig, prepare, run_case
 
-DEFAULT_OUT = Path("docs/reproduction")
+DEFAULT_OUT = REPORT_OUT
 REPORT_NAME = "REPRODUCTION.md"
 RESULTS_NAME = "results.json"
 #: The paper's headline: errors "of order 10^-6 or 10^-5".  On a log scale "order

@@ -21,6 +21,7 @@ from rover_models.trajectories import PATHS, Trajectory, auto_time_scale, refere
 
 from . import __version__
 from .components import read_fmu, slave_module
+from .errors import ConfigError  # noqa: F401  (part of this module's interface)
 from .diagram import FIGURE3_CONNECTIONS, FIGURE3_ORDER, FIGURE3_SENSOR_CONNECTIONS, FIGURE3_SENSOR_ORDER, \
     Diagram, Instance
 from .master import MAX_STEPS, Master, SimulationFailed, TooManySteps, interval_steps, steps_between
@@ -34,10 +35,6 @@ INSTANCES = ("plant", "controller")
 SENSOR = "sensor"
 #: Default number of output intervals per run.
 DEFAULT_ROWS = 2000
-
-
-class ConfigError(ValueError):
-    """A user's choice that cannot be run: one line, naming the thing, the value and the allowed range."""
 
 
 @dataclass
@@ -140,6 +137,21 @@ def parameter_types(fmu_path):
     return {v.name: v.type for v in read_fmu(fmu_path).modelVariables if v.causality == "parameter"}
 
 
+def built_if_ours(path, log=None):
+    """``path`` as a Path; if it names one of rover-cosim's FMUs in build/fmus/, built there first when missing or stale.
+
+    So `--controller build/fmus/KanayamaController.fmu` works right after the
+    Quick start, which builds only the plant and the integral controller.
+    """
+    from rover_cosim_build import build_fmus
+
+    path = Path(path)
+    name = path.stem
+    if name in build_fmus.FMUS and path.suffix == ".fmu" and path.parent.resolve() == DEFAULT_FMU_DIR.resolve():
+        ensure_fmus(DEFAULT_FMU_DIR, names=(name,), log=log)
+    return path
+
+
 def parameter_defaults(fmu_path):
     """{parameter: start value} of an FMU, typed (Real float, Integer int, Boolean bool, String str)."""
     return {v.name: _typed_start(v) for v in read_fmu(fmu_path).modelVariables if v.causality == "parameter"}
@@ -235,14 +247,14 @@ def prepare(config, log=None):
         built = ensure_fmus(log=log)
         fmus = {"plant": built["RoverPlant"], "controller": built["IntegralController"]}
     if config.plant is not None:
-        fmus["plant"] = Path(config.plant)
+        fmus["plant"] = built_if_ours(config.plant, log)
     if config.controller is not None:
-        fmus["controller"] = Path(config.controller)
+        fmus["controller"] = built_if_ours(config.controller, log)
     instances = INSTANCES
     if config.sensor is not None:
         if not isinstance(config.sensor, dict):
             raise ConfigError(f"sensor = {config.sensor!r}: must be a dict of PoseSensor parameters, or None")
-        fmus[SENSOR] = Path(config.sensor_fmu) if config.sensor_fmu is not None else \
+        fmus[SENSOR] = built_if_ours(config.sensor_fmu, log) if config.sensor_fmu is not None else \
             ensure_fmus(names=("PoseSensor",), log=log)["PoseSensor"]
         instances = INSTANCES + (SENSOR,)
     descriptions = {inst: read_fmu(path) for inst, path in fmus.items()}
@@ -416,63 +428,7 @@ def run_case(case, progress=None, cache=None, sink=None, stop=None, on_chunk=Non
 # -- scenarios: the disturbances the benchmark runs every controller through ---------------
 
 
-@dataclass(frozen=True)
-class Scenario:
-    """A named change to the nominal Figure 3 run, as data.
-
-    Everything not named here stays as the run's :class:`RunConfig` gives it.
-    ``sets`` are FMU parameter values (``"plant.k_L"``: the plant only, so the
-    controller keeps its own idea of the robot; ``"controller.v_max"``: what
-    the controller is told), applied before the config's own ``sets``.
-    """
-
-    name: str
-    title: str
-    what: str                 # what it models, one sentence
-    sets: tuple = ()          # (("plant.k_L", 0.95), ...)
-    step: float = None        # communication step h, s (None: the config's)
-    offset: tuple = None      # (lateral m, heading rad) off the reference start
-    sensor: tuple = None      # PoseSensor parameters, (("sigma_x", 0.002), ...); None: no sensor
-    #: The benchmark metric the controllers are ranked by in this scenario (worst path, lower is better).
-    rank_by: str = "settled_rms_error_m"
-
-    def as_dict(self):
-        """The scenario as plain data (for results files)."""
-        return {"name": self.name, "title": self.title, "what": self.what, "sets": dict(self.sets),
-                "step": self.step, "offset": list(self.offset) if self.offset is not None else None,
-                "sensor": dict(self.sensor) if self.sensor is not None else None, "rank_by": self.rank_by}
-
-
-#: The benchmark's scenarios, in the order they are reported.  One lap at the
-#: nominal auto time scale (the path slowed down for the robot the controller
-#: was designed for: b = 0.277 m, v_max = 0.27778 m/s, so the fastest wheel
-#: needs 0.25 m/s), reference start, h = 1 ms, unless the scenario says otherwise.
-SCENARIOS = (
-    Scenario("nominal", "nominal",
-             "start on the path with the path's wheel speeds, exact pose, plant as the controller assumes"),
-    Scenario("offset", "initial offset",
-             "start 0.1 m to the left of the path, heading turned 0.3 rad further left",
-             offset=(0.1, 0.3), rank_by="tube_time_s"),
-    Scenario("noise", "pose noise",
-             "the controller sees the pose through PoseSensor with white Gaussian noise, a new sample every "
-             "step: sigma 2 mm in x and y, 0.01 rad in theta (seed 1)",
-             sensor=(("seed", 1), ("sigma_x", 0.002), ("sigma_y", 0.002), ("sigma_theta", 0.01))),
-    Scenario("bias", "pose bias",
-             "the controller sees the pose through PoseSensor with a constant bias: +5 mm in x, "
-             "+0.05 rad in theta",
-             sensor=(("bias_x", 0.005), ("bias_theta", 0.05))),
-    Scenario("mismatch", "actuator mismatch",
-             "the plant's left wheel 5 % slow (k_L = 0.95) and its wheel base 0.30 m; every controller "
-             "assumes k = 1 and b = 0.277 m",
-             sets=(("plant.k_L", 0.95), ("plant.b", 0.30))),
-    Scenario("tight", "tight actuators",
-             "wheel limit v_max = 0.24 m/s in the plant and the controller, below the 0.25 m/s the path "
-             "needs at its fastest",
-             sets=(("plant.v_max", 0.24), ("controller.v_max", 0.24))),
-    Scenario("h5", "control at 5 ms", "communication step h = 5 ms (a 200 Hz loop)", step=0.005),
-    Scenario("h20", "control at 20 ms", "communication step h = 20 ms (a 50 Hz loop)", step=0.02),
-)
-SCENARIO_BY_NAME = {s.name: s for s in SCENARIOS}
+from .scenarios import SCENARIO_BY_NAME, SCENARIOS, Scenario  # noqa: E402,F401  (data, kept light)
 
 
 def scenario_named(name):

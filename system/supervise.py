@@ -35,6 +35,7 @@ from multiprocessing.connection import wait
 from pathlib import Path
 
 from . import signals as _signals
+from .errors import SimulationError, UnsafeTempDir  # noqa: F401  (part of this module's interface)
 from .master import RunResult, SimulationFailed
 
 #: Seconds a child gets to stop cleanly after a stop request, before it is killed.
@@ -42,10 +43,6 @@ GRACE = 5.0
 #: Characters an extraction folder's path may hold: pythonfmu's binary (without
 #: rover-cosim's loader) reads its resource URI without decoding it.
 SAFE_PATH = re.compile(r"[A-Za-z0-9/._+,=-]+")
-
-
-class UnsafeTempDir(ValueError):
-    """The temporary folder's path has characters that FMU binaries cannot be extracted under."""
 
 
 def temp_root():
@@ -236,10 +233,6 @@ def _raise_error(fields):
     if kind == "ConfigError":
         raise ConfigError(fields["message"])
     raise SimulationError(f"internal error in the simulation process: {fields['message']}")
-
-
-class SimulationError(RuntimeError):
-    """The simulation process failed in a way that is rover-cosim's fault (a bug)."""
 
 
 # -- the parent ---------------------------------------------------------------------

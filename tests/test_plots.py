@@ -164,9 +164,9 @@ def test_cli_plot_a_real_run(plant_fmu, controller_fmu, tmp_path):
     assert names == sorted([f"{s}.png" for s in plots.figure_stems("II")] + ["overview-path-II.png"])
     # without the sidecar: a note, and --path names the figures
     out.with_suffix(".json").unlink()
-    p = cli("plot", out, "--out", tmp_path / "bare", "--path", "III", "--format", "svg")
+    p = cli("plot", out, "--out", tmp_path / "bare", "--path", "II", "--format", "svg")
     assert p.returncode == 0, p.stderr
-    assert "no sidecar" not in p.stderr and (tmp_path / "bare" / "fig18-path-III-xy.svg").is_file()
+    assert "no sidecar" not in p.stderr and (tmp_path / "bare" / "fig11-path-II-xy.svg").is_file()
 
 
 def test_cli_plot_bad_input(tmp_path):

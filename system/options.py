@@ -1,0 +1,17 @@
+"""The choices and defaults the command line offers, in a module that imports nothing heavy.
+
+``rover-cosim --help`` builds every subcommand's parser; with these here it does not
+load matplotlib, scipy or the FMU machinery to learn a default.  The modules that
+use the values (plots, report, benchmark) take them from here too.
+"""
+from pathlib import Path
+
+#: Figure file formats, and the PNG resolution (dots per inch) by default.
+FIGURE_FORMATS = ("png", "svg", "pdf")
+DEFAULT_DPI = 110
+#: Where `rover-cosim report` and `rover-cosim benchmark` write, by default.
+REPORT_OUT = Path("docs/reproduction")
+BENCHMARK_OUT = Path("docs/benchmark")
+BENCHMARK_CACHE = Path("build/benchmark")
+#: The controllers the benchmark compares by default (FMUs rover-cosim builds).
+BENCHMARK_CONTROLLERS = ("IntegralController", "KanayamaController", "PIDController", "SlidingModeController")
