@@ -19,6 +19,13 @@ Rows:
               the OSP export with TrajectorySource.fmu when this checkout has it,
               otherwise plant + controller with a constant reference
   fmpy.ssp    fmpy.ssp.simulate_ssp on the SSP export, when this checkout has it
+  supervised  the master in a supervised child process, rows streamed to a CSV, as
+              `rover-cosim run --out` does it (stepping only)
+
+A second table gives the cost of supervision per run: the whole call of an
+in-process run against a supervised one (start the child, load the FMUs, step,
+stream, clean up), and a third the peak memory: in one process with the rows in
+memory, and for `rover-cosim run --out`, whose rows go to disk as they come.
 """
 import argparse
 import json
@@ -44,6 +51,51 @@ def _case(fmus, steps, output_every=100):
 def bench_master(fmus, steps):
     result, _, _ = run_case(_case(fmus, steps))
     return result.wall_time / result.steps
+
+
+def bench_supervised(fmus, steps):
+    from rover_cosim.supervise import CaseJob, run_supervised
+
+    with tempfile.TemporaryDirectory() as tmp:
+        result, _, _ = run_supervised(CaseJob(_case(fmus, steps)), csv_path=Path(tmp) / "r.csv")
+    return result.wall_time / result.steps
+
+
+def supervision_cost(fmus, steps, repeat):
+    """Median seconds of a whole run call, in-process and supervised (with its CSV)."""
+    from rover_cosim.supervise import CaseJob, run_supervised
+
+    inproc, supervised = [], []
+    with tempfile.TemporaryDirectory() as tmp:
+        for _ in range(repeat):
+            case = _case(fmus, steps)
+            t = time.perf_counter()
+            run_case(case)
+            inproc.append(time.perf_counter() - t)
+            t = time.perf_counter()
+            run_supervised(CaseJob(case), csv_path=Path(tmp) / "r.csv")
+            supervised.append(time.perf_counter() - t)
+    return statistics.median(inproc), statistics.median(supervised)
+
+
+_CLI_MEMORY = """
+import resource, subprocess, sys
+subprocess.run([sys.executable, "-m", "rover_cosim.cli", "run", "--path", "I", "--stop-time", sys.argv[1],
+                "--output-interval", sys.argv[2], "--plant", sys.argv[3], "--controller", sys.argv[4],
+                "--out", sys.argv[5]], check=True, capture_output=True)
+# the largest of the CLI and its simulation child (waited for by the CLI)
+print(resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss / 1024)
+"""
+
+
+def cli_memory(fmus, steps, every, workdir):
+    out = Path(workdir) / "memory.csv"
+    proc = subprocess.run([sys.executable, "-c", _CLI_MEMORY, repr(steps * H), repr(every * H),
+                           str(fmus["RoverPlant"]), str(fmus["IntegralController"]), str(out)],
+                          capture_output=True, text=True, check=True)
+    rows = sum(1 for _ in open(out)) - 1
+    out.unlink()
+    return {"rss_mib": float(proc.stdout.strip()), "rows": rows}
 
 
 def bench_floor(fmus, steps):
@@ -229,7 +281,8 @@ def main(argv=None):
 
     with tempfile.TemporaryDirectory() as tmp:
         fmus = ensure_fmus(Path(tmp) / "fmus")
-        loops = {"floor": bench_floor, "bodies": bench_bodies, "master": bench_master}
+        loops = {"floor": bench_floor, "bodies": bench_bodies, "master": bench_master,
+                 "supervised": bench_supervised}
         times = {name: [] for name in loops}
         times["libcosim"] = []
         notes = {}
@@ -254,22 +307,33 @@ def main(argv=None):
         print("| loop | us per step | x floor | libcosim / this | note |")
         print("| --- | ---: | ---: | ---: | --- |")
         floor, lib = med["floor"], med.get("libcosim")
-        for name in ("floor", "bodies", "master", "libcosim", "fmpy.ssp"):
+        for name in ("floor", "bodies", "master", "supervised", "libcosim", "fmpy.ssp"):
             if name not in med:
                 print(f"| {name} | n/a | | | {notes.get(name, '')} |")
                 continue
             ratio_lib = f"{lib / med[name]:.1f}" if lib else ""
             print(f"| {name} | {1e6 * med[name]:.1f} | {med[name] / floor:.2f} | {ratio_lib} | {notes.get(name, '')} |")
 
+        print()
+        inproc, supervised = supervision_cost(fmus, args.steps, args.repeat)
+        print(f"| whole run of {args.steps} steps | s | per run over in-process |")
+        print("| --- | ---: | ---: |")
+        print(f"| in-process (`run_case`, rows in memory) | {inproc:.3f} | |")
+        print(f"| supervised (`rover-cosim run --out`: child process, CSV streamed) | {supervised:.3f} | "
+              f"{1e3 * (supervised - inproc):+.0f} ms |")
+
         if args.memory_steps:
             print()
             print("| run of path I, h = 1 ms | steps | rows | peak RSS (MiB) |")
             print("| --- | ---: | ---: | ---: |")
-            for steps, every, label in ((args.memory_steps // 10, 1000, "output every 1 s"),
-                                        (args.memory_steps, 1000, "output every 1 s"),
-                                        (args.memory_steps, 1, "output every step")):
+            for steps, every, label in ((args.memory_steps // 10, 1000, "in one process, output every 1 s"),
+                                        (args.memory_steps, 1000, "in one process, output every 1 s"),
+                                        (args.memory_steps, 1, "in one process, output every step")):
                 m = memory(fmus, steps, every)
                 print(f"| {label} | {steps} | {m['rows']} | {m['rss_mib']:.0f} |")
+            for steps, every in ((args.memory_steps // 10, 1), (args.memory_steps, 1)):
+                m = cli_memory(fmus, steps, every, tmp)
+                print(f"| `rover-cosim run --out`, output every step | {steps} | {m['rows']} | {m['rss_mib']:.0f} |")
 
 
 if __name__ == "__main__":
