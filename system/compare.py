@@ -54,8 +54,14 @@ def sign_changes(values, tol=SIGN_TOL):
 def _offset_sets(path, fmus, step):
     case = prepare(RunConfig(path=path, step=step, plant=fmus["RoverPlant"], controller=fmus["IntegralController"]))
     start = reference_start(case.trajectory, case.parameters["plant"]["b"])
-    return {"plant.x0": start["x0"] + OFFSET[0], "plant.y0": start["y0"] + OFFSET[1],
-            "plant.theta0": start["theta0"] + OFFSET[2]}
+    # Rounded to 12 significant digits, the way a person writes them: the command printed
+    # beside each row (`--set plant.theta0=0.3`) runs exactly the values measured.
+    return {"plant.x0": _human(start["x0"] + OFFSET[0]), "plant.y0": _human(start["y0"] + OFFSET[1]),
+            "plant.theta0": _human(start["theta0"] + OFFSET[2])}
+
+
+def _human(value):
+    return float(f"{value:.12g}")
 
 
 def measure(path, start, controller, fmus, step=0.001):
