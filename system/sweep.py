@@ -16,6 +16,10 @@ then
   shipped to them and write them to their own local directory;
 * writes ``DIR/summary.csv``, one row per point in grid order.
 
+The same local pool runs other work too (:func:`run_tasks`): a :class:`Task` is
+a top-level function and picklable arguments; ``rover-cosim report`` runs its
+cases, figures and continuous references that way.
+
 A point that fails (a parameter an FMU rejects, a run that stops early) is a
 row with status ``failed`` and the reason; it never stops the sweep.  Runs are
 deterministic, so every backend gives the same summary apart from wall times.
@@ -26,6 +30,7 @@ import itertools
 import json
 import math
 import os
+import pickle
 import shutil
 import signal
 import stat
@@ -229,6 +234,73 @@ def run_point(case, keep_results=False):
     return out
 
 
+@dataclass(frozen=True)
+class Task:
+    """Generic work for the local pool: ``function(*args)`` in a worker process.
+
+    ``function`` must be a module-level function and ``args`` and its return
+    value picklable.  A task may load FMUs through :func:`task_context` (and
+    should, with the stop request it gives, so that a signal ends a run cleanly).
+    It must leave nothing behind but its return value: files it needs go under
+    ``tempfile.gettempdir()``, which in a worker is the worker's own folder,
+    deleted whatever happens to the process.  On a stop request (Ctrl-C,
+    SIGTERM, SIGHUP) a worker running a task is killed at once: its outcome
+    would be thrown away, and a task has no way to end early.
+    """
+
+    function: object
+    args: tuple = ()
+
+
+def task_context():
+    """For a :class:`Task`'s function: ``(cache, stop)`` of the process running it.
+
+    In a pool worker, the :class:`~rover_cosim.components.FMUCache` it keeps
+    across cases and tasks, and its stop request (give both to
+    :func:`~rover_cosim.scenario.run_case`); elsewhere ``(None, None)``.
+    """
+    if _STATE["stop"] is None:
+        return None, None
+    return _cache(), _STATE["stop"]
+
+
+def _sendable(exc):
+    """``exc`` if it survives pickling both ways, else a RuntimeError with its text."""
+    try:
+        pickle.loads(pickle.dumps(exc))
+        return exc
+    except Exception:
+        return RuntimeError(f"{type(exc).__name__}: {exc}")
+
+
+def run_task(task):
+    """Run a :class:`Task` in this process; return its outcome as plain data (never raises for a failing task).
+
+    Returns
+    -------
+    dict
+        ``status`` ("complete", "failed" or, in a worker that a stop signal
+        reached meanwhile, "interrupted"), ``value`` (what the function
+        returned), ``reason`` (for a failed task: the exception, one line),
+        ``error`` (the exception itself, or a RuntimeError with its text if it
+        does not pickle), ``traceback`` (text), ``wall_time_s``, ``cpu_time_s``.
+    """
+    import traceback
+
+    started, cpu_started = time.perf_counter(), time.process_time()
+    out = {"status": "complete", "reason": None, "value": None}
+    try:
+        out["value"] = task.function(*task.args)
+    except Exception as exc:
+        out.update(status="failed", reason=f"{type(exc).__name__}: {exc}", error=_sendable(exc),
+                   traceback=traceback.format_exc())
+    if _STATE["stop"]:   # a signal reached this worker: the parent decides what comes next
+        out["status"] = "interrupted"
+    out.update(wall_time_s=time.perf_counter() - started, cpu_time_s=time.process_time() - cpu_started,
+               metrics=None, tainted=out["status"] == "failed" and "(Fatal)" in (out["reason"] or ""))
+    return out
+
+
 def _quiet_fmus():
     # FMU messages reach the user through the reason column, not a worker's stderr.
     import logging
@@ -294,7 +366,7 @@ def dask_cleanup():
 
 
 def _worker_loop(conn, folder, timeout, reached):
-    """A local worker process: run the cases it is sent until told to stop.
+    """A local worker process: run the cases (and :class:`Task` s) it is sent until told to stop.
 
     Its FMUs are unpacked under ``folder`` (the sweep's, which the parent deletes
     whatever happens to this process).  SIGINT, SIGTERM and SIGHUP end the case
@@ -320,12 +392,22 @@ def _worker_loop(conn, folder, timeout, reached):
             task = conn.recv()
             if task is None:
                 break
-            index, case, keep = task
+            index, work, keep = task
             stop.clear()
             reached.value = 0.0
-            _STATE["on_chunk"] = lambda k, h=case.config.step: setattr(reached, "value", k * h)
-            outcome = run_point(case, keep)
-            conn.send(("done", index, outcome))
+            if isinstance(work, Task):
+                _STATE["on_chunk"] = None
+                outcome = run_task(work)
+            else:
+                _STATE["on_chunk"] = lambda k, h=work.config.step: setattr(reached, "value", k * h)
+                outcome = run_point(work, keep)
+            try:
+                conn.send(("done", index, outcome))
+            except (pickle.PicklingError, TypeError, AttributeError, RecursionError) as exc:
+                # a task's value that does not pickle (send pickles first: nothing was sent)
+                reason = f"its outcome cannot be sent back: {type(exc).__name__}: {exc}"
+                conn.send(("done", index, {"status": "failed", "reason": reason, "error": RuntimeError(reason),
+                                           "wall_time_s": outcome["wall_time_s"], "metrics": None}))
             if outcome.get("tainted"):
                 break
     except (EOFError, OSError):   # the parent went away
@@ -346,10 +428,14 @@ class _Worker:
     reached: object         # shared memory: the simulated time its case reached
     index: int = None       # the case it runs, or None when idle
     started: float = 0.0    # when that case was sent (monotonic)
+    kill_at: float = None   # asked to stop: killed if still running then (monotonic)
 
 
 def _run_pool(todo, keep, workers, timeout=None, stop_signals=None):
-    """Run cases in ``workers`` local processes; yield (index, outcome) as they finish.
+    """Run work in ``workers`` local processes; yield (index, outcome) as each finishes.
+
+    ``todo`` is a list of (index, work) pairs, each work a prepared case
+    (outcome: :func:`run_point`) or a :class:`Task` (outcome: :func:`run_task`).
 
     A worker that dies (a crash inside an FMU) is replaced, and the case it was
     running is tried once more in a fresh process before it counts as failed.
@@ -357,8 +443,9 @@ def _run_pool(todo, keep, workers, timeout=None, stop_signals=None):
     itself) is failed and its worker killed and replaced.  A stop request
     (``stop_signals``) sends SIGTERM to the workers, which end their cases
     (yielded as "interrupted"); a worker that does not stop within the grace,
-    or a second signal, is killed.  The generator then returns.  No worker
-    process outlives it.
+    or a second signal, is killed.  A worker running a Task is killed at once
+    (see :class:`Task`).  The generator then returns.  No worker process
+    outlives it.
     """
     import multiprocessing
     from collections import deque
@@ -371,12 +458,11 @@ def _run_pool(todo, keep, workers, timeout=None, stop_signals=None):
     method = "fork" if threading.active_count() == 1 and "fork" in multiprocessing.get_all_start_methods() \
         else "spawn"
     ctx = multiprocessing.get_context(method)
-    pending = deque((p.index, p.case) for p in todo)
+    pending = deque(todo)
     cases = dict(pending)
     tries = {}
     busy = {}        # connection -> _Worker
     stopping = False
-    kill_at = None   # when workers asked to stop are killed
     root = make_workdir("rover_cosim_sweep_")
     count = itertools.count()
 
@@ -422,16 +508,20 @@ def _run_pool(todo, keep, workers, timeout=None, stop_signals=None):
             feed(start())
 
     def stop_all(signal_workers):
-        nonlocal stopping, kill_at
+        nonlocal stopping
         stopping = True
-        if signal_workers:
-            for worker in busy.values():
-                if worker.index is not None:
-                    try:
-                        os.kill(worker.proc.pid, signal.SIGTERM)
-                    except ProcessLookupError:
-                        pass
-            kill_at = time.monotonic() + GRACE
+        now = time.monotonic()
+        for worker in busy.values():
+            if worker.index is None:
+                continue
+            if isinstance(cases[worker.index], Task):
+                worker.kill_at = now
+            elif signal_workers:
+                try:
+                    os.kill(worker.proc.pid, signal.SIGTERM)
+                except ProcessLookupError:
+                    pass
+                worker.kill_at = now + GRACE
 
     wakeups = [stop_signals.reader] if stop_signals is not None else []
     try:
@@ -440,15 +530,15 @@ def _run_pool(todo, keep, workers, timeout=None, stop_signals=None):
         while any(w.index is not None for w in busy.values()):
             now = time.monotonic()
             deadlines = [w.started + timeout + GRACE for w in busy.values() if w.index is not None and timeout]
-            if kill_at is not None:
-                deadlines.append(kill_at)
+            deadlines += [w.kill_at for w in busy.values() if w.index is not None and w.kill_at is not None]
             active = [c for c, w in busy.items() if w.index is not None]
             ready = wait(active + wakeups, timeout=max(0.0, min(deadlines) - now) if deadlines else None)
             if stop_signals is not None and stop_signals.drain():
                 if not stopping:
                     stop_all(signal_workers=True)
                 else:   # a second signal: stop now
-                    kill_at = time.monotonic()
+                    for worker in busy.values():
+                        worker.kill_at = time.monotonic()
             for conn in [c for c in ready if c in busy]:
                 worker = busy[conn]
                 try:
@@ -480,19 +570,50 @@ def _run_pool(todo, keep, workers, timeout=None, stop_signals=None):
             for conn, worker in list(busy.items()):
                 if worker.index is None:
                     continue
-                if kill_at is not None and now >= kill_at:
+                if worker.kill_at is not None and now >= worker.kill_at:
                     retire(conn, kill=True)      # did not stop when asked: its case is not kept
                 elif timeout and now >= worker.started + timeout + GRACE:
                     index = worker.index
                     retire(conn, kill=True)
+                    where = "" if isinstance(cases[index], Task) else f" at t = {worker.reached.value:.9g} s"
                     yield index, {"status": "failed", "wall_time_s": now - worker.started, "metrics": None,
-                                  "reason": f"timed out after {timeout:g} s at t = {worker.reached.value:.9g} s (the "
-                                            f"worker did not stop within {GRACE:g} s more, so it was killed)"}
+                                  "reason": f"timed out after {timeout:g} s{where} (the worker did not stop within "
+                                            f"{GRACE:g} s more, so it was killed)"}
                     replace_if_needed()
     finally:
         for conn in list(busy):
             retire(conn, kill=stopping and busy[conn].index is not None)
         shutil.rmtree(root, ignore_errors=True)
+
+
+def run_tasks(tasks, workers=None, timeout=None, stop_signals=None):
+    """Run :class:`Task` s in local worker processes; yield (position in ``tasks``, outcome) as each finishes.
+
+    The pool of :func:`run_sweep`: ``workers`` processes (default: every core,
+    never more than there are tasks), each keeping its FMUs loaded from one
+    task to the next.  Outcomes are those of :func:`run_task`; a task whose
+    worker died (twice) or that outlived ``timeout`` seconds is "failed" with
+    the reason.  On a stop request from ``stop_signals`` (pass the caller's
+    :class:`~rover_cosim.signals.StopSignals`: without it Ctrl-C raises
+    KeyboardInterrupt wherever the parent is) the workers are killed and the
+    generator returns early; the caller sees ``stop_signals.requested``.  No
+    worker process outlives the generator.
+    """
+    tasks = list(tasks)
+    workers = _workers(workers)
+    if not tasks:
+        return iter(())
+    return _run_pool(list(enumerate(tasks)), False, min(workers, len(tasks)), timeout=timeout,
+                     stop_signals=stop_signals)
+
+
+def _workers(workers):
+    """``workers``, checked; None: every core this process may run on."""
+    if workers is None:
+        workers = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else (os.cpu_count() or 1)
+    if not (isinstance(workers, int) and workers >= 1):
+        raise ConfigError(f"workers = {workers!r} is out of range: must be an integer >= 1")
+    return workers
 
 
 def _outcome(exception, result):
@@ -828,10 +949,7 @@ class _locked:
 
 def _run_sweep(plan_, out_dir, cache_dir, results_dir, workers, dask, keep_results, client, progress, timeout,
                stop_signals):
-    if workers is None:
-        workers = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else (os.cpu_count() or 1)
-    if not (isinstance(workers, int) and workers >= 1):
-        raise ConfigError(f"workers = {workers!r} is out of range: must be an integer >= 1")
+    workers = _workers(workers)
 
     rows = {}
     bar = Progress(len(plan_.points)) if progress else None
@@ -892,8 +1010,8 @@ def _run_sweep(plan_, out_dir, cache_dir, results_dir, workers, dask, keep_resul
                                stop_signals=stop_signals)
         else:
             # Even one worker is a child process: a case that crashes it cannot take the sweep along.
-            stream = _run_pool(todo, keep_results, min(workers, len(todo)), timeout=timeout,
-                               stop_signals=stop_signals)
+            stream = _run_pool([(p.index, p.case) for p in todo], keep_results, min(workers, len(todo)),
+                               timeout=timeout, stop_signals=stop_signals)
         for index, outcome in stream:
             if outcome["status"] == "interrupted":   # a signal reached the run itself: never cached
                 interrupted = True
