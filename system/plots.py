@@ -482,28 +482,46 @@ def _title(path, number, what, meta):
     return f"{head}\n{config}" if config else head
 
 
+def _style():
+    """matplotlib's own defaults with STYLE on top, whatever this process's rcParams say.
+
+    A figure then does not depend on the process that draws it (``rover-cosim
+    report`` draws in worker processes, which may be spawned afresh) nor on a
+    matplotlibrc or a caller's changes to ``matplotlib.rcParams``.
+    """
+    import matplotlib.pyplot as plt
+
+    return plt.style.context(["default", STYLE])
+
+
 def _save(fig, out, fmt, dpi):
-    """Write a figure; no timestamps, so that the same run gives the same file.
+    """Write a figure atomically; no timestamps, so that the same run gives the same file.
 
     PNGs are reduced to a 256-colour palette (line art loses nothing visible, and
     the files shrink about threefold, which matters for figures kept in git).
+    The file appears whole or not at all: it is written to OUT.part, renamed,
+    and the .part removed if anything (Ctrl-C too) stops the writing.
     """
-    if fmt != "png":
-        metadata = {"svg": {"Date": None}, "pdf": {"CreationDate": None}}[fmt]
-        fig.savefig(out, format=fmt, dpi=dpi, metadata=metadata)
-        return
-    import io
-    from PIL import Image
-
-    buffer = io.BytesIO()
-    fig.savefig(buffer, format="png", dpi=dpi)
-    buffer.seek(0)
-    with Image.open(buffer) as image:
-        palette = image.convert("RGB").quantize(colors=256, method=Image.Quantize.MEDIANCUT,
-                                                dither=Image.Dither.NONE)
     tmp = Path(out).with_name(Path(out).name + ".part")
-    palette.save(tmp, format="png", optimize=True)
-    os.replace(tmp, out)
+    try:
+        if fmt != "png":
+            metadata = {"svg": {"Date": None}, "pdf": {"CreationDate": None}}[fmt]
+            fig.savefig(tmp, format=fmt, dpi=dpi, metadata=metadata)
+        else:
+            import io
+            from PIL import Image
+
+            buffer = io.BytesIO()
+            fig.savefig(buffer, format="png", dpi=dpi)
+            buffer.seek(0)
+            with Image.open(buffer) as image:
+                palette = image.convert("RGB").quantize(colors=256, method=Image.Quantize.MEDIANCUT,
+                                                        dither=Image.Dither.NONE)
+            palette.save(tmp, format="png", optimize=True)
+        os.replace(tmp, out)
+    except BaseException:
+        tmp.unlink(missing_ok=True)
+        raise
 
 
 def plot_run(run, out_dir, fmt="png", path=None, dpi=DEFAULT_DPI, overview=True, figures=True):
@@ -546,7 +564,7 @@ def plot_run(run, out_dir, fmt="png", path=None, dpi=DEFAULT_DPI, overview=True,
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
     written = []
-    with plt.rc_context(STYLE):
+    with _style():
         if figures:
             first = FIRST_FIGURE.get(path)
             for i, ((key, what), stem) in enumerate(zip(PANELS, figure_stems(path))):
@@ -649,7 +667,7 @@ def plot_reference(run, reference, out, fmt="png", dpi=DEFAULT_DPI, floor=1e-17)
     bottom = max(floor, top * 10.0 ** -DECADES_SHOWN)   # lower values are drawn at the bottom edge
     round_off = f": all below {ROUND_OFF_M:.0e} m, round-off" if top <= ROUND_OFF_M else ""
     titles = (f"tracking error of each loop{round_off}", f"distance between the two robots{round_off}")
-    with plt.rc_context(STYLE):
+    with _style():
         fig, axes = plt.subplots(2, 1, figsize=REFERENCE_SIZE, sharex=True, layout="constrained")
         for ax, series, ylabel, title in zip(axes, panels, ("tracking error (m)", "distance (m)"), titles):
             for values, style, label in series:

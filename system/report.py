@@ -75,17 +75,30 @@ FIGURE_TEXT = {"xy": "x-y trajectory", "x": "x(t) and x_d(t)", "z1": "error z1 =
 
 # -- measuring -------------------------------------------------------------------------------------
 
-def run_one(path, config, step=0.001, fmus=None, log=None):
-    """Run one case; return (plots.Run, row dict of its measured numbers).
+def prepare_one(path, config, step=0.001, fmus=None, log=None):
+    """The prepared case (scenario.Case) of ``path`` in ``config``.
 
     ``fmus`` = {"plant": path, "controller": path} uses those FMUs instead of
     build/fmus/ (built there if missing or stale).
     """
     fmus = fmus or {}
-    case = prepare(RunConfig(path=path, guidance=config.guidance, time_scale=config.time_scale,
+    return prepare(RunConfig(path=path, guidance=config.guidance, time_scale=config.time_scale,
                              step=step, sets=dict(config.sets), plant=fmus.get("plant"),
                              controller=fmus.get("controller")), log=log)
-    result, metrics, meta = run_case(case)
+
+
+def run_one(path, config, step=0.001, fmus=None, log=None):
+    """Run one case; return (plots.Run, row dict of its measured numbers)."""
+    return measure(prepare_one(path, config, step, fmus, log), config)
+
+
+def measure(case, config, cache=None, stop=None):
+    """Run a prepared case of ``config`` and its continuous reference; return (plots.Run, row dict).
+
+    ``cache`` and ``stop`` go to :func:`~rover_cosim.scenario.run_case`.
+    """
+    path, step = case.config.path, case.config.step
+    result, metrics, meta = run_case(case, cache=cache, stop=stop)
     ref = simulate_reference(case.trajectory, case.parameters["plant"], case.parameters["controller"],
                              result["time"])
     ref_distance = float(np.max(np.hypot(result["x"] - ref["x"], result["y"] - ref["y"])))
@@ -212,37 +225,39 @@ def claim_holds(row):
 
 def paper_facts(b, v_max, samples=200000):
     """Numbers behind the printed paper's errors, per path at s = 1 (see :func:`render_markdown`)."""
+    return {name: path_facts(name, b, v_max, samples) for name in PATHS}
+
+
+def path_facts(name, b, v_max, samples=200000):
+    """:func:`paper_facts` of one path."""
     from rover_models.trajectories import auto_time_scale, peak_wheel_demand
 
-    facts = {}
-    for name in PATHS:
-        traj = Trajectory(name, 1.0)
-        t = np.linspace(0.0, traj.period, samples, endpoint=False)
-        x_d, y_d, xd, yd = (np.array(v) for v in zip(*(traj.evaluate(tk)[:4] for tk in t)))
-        speed = np.hypot(xd, yd)
-        # turn rate of the bearing atan2(y_d, x_d) that guidance paper steers by
-        bearing_rate = np.abs(x_d * yd - y_d * xd) / (x_d ** 2 + y_d ** 2)
-        # eq. (25) as printed, tan^-1(y_d / x_d): count its jumps over one period
-        with np.errstate(divide="ignore", invalid="ignore"):
-            printed = np.arctan(y_d / x_d)
-        jumps = np.abs(np.diff(np.append(printed, printed[0])))
-        peak, _ = peak_wheel_demand(name, b)
-        facts[name] = {
-            "period_s": traj.period,
-            "max_path_speed_m_s": float(speed.max()),
-            "mean_path_speed_m_s": float(speed.mean()),
-            "peak_wheel_demand_m_s": peak,
-            "peak_wheel_demand_over_v_max": peak / v_max,
-            "max_bearing_rate_rad_s": float(bearing_rate.max()),
-            "robot_max_turn_rate_rad_s": 2 * v_max / b,
-            "min_distance_from_origin_m": float(np.hypot(x_d, y_d).min()),
-            "bearing_faster_than_robot_fraction": float(np.mean(bearing_rate > 2 * v_max / b)),
-            "auto_time_scale": auto_time_scale(name, b, v_max),
-            "x_d_zero_crossings_per_period": int(np.count_nonzero(np.diff(np.signbit(np.append(x_d, x_d[0]))))),
-            "printed_atan_jumps_per_period": int(np.count_nonzero(jumps > 0.5 * math.pi)),
-            "printed_atan_max_jump_rad": float(jumps.max()),
-        }
-    return facts
+    traj = Trajectory(name, 1.0)
+    t = np.linspace(0.0, traj.period, samples, endpoint=False)
+    x_d, y_d, xd, yd = (np.array(v) for v in zip(*(traj.evaluate(tk)[:4] for tk in t)))
+    speed = np.hypot(xd, yd)
+    # turn rate of the bearing atan2(y_d, x_d) that guidance paper steers by
+    bearing_rate = np.abs(x_d * yd - y_d * xd) / (x_d ** 2 + y_d ** 2)
+    # eq. (25) as printed, tan^-1(y_d / x_d): count its jumps over one period
+    with np.errstate(divide="ignore", invalid="ignore"):
+        printed = np.arctan(y_d / x_d)
+    jumps = np.abs(np.diff(np.append(printed, printed[0])))
+    peak, _ = peak_wheel_demand(name, b)
+    return {
+        "period_s": traj.period,
+        "max_path_speed_m_s": float(speed.max()),
+        "mean_path_speed_m_s": float(speed.mean()),
+        "peak_wheel_demand_m_s": peak,
+        "peak_wheel_demand_over_v_max": peak / v_max,
+        "max_bearing_rate_rad_s": float(bearing_rate.max()),
+        "robot_max_turn_rate_rad_s": 2 * v_max / b,
+        "min_distance_from_origin_m": float(np.hypot(x_d, y_d).min()),
+        "bearing_faster_than_robot_fraction": float(np.mean(bearing_rate > 2 * v_max / b)),
+        "auto_time_scale": auto_time_scale(name, b, v_max),
+        "x_d_zero_crossings_per_period": int(np.count_nonzero(np.diff(np.signbit(np.append(x_d, x_d[0]))))),
+        "printed_atan_jumps_per_period": int(np.count_nonzero(jumps > 0.5 * math.pi)),
+        "printed_atan_max_jump_rad": float(jumps.max()),
+    }
 
 
 def heading_step(law, omega_n=100.0, zeta=0.7, tau=0.1, b=0.277, theta_des=0.1, t_end=0.5):
@@ -279,48 +294,172 @@ def law_facts(controller):
     }
 
 
-def run_report(out_dir=DEFAULT_OUT, paths=tuple(PATHS), fmt="png", dpi=plots.DEFAULT_DPI, fmus=None, log=None):
-    """Run every case, draw every figure, write results.json and REPRODUCTION.md; return the results dict."""
+def run_report(out_dir=DEFAULT_OUT, paths=tuple(PATHS), fmt="png", dpi=plots.DEFAULT_DPI, fmus=None, log=None,
+               workers=None):
+    """Run every case, draw every figure, write results.json and REPRODUCTION.md; return the results dict.
+
+    The cases (each with its continuous reference and its figures) and the
+    paper's numbers are tasks on the sweep's local worker pool
+    (:func:`rover_cosim.sweep.run_tasks`): ``workers`` processes, default every
+    core; ``workers=1`` runs them one after another in this process.  Either
+    way the files are the same, byte for byte: every task is a deterministic
+    function of its arguments, this process writes every file (atomically) and
+    assembles the results in the same order.
+
+    In worker processes, SIGINT, SIGTERM and SIGHUP stop the report: the workers
+    are killed, no file is left half-written, and the signal is then raised
+    again in this process for the caller's handler (Ctrl-C: KeyboardInterrupt).
+    """
+    from .sweep import _workers
+
     say = log or (lambda msg: None)
+    workers = _workers(workers)
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
-    rows, figures, params = [], {}, None
-    for path in paths:
-        for config in CONFIGURATIONS:
-            run, row = run_one(path, config, fmus=fmus, log=say)
-            params = params or run.metadata["parameters"]
-            files = plots.plot_run(run, out_dir / config.folder, fmt=fmt, dpi=dpi, figures=config.figures)
-            if config.reference_figure:
-                files.append(plots.plot_reference(run, run.reference, out_dir / config.folder /
-                                                  f"reference-path-{path}.{fmt}", fmt=fmt, dpi=dpi))
-            figures[f"{path}/{config.key}"] = [f.relative_to(out_dir).as_posix() for f in files]
+    cases = [(path, config, prepare_one(path, config, fmus=fmus, log=say)) for path in paths
+             for config in CONFIGURATIONS]
+    first = cases[0][2].parameters
+    b, v_max = first["plant"]["b"], first["plant"]["v_max"]
+    tasks = [(_case_task, (case, config.key, fmt, dpi)) for _, config, case in cases]
+    tasks += [(path_facts, (name, b, v_max)) for name in PATHS]
+    tasks.append((law_facts, (first["controller"],)))
+
+    rows, figures, params, values = [], {}, None, {}
+
+    def take(i, value):
+        """Keep the value of task i; write the figures and log the lines of the cases now complete, in order."""
+        nonlocal params
+        values[i] = value
+        while len(rows) < len(cases) and len(rows) in values:
+            path, config, _ = cases[len(rows)]
+            done = values[len(rows)]
+            for name, data in done["files"]:
+                target = out_dir / name
+                target.parent.mkdir(parents=True, exist_ok=True)
+                _write_bytes(target, data)
+            params = params or done["parameters"]
+            row = done["row"]
+            figures[f"{path}/{config.key}"] = [name for name, _ in done["files"]]
             rows.append(row)
             say(f"path {path:>3} ({config.key}) {config.title:<12} s = {row['time_scale']:<7g} "
                 f"max |z1| {row['max_abs_z1_m']:.3e} m, max |z2| {row['max_abs_z2_m']:.3e} m, "
                 f"max |wheel| {row['max_wheel_speed_m_s']:.5f} m/s, saturated {100 * row['saturated_fraction']:.1f} %")
-    plant, controller = params["plant"], params["controller"]
-    results = {
-        "generated_by": "rover-cosim report",
-        "rover_cosim_version": __version__,
-        "paths": list(paths),
-        "figure_format": fmt,
-        "claim_error_bound_m": CLAIM_ERROR_BOUND,
-        "table1": {k: controller[k] for k in ("omega_n", "zeta", "tau", "v_des")},
-        "plant": {k: plant[k] for k in ("b", "v_max")},
-        "cases": rows,
-        "figures": figures,
-        "paper": paper_facts(plant["b"], plant["v_max"]),
-        "law": law_facts(controller),
-    }
-    _write(out_dir / RESULTS_NAME, json.dumps(results, indent=2, sort_keys=True) + "\n")
-    _write(out_dir / REPORT_NAME, render_markdown(results))
-    return results
+
+    def finish():
+        plant, controller = params["plant"], params["controller"]
+        results = {
+            "generated_by": "rover-cosim report",
+            "rover_cosim_version": __version__,
+            "paths": list(paths),
+            "figure_format": fmt,
+            "claim_error_bound_m": CLAIM_ERROR_BOUND,
+            "table1": {k: controller[k] for k in ("omega_n", "zeta", "tau", "v_des")},
+            "plant": {k: plant[k] for k in ("b", "v_max")},
+            "cases": rows,
+            "figures": figures,
+            "paper": {name: values[len(cases) + i] for i, name in enumerate(PATHS)},
+            "law": values[len(tasks) - 1],
+        }
+        _write(out_dir / RESULTS_NAME, json.dumps(results, indent=2, sort_keys=True) + "\n")
+        _write(out_dir / REPORT_NAME, render_markdown(results))
+        return results
+
+    if workers == 1:
+        for i, (function, args) in enumerate(tasks):
+            take(i, function(*args))
+        return finish()
+    return _run_parallel(tasks, workers, take, finish)
+
+
+def _case_task(case, key, fmt, dpi):
+    """Run, measure and draw one case (in whatever process); return its row, parameters and figure files.
+
+    The figures are drawn into a private temporary folder and returned as
+    [(path relative to the report folder, bytes)]: the process that runs the
+    report writes every file, so a worker killed halfway leaves nothing behind.
+    """
+    import shutil
+
+    from .supervise import make_workdir
+    from .sweep import task_context
+
+    config = CONFIG_BY_KEY[key]
+    cache, stop = task_context()
+    run, row = measure(case, config, cache=cache, stop=stop)
+    folder = make_workdir("rover_cosim_report_")
+    try:
+        files = plots.plot_run(run, folder / config.folder, fmt=fmt, dpi=dpi, figures=config.figures)
+        if config.reference_figure:
+            files.append(plots.plot_reference(run, run.reference, folder / config.folder /
+                                              f"reference-path-{case.config.path}.{fmt}", fmt=fmt, dpi=dpi))
+        return {"row": row, "parameters": run.metadata["parameters"],
+                "files": [(f.relative_to(folder).as_posix(), f.read_bytes()) for f in files]}
+    finally:
+        shutil.rmtree(folder, ignore_errors=True)
+
+
+#: Order in which the pool starts the tasks: the longest first (the tracking
+#: cases, which run 55 times longer and have a continuous reference), so that
+#: the short ones fill in at the end.
+_START_ORDER = {"c": 0, "a": 1, "b": 2}
+
+
+def _run_parallel(tasks, workers, take, finish):
+    """Run ``tasks`` on the sweep's pool, longest first, passing each value to ``take`` (see :func:`run_report`)."""
+    import contextlib
+    import signal
+    import threading
+
+    from .signals import StopSignals
+    from .sweep import Task, run_tasks, task_error
+
+    def rank(i):
+        function, args = tasks[i]
+        return (_START_ORDER[args[1]] if function is _case_task else len(_START_ORDER), i)
+
+    order = sorted(range(len(tasks)), key=rank)
+    stop = StopSignals().__enter__() if threading.current_thread() is threading.main_thread() else None
+    signum = None
+    try:
+        with contextlib.closing(run_tasks([Task(*tasks[i]) for i in order], workers, stop_signals=stop)) as stream:
+            for position, outcome in stream:
+                if stop is not None and stop.requested:
+                    break
+                if outcome["status"] == "interrupted":   # a signal reached a worker only: stop, as on Ctrl-C
+                    signum = signal.SIGINT
+                    break
+                if outcome["status"] != "complete":
+                    raise task_error(outcome)
+                take(order[position], outcome["value"])
+        if stop is not None and stop.requested:
+            signum = stop.first
+        if signum is None:
+            results = finish()
+            signum = stop.first if stop is not None and stop.requested else None
+    finally:
+        if stop is not None:
+            stop.__exit__(None, None, None)
+    if signum is None:
+        return results
+    # Every worker is gone and every file written is whole: hand the signal to the
+    # caller's handler (Ctrl-C: KeyboardInterrupt), as if it had arrived now.
+    signal.raise_signal(signum)
+    raise KeyboardInterrupt
 
 
 def _write(path, text):
+    _write_bytes(path, text.encode("utf-8"))
+
+
+def _write_bytes(path, data):
+    """Write ``data`` to ``path`` atomically (a .part file, renamed; removed if the writing fails)."""
     tmp = path.with_name(path.name + ".part")
-    tmp.write_text(text)
-    os.replace(tmp, path)
+    try:
+        tmp.write_bytes(data)
+        os.replace(tmp, path)
+    except BaseException:
+        tmp.unlink(missing_ok=True)
+        raise
 
 
 # -- writing ---------------------------------------------------------------------------------------

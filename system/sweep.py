@@ -581,8 +581,9 @@ def _run_pool(todo, keep, workers, timeout=None, stop_signals=None):
                                             f"{GRACE:g} s more, so it was killed)"}
                     replace_if_needed()
     finally:
-        for conn in list(busy):
-            retire(conn, kill=stopping and busy[conn].index is not None)
+        for conn in list(busy):   # a Task's outcome is not wanted any more: no need to wait for it
+            index = busy[conn].index
+            retire(conn, kill=index is not None and (stopping or isinstance(cases[index], Task)))
         shutil.rmtree(root, ignore_errors=True)
 
 
@@ -605,6 +606,21 @@ def run_tasks(tasks, workers=None, timeout=None, stop_signals=None):
         return iter(())
     return _run_pool(list(enumerate(tasks)), False, min(workers, len(tasks)), timeout=timeout,
                      stop_signals=stop_signals)
+
+
+def task_error(outcome):
+    """The exception to raise for a Task's outcome that is not complete (its traceback in the worker as the cause)."""
+    error = outcome.get("error") or RuntimeError(outcome.get("reason") or f"the task ended {outcome['status']}")
+    if outcome.get("traceback"):
+        error.__cause__ = _RemoteTraceback(outcome["traceback"])
+    return error
+
+
+class _RemoteTraceback(Exception):
+    """Where a Task failed in its worker (printed as the cause of the exception raised in the parent)."""
+
+    def __str__(self):
+        return "in the worker process:\n" + self.args[0]
 
 
 def _workers(workers):
