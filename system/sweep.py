@@ -552,9 +552,10 @@ def _run_pool(todo, keep, workers, timeout=None, stop_signals=None):
                         if tries[index] < 2 and not stopping:
                             pending.appendleft((index, cases[index]))
                         elif not stopping:
+                            what = "task" if isinstance(cases[index], Task) else "case"
                             yield index, {"status": "failed", "transient": True, "wall_time_s": float("nan"),
                                           "metrics": None, "reason": f"the worker process died running this "
-                                                                     f"case (exit code {code}), twice"}
+                                                                     f"{what} (exit code {code}), twice"}
                     replace_if_needed()
                     continue
                 _, done_index, outcome = message
