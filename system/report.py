@@ -306,9 +306,12 @@ def run_report(out_dir=DEFAULT_OUT, paths=tuple(PATHS), fmt="png", dpi=plots.DEF
     function of its arguments, this process writes every file (atomically) and
     assembles the results in the same order.
 
-    In worker processes, SIGINT, SIGTERM and SIGHUP stop the report: the workers
-    are killed, no file is left half-written, and the signal is then raised
-    again in this process for the caller's handler (Ctrl-C: KeyboardInterrupt).
+    With more than one worker, SIGINT, SIGTERM and SIGHUP (to this process or to
+    a worker) stop the report: the workers are killed, no file is left
+    half-written, and the signal is then raised again in this process for the
+    caller's handler (Ctrl-C: KeyboardInterrupt).  Called from another thread
+    than the main one, the report leaves signals alone; a signal that reaches a
+    worker still stops it, with KeyboardInterrupt.
     """
     from .sweep import _workers
 
@@ -443,7 +446,8 @@ def _run_parallel(tasks, workers, take, finish):
         return results
     # Every worker is gone and every file written is whole: hand the signal to the
     # caller's handler (Ctrl-C: KeyboardInterrupt), as if it had arrived now.
-    signal.raise_signal(signum)
+    if stop is not None:
+        signal.raise_signal(signum)
     raise KeyboardInterrupt
 
 

@@ -507,6 +507,10 @@ def _run_pool(todo, keep, workers, timeout=None, stop_signals=None):
         if pending and not stopping:
             feed(start())
 
+    def deadline(worker):
+        # a case stops itself at the timeout (the grace is for its FMU calls); a Task cannot
+        return worker.started + timeout + (0.0 if isinstance(cases[worker.index], Task) else GRACE)
+
     def stop_all(signal_workers):
         nonlocal stopping
         stopping = True
@@ -529,7 +533,7 @@ def _run_pool(todo, keep, workers, timeout=None, stop_signals=None):
             feed(start())
         while any(w.index is not None for w in busy.values()):
             now = time.monotonic()
-            deadlines = [w.started + timeout + GRACE for w in busy.values() if w.index is not None and timeout]
+            deadlines = [deadline(w) for w in busy.values() if w.index is not None and timeout]
             deadlines += [w.kill_at for w in busy.values() if w.index is not None and w.kill_at is not None]
             active = [c for c, w in busy.items() if w.index is not None]
             ready = wait(active + wakeups, timeout=max(0.0, min(deadlines) - now) if deadlines else None)
@@ -573,13 +577,16 @@ def _run_pool(todo, keep, workers, timeout=None, stop_signals=None):
                     continue
                 if worker.kill_at is not None and now >= worker.kill_at:
                     retire(conn, kill=True)      # did not stop when asked: its case is not kept
-                elif timeout and now >= worker.started + timeout + GRACE:
+                elif timeout and now >= deadline(worker):
                     index = worker.index
                     retire(conn, kill=True)
-                    where = "" if isinstance(cases[index], Task) else f" at t = {worker.reached.value:.9g} s"
+                    if isinstance(cases[index], Task):
+                        reason = f"timed out after {timeout:g} s (the worker was killed)"
+                    else:
+                        reason = (f"timed out after {timeout:g} s at t = {worker.reached.value:.9g} s (the worker did "
+                                  f"not stop within {GRACE:g} s more, so it was killed)")
                     yield index, {"status": "failed", "wall_time_s": now - worker.started, "metrics": None,
-                                  "reason": f"timed out after {timeout:g} s{where} (the worker did not stop within "
-                                            f"{GRACE:g} s more, so it was killed)"}
+                                  "reason": reason}
                     replace_if_needed()
     finally:
         for conn in list(busy):   # a Task's outcome is not wanted any more: no need to wait for it
