@@ -23,11 +23,20 @@ def _files(folder):
     return {p.relative_to(folder).as_posix(): p.read_bytes() for p in sorted(folder.rglob("*")) if p.is_file()}
 
 
-def _workers_left():
-    return [pid for pid in children(os.getpid()) if alive(pid)]
+def _children():
+    return {pid for pid in children(os.getpid()) if alive(pid)}
 
 
-def test_parallel_report_is_byte_identical_to_the_serial_one(plant_fmu, controller_fmu, tmp_path, monkeypatch):
+@pytest.fixture
+def no_worker_left():
+    """After the test, no child process of this one that was not there before it (other tests leave some)."""
+    before = _children()
+    yield
+    assert _children() - before == set()
+
+
+def test_parallel_report_is_byte_identical_to_the_serial_one(plant_fmu, controller_fmu, tmp_path, monkeypatch,
+                                                              no_worker_left):
     import matplotlib
 
     tmpdir = tmp_path / "tmp"
@@ -45,7 +54,6 @@ def test_parallel_report_is_byte_identical_to_the_serial_one(plant_fmu, controll
     assert sorted(a) == sorted(b) and len(a) == 2 + 8 + 1 + 9   # json and md, (a) 7 + 1, (b) 1, (c) 7 + 1 + 1
     assert [name for name in a if a[name] != b[name]] == []
     assert [line.split()[2] for line in lines] == ["(a)", "(b)", "(c)"]   # logged in the serial order
-    assert _workers_left() == []
     assert list(tmpdir.iterdir()) == []
 
 
@@ -97,7 +105,7 @@ def test_ctrl_c_during_report_exits_130_and_leaves_nothing(fmu_dir, tmp_path):
 
 # -- generic tasks on the pool -------------------------------------------------------------------------
 
-def test_task_outcomes_values_errors_and_values_that_do_not_pickle():
+def test_task_outcomes_values_errors_and_values_that_do_not_pickle(no_worker_left):
     tasks = [Task(math.sqrt, (4.0,)), Task(math.sqrt, (-1.0,)), Task(threading.Lock), Task(os.getpid), Task(abs, (-3,))]
     out = dict(run_tasks(tasks, workers=2))
     assert sorted(out) == [0, 1, 2, 3, 4]
@@ -108,10 +116,9 @@ def test_task_outcomes_values_errors_and_values_that_do_not_pickle():
     assert out[2]["status"] == "failed" and out[2]["reason"].startswith("its outcome cannot be sent back: TypeError")
     assert out[3]["value"] != os.getpid()          # in another process
     assert out[4]["value"] == 3                    # the worker that could not send a value goes on
-    assert _workers_left() == []
 
 
-def test_a_task_that_hangs_times_out_and_one_that_kills_its_worker_fails_after_a_retry():
+def test_a_task_that_hangs_times_out_and_one_that_kills_its_worker_fails_after_a_retry(no_worker_left):
     started = time.monotonic()
     out = dict(run_tasks([Task(time.sleep, (60,)), Task(os._exit, (3,)), Task(abs, (-2,))], workers=2, timeout=0.5))
     assert time.monotonic() - started < 10
@@ -119,10 +126,9 @@ def test_a_task_that_hangs_times_out_and_one_that_kills_its_worker_fails_after_a
     assert out[1]["status"] == "failed" and \
         out[1]["reason"] == "the worker process died running this task (exit code 3), twice"
     assert out[2]["status"] == "complete" and out[2]["value"] == 2
-    assert _workers_left() == []
 
 
-def test_a_stop_kills_workers_running_tasks_at_once(tmp_path):
+def test_a_stop_kills_workers_running_tasks_at_once(no_worker_left):
     """A Task cannot end early and its outcome is not wanted: its worker is killed, not given the grace."""
     from rover_cosim.signals import StopSignals
     from rover_cosim.supervise import GRACE
@@ -136,7 +142,6 @@ def test_a_stop_kills_workers_running_tasks_at_once(tmp_path):
         killer.wait()
     assert stop.requested and outcomes == []
     assert took < 1 + GRACE / 2, took
-    assert _workers_left() == []
 
 
 def test_workers_must_be_a_positive_integer():
