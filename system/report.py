@@ -8,7 +8,9 @@ Each path I, II, III runs in three configurations:
 
 :func:`run_report` runs them, draws the figures (the paper's Figs. 4-24 for a
 and c, an overview page for every case) and writes ``results.json`` (every
-measured number) and ``REPRODUCTION.md``.  The Markdown is rendered from
+measured number) and ``REPRODUCTION.md``.  The cases, their continuous
+references and figures run on the sweep's worker processes (one per core), with
+the same files, byte for byte, as one after another.  The Markdown is rendered from
 ``results.json`` alone (:func:`render_markdown`), so every number in it comes
 from a run; the tests re-render it and re-run cases to check the committed copy.
 """
