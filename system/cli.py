@@ -260,6 +260,9 @@ def _add_report_parser(sub):
                    help="only this path (repeatable; default: all)")
     p.add_argument("--format", default="png", choices=list(FORMATS), help="figure format (default: png)")
     p.add_argument("--dpi", type=_dpi, default=DEFAULT_DPI, metavar="N", help=f"PNG resolution (default: {DEFAULT_DPI})")
+    p.add_argument("--workers", type=int, metavar="N",
+                   help="processes to run the cases, references and figures on (default: every core; "
+                        "1: one after another in this process); the files are the same either way")
 
 
 def _names(text):
@@ -564,9 +567,13 @@ def _cmd_report(args):
     from .outputs import output_folder
     from .options import REPORT_OUT
 
+    if args.workers is not None and args.workers < 1:
+        raise UsageError(f"rover-cosim report: --workers {args.workers} is out of range: must be an integer >= 1")
     output_folder(args.out, parents=args.out == REPORT_OUT)
     paths = [p for p in PATHS if p in (args.paths or PATHS)]
-    run_report(args.out, paths=paths, fmt=args.format, dpi=args.dpi, log=lambda msg: print(msg, file=sys.stderr))
+    # run_report watches its own signals (it stops its workers, then raises the signal again here)
+    run_report(args.out, paths=paths, fmt=args.format, dpi=args.dpi, workers=args.workers,
+               log=lambda msg: print(msg, file=sys.stderr))
     print(Path(args.out) / REPORT_NAME)
     return EXIT_OK
 

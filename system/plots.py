@@ -482,15 +482,33 @@ def _title(path, number, what, meta):
     return f"{head}\n{config}" if config else head
 
 
+def _style():
+    """matplotlib's own defaults with STYLE on top, whatever this process's rcParams say.
+
+    A figure then does not depend on the process that draws it (``rover-cosim
+    report`` draws in worker processes, which may be spawned afresh) nor on a
+    matplotlibrc or a caller's changes to ``matplotlib.rcParams``.
+    """
+    import matplotlib.pyplot as plt
+
+    return plt.style.context(["default", STYLE])
+
+
 def _save(fig, out, fmt, dpi):
-    """Write a figure; no timestamps, so that the same run gives the same file.
+    """Write a figure atomically; no timestamps, so that the same run gives the same file.
 
     PNGs are reduced to a 256-colour palette (line art loses nothing visible, and
     the files shrink about threefold, which matters for figures kept in git).
+    The file appears whole or not at all (rover_cosim.results.atomic_file: a
+    temporary file beside it, renamed, and removed if anything, Ctrl-C too,
+    stops the writing).
     """
+    from .results import atomic_file
+
     if fmt != "png":
         metadata = {"svg": {"Date": None}, "pdf": {"CreationDate": None}}[fmt]
-        fig.savefig(out, format=fmt, dpi=dpi, metadata=metadata)
+        with atomic_file(out, "wb") as f:
+            fig.savefig(f, format=fmt, dpi=dpi, metadata=metadata)
         return
     import io
     from PIL import Image
@@ -501,7 +519,6 @@ def _save(fig, out, fmt, dpi):
     with Image.open(buffer) as image:
         palette = image.convert("RGB").quantize(colors=256, method=Image.Quantize.MEDIANCUT,
                                                 dither=Image.Dither.NONE)
-    from .results import atomic_file
     with atomic_file(out, "wb") as f:
         palette.save(f, format="png", optimize=True)
 
@@ -586,7 +603,7 @@ def plot_run(run, out_dir, fmt="png", path=None, dpi=DEFAULT_DPI, overview=True,
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
     written = []
-    with plt.rc_context(STYLE):
+    with _style():
         if figures:
             first = FIRST_FIGURE.get(path)
             for i, ((key, what), stem) in enumerate(zip(PANELS, figure_stems(path))):
@@ -689,7 +706,7 @@ def plot_reference(run, reference, out, fmt="png", dpi=DEFAULT_DPI, floor=1e-17)
     bottom = max(floor, top * 10.0 ** -DECADES_SHOWN)   # lower values are drawn at the bottom edge
     round_off = f": all below {ROUND_OFF_M:.0e} m, round-off" if top <= ROUND_OFF_M else ""
     titles = (f"tracking error of each loop{round_off}", f"distance between the two robots{round_off}")
-    with plt.rc_context(STYLE):
+    with _style():
         fig, axes = plt.subplots(2, 1, figsize=REFERENCE_SIZE, sharex=True, layout="constrained")
         for ax, series, ylabel, title in zip(axes, panels, ("tracking error (m)", "distance (m)"), titles):
             for values, style, label in series:
