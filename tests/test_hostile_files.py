@@ -711,7 +711,7 @@ def test_cli_plot_refuses_in_one_line_and_writes_nothing(tmp_path, cli_env, what
         path.with_suffix(".json").write_text(json.dumps({**meta, "path": "../../x"}))
     elif what == "sidecar not an object":
         path.with_suffix(".json").write_text("[1, 2]")
-    out = tmp_path / "a" / "b" / "figs"
+    out = tmp_path / "figs"   # a folder plot may create: the refusal is about the input
     before = files_under(tmp_path)
     p = cli("plot", path, "--out", out, tmpdir=cli_env)
     assert_one_line(p, str(folder))
