@@ -8,7 +8,7 @@ Maths: ``rover_models.control_law``.
 """
 from pythonfmu import DefaultExperiment
 
-from rover_fmi import (CONTROLLER_INPUTS, CONTROLLER_POSE, CONTROLLER_REFERENCE, OUTPUT, PARAMETER,
+from rover_fmi import (CONTROLLER_INPUTS, CONTROLLER_POSE, CONTROLLER_REFERENCE, OUTPUT, PARAMETER, PositionErrors,
                        TableSlave, Var)
 from rover_models import control_law, kinematics
 
@@ -16,7 +16,7 @@ _POSE = CONTROLLER_POSE
 _REFERENCE = CONTROLLER_REFERENCE
 
 
-class IntegralController(TableSlave):
+class IntegralController(PositionErrors, TableSlave):
     author = "rover-cosim"
     description = ("Integral trajectory-tracking controller with 2nd-order steering and 1st-order "
                    "speed reference models (Sharaf, Raheem, Majeed, eq. 12-21)")
@@ -94,11 +94,3 @@ class IntegralController(TableSlave):
     @property
     def v_ref(self):
         return self._rates()[3]
-
-    @property
-    def z1(self):
-        return self.x - self.x_d
-
-    @property
-    def z2(self):
-        return self.y - self.y_d

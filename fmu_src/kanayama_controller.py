@@ -14,15 +14,12 @@ commands are the parameters v_L0, v_R0.  Maths: ``rover_models.kanayama``.
 """
 from pythonfmu import DefaultExperiment
 
-from rover_fmi import (CONTROLLER_INPUTS, CONTROLLER_POSE, CONTROLLER_REFERENCE, OUTPUT, PARAMETER,
-                       TableSlave, Var)
+from rover_fmi import (CONTROLLER_INPUTS, PARAMETER, PositionErrors, ROBOT_PARAMETERS, TRACKING_OUTPUTS, TableSlave,
+                       Var)
 from rover_models import kanayama, kinematics
 
-_POSE = CONTROLLER_POSE
-_REFERENCE = CONTROLLER_REFERENCE
 
-
-class KanayamaController(TableSlave):
+class KanayamaController(PositionErrors, TableSlave):
     author = "rover-cosim"
     description = ("Kanayama et al. 1990 stable tracking controller (the paper's ref. [2]), "
                    "sampled and held over each communication step")
@@ -35,27 +32,7 @@ class KanayamaController(TableSlave):
             "gain on the cross-track error e_y (Kanayama 1990: 6.4e-3 1/cm2 = 64 1/m2)", minimum=0.0),
         Var("K_theta", PARAMETER, kanayama.K_THETA, "1/m",
             "gain on the heading error; 2*sqrt(K_y) is critical damping (Kanayama 1990: 16 1/m)", minimum=0.0),
-        Var("b", PARAMETER, kinematics.WHEEL_BASE, "m", "wheel base", minimum=0.0, exclusive=True),
-        Var("v_max", PARAMETER, kinematics.V_MAX, "m/s", "wheel speed limit; commands are clamped to it",
-            minimum=0.0, exclusive=True),
-        Var("v_L0", PARAMETER, 0.0, "m/s", "left wheel command before the first step"),
-        Var("v_R0", PARAMETER, 0.0, "m/s", "right wheel command before the first step"),
-    ) + CONTROLLER_INPUTS + (
-        Var("v_L_cmd", OUTPUT, unit="m/s", description="left wheel command, held over the step",
-            initial_depends=("v_max", "v_L0")),
-        Var("v_R_cmd", OUTPUT, unit="m/s", description="right wheel command, held over the step",
-            initial_depends=("v_max", "v_R0")),
-        Var("theta_des", OUTPUT, unit="rad", description="reference heading theta_r = atan2(ydot_d, xdot_d)",
-            depends=("xdot_d", "ydot_d")),
-        Var("z1", OUTPUT, unit="m", description="x error x - x_d (as the paper's eq. 9)", depends=("x", "x_d")),
-        Var("z2", OUTPUT, unit="m", description="y error y - y_d (as the paper's eq. 9)", depends=("y", "y_d")),
-        Var("e_x", OUTPUT, unit="m", description="along-track error in the robot frame",
-            depends=("x_d", "y_d", "xdot_d", "ydot_d") + _POSE),
-        Var("e_y", OUTPUT, unit="m", description="cross-track error in the robot frame",
-            depends=("x_d", "y_d", "xdot_d", "ydot_d") + _POSE),
-        Var("e_theta", OUTPUT, unit="rad", description="heading error wrap(theta_r - theta)",
-            depends=("xdot_d", "ydot_d", "theta")),
-    )
+    ) + ROBOT_PARAMETERS + CONTROLLER_INPUTS + TRACKING_OUTPUTS
 
     def initialize(self):
         self.v_L_cmd = kinematics.saturate(self.v_L0, self.v_max)
@@ -73,14 +50,6 @@ class KanayamaController(TableSlave):
     @property
     def theta_des(self):
         return kanayama.reference_posture(self.xdot_d, self.ydot_d, self.xddot_d, self.yddot_d)[0]
-
-    @property
-    def z1(self):
-        return self.x - self.x_d
-
-    @property
-    def z2(self):
-        return self.y - self.y_d
 
     @property
     def e_x(self):

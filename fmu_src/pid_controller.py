@@ -14,14 +14,12 @@ declared).  Before the first step the commands are v_L0, v_R0 (clamped).
 """
 from pythonfmu import DefaultExperiment
 
-from rover_fmi import CONTROLLER_INPUTS, CONTROLLER_POSE, OUTPUT, PARAMETER, TableSlave, Var
+from rover_fmi import (CONTROLLER_INPUTS, OUTPUT, PARAMETER, PositionErrors, ROBOT_PARAMETERS,
+                       TRACKING_OUTPUTS, TableSlave, Var)
 from rover_models import kinematics, pid
 
-_POSE = CONTROLLER_POSE
-_ERRORS = ("x_d", "y_d", "xdot_d", "ydot_d") + _POSE
 
-
-class PIDController(TableSlave):
+class PIDController(PositionErrors, TableSlave):
     author = "rover-cosim"
     description = ("PID trajectory tracking with feed-forward and conditional-integration anti-windup "
                    "(a standard form after Hazry et al. 2006, the paper's ref. [3]), sampled and held")
@@ -39,24 +37,7 @@ class PIDController(TableSlave):
             minimum=0.0),
         Var("Kd_y", PARAMETER, pid.KD_Y, "1/m", "cross-track derivative gain, on sin(e_theta) = de_y/ds",
             minimum=0.0),
-        Var("b", PARAMETER, kinematics.WHEEL_BASE, "m", "wheel base", minimum=0.0, exclusive=True),
-        Var("v_max", PARAMETER, kinematics.V_MAX, "m/s", "wheel speed limit; commands are clamped to it",
-            minimum=0.0, exclusive=True),
-        Var("v_L0", PARAMETER, 0.0, "m/s", "left wheel command before the first step"),
-        Var("v_R0", PARAMETER, 0.0, "m/s", "right wheel command before the first step"),
-    ) + CONTROLLER_INPUTS + (
-        Var("v_L_cmd", OUTPUT, unit="m/s", description="left wheel command, held over the step",
-            initial_depends=("v_max", "v_L0")),
-        Var("v_R_cmd", OUTPUT, unit="m/s", description="right wheel command, held over the step",
-            initial_depends=("v_max", "v_R0")),
-        Var("theta_des", OUTPUT, unit="rad", description="reference heading theta_r = atan2(ydot_d, xdot_d)",
-            depends=("xdot_d", "ydot_d")),
-        Var("z1", OUTPUT, unit="m", description="x error x - x_d (as the paper's eq. 9)", depends=("x", "x_d")),
-        Var("z2", OUTPUT, unit="m", description="y error y - y_d (as the paper's eq. 9)", depends=("y", "y_d")),
-        Var("e_x", OUTPUT, unit="m", description="along-track error in the robot frame", depends=_ERRORS),
-        Var("e_y", OUTPUT, unit="m", description="cross-track error in the robot frame", depends=_ERRORS),
-        Var("e_theta", OUTPUT, unit="rad", description="heading error wrap(theta_r - theta)",
-            depends=("xdot_d", "ydot_d", "theta")),
+    ) + ROBOT_PARAMETERS + CONTROLLER_INPUTS + TRACKING_OUTPUTS + (
         Var("xi_x", OUTPUT, unit="m.s", description="integral of e_x over time (state)"),
         Var("xi_y", OUTPUT, unit="m2", description="integral of e_y over the distance travelled by the reference (state)"),
     )
@@ -80,14 +61,6 @@ class PIDController(TableSlave):
     @property
     def theta_des(self):
         return self._errors()[0]
-
-    @property
-    def z1(self):
-        return self.x - self.x_d
-
-    @property
-    def z2(self):
-        return self.y - self.y_d
 
     @property
     def e_x(self):

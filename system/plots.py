@@ -31,7 +31,6 @@ Conventions, the same in every figure:
 """
 import json
 import math
-import os
 import re
 from pathlib import Path
 

@@ -16,7 +16,6 @@ from a run; the tests re-render it and re-run cases to check the committed copy.
 """
 import json
 import math
-import os
 from dataclasses import dataclass, field
 from pathlib import Path
 

@@ -428,7 +428,7 @@ def run_case(case, progress=None, cache=None, sink=None, stop=None, on_chunk=Non
 # -- scenarios: the disturbances the benchmark runs every controller through ---------------
 
 
-from .scenarios import SCENARIO_BY_NAME, SCENARIOS, Scenario  # noqa: E402,F401  (data, kept light)
+from .scenarios import SCENARIO_BY_NAME, SCENARIOS, Scenario  # noqa: E402,F401  (data, kept light; re-exported)
 
 
 def scenario_named(name):

@@ -287,3 +287,49 @@ CONTROLLER_INPUTS = (
 #: Names of the reference inputs and of the measured-pose inputs of the contract.
 CONTROLLER_REFERENCE = tuple(v.name for v in CONTROLLER_INPUTS[:6])
 CONTROLLER_POSE = tuple(v.name for v in CONTROLLER_INPUTS[6:])
+
+
+def _robot_and_tracking():
+    from rover_models import kinematics
+
+    robot = (
+        Var("b", PARAMETER, kinematics.WHEEL_BASE, "m", "wheel base", minimum=0.0, exclusive=True),
+        Var("v_max", PARAMETER, kinematics.V_MAX, "m/s", "wheel speed limit; commands are clamped to it",
+            minimum=0.0, exclusive=True),
+        Var("v_L0", PARAMETER, 0.0, "m/s", "left wheel command before the first step"),
+        Var("v_R0", PARAMETER, 0.0, "m/s", "right wheel command before the first step"),
+    )
+    errors = CONTROLLER_REFERENCE[:4] + CONTROLLER_POSE
+    tracking = (
+        Var("v_L_cmd", OUTPUT, unit="m/s", description="left wheel command, held over the step",
+            initial_depends=("v_max", "v_L0")),
+        Var("v_R_cmd", OUTPUT, unit="m/s", description="right wheel command, held over the step",
+            initial_depends=("v_max", "v_R0")),
+        Var("theta_des", OUTPUT, unit="rad", description="reference heading theta_r = atan2(ydot_d, xdot_d)",
+            depends=("xdot_d", "ydot_d")),
+        Var("z1", OUTPUT, unit="m", description="x error x - x_d (as the paper's eq. 9)", depends=("x", "x_d")),
+        Var("z2", OUTPUT, unit="m", description="y error y - y_d (as the paper's eq. 9)", depends=("y", "y_d")),
+        Var("e_x", OUTPUT, unit="m", description="along-track error in the robot frame", depends=errors),
+        Var("e_y", OUTPUT, unit="m", description="cross-track error in the robot frame", depends=errors),
+        Var("e_theta", OUTPUT, unit="rad", description="heading error wrap(theta_r - theta)",
+            depends=("xdot_d", "ydot_d", "theta")),
+    )
+    return robot, tracking
+
+
+#: The swap-in controllers' table rows after their own gains: the robot they assume and
+#: their commands before the first step (parameters), and, after CONTROLLER_INPUTS, the
+#: held commands and the tracking diagnostics in the robot frame (outputs).
+ROBOT_PARAMETERS, TRACKING_OUTPUTS = _robot_and_tracking()
+
+
+class PositionErrors:
+    """The paper's position errors (eq. 9) as outputs, from the current inputs: z1 = x - x_d, z2 = y - y_d."""
+
+    @property
+    def z1(self):
+        return self.x - self.x_d
+
+    @property
+    def z2(self):
+        return self.y - self.y_d
