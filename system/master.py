@@ -152,15 +152,26 @@ def interval_steps(output_interval, h):
 
 
 class ArraySink:
-    """Recorded rows kept in memory, in blocks (nothing is allocated for rows not yet recorded)."""
+    """Recorded rows kept in memory.
+
+    With a ``capacity`` (the rows a run will record) whose array takes at most
+    PREALLOCATE bytes, one array of that size; otherwise blocks of BLOCK rows,
+    joined at the end (nothing is allocated for rows not yet recorded, so a run
+    that could never finish does not ask for petabytes up front).
+    """
 
     BLOCK = 4096
+    PREALLOCATE = 1 << 30
 
-    def __init__(self):
+    def __init__(self, capacity=None):
         self._blocks, self._block, self._n, self.rows, self.last = [], None, 0, 0, None
+        self._capacity = capacity
 
     def open(self, columns):
         self._width = len(columns)
+        if self._capacity is not None and self._capacity * self._width * 8 <= self.PREALLOCATE:
+            self._block = np.empty((self._capacity, self._width))
+            self._blocks.append(self._block)
 
     def append(self, values):
         if self._block is None or self._n == len(self._block):
@@ -318,7 +329,8 @@ class Master:
         comps = self._create()
         try:
             return self._run(comps, n, m, start_time, stop_time, step, algorithm, monitor, progress,
-                             sink if sink is not None else ArraySink(), stop, on_chunk, (deadline, timeout))
+                             sink if sink is not None else ArraySink(capacity=n // m + 2), stop, on_chunk,
+                             (deadline, timeout))
         finally:
             for comp in reversed(list(comps.values())):
                 comp.close()
