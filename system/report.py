@@ -541,7 +541,7 @@ def render_markdown(results):
     add("Regenerate everything on this page (figures, `results.json`, this file) with:")
     add("")
     add("```sh")
-    add("rover-cosim report            # writes docs/reproduction/ (under a minute on 2 cores)")
+    add("rover-cosim report            # writes docs/reproduction/ (about 12 s on 2 quiet cores)")
     add("```")
     add("")
     add(f"rover-cosim {results['rover_cosim_version']}; FMI 2.0 co-simulation FMUs on a fixed-step "
