@@ -69,3 +69,21 @@ def alive(pid):
     except OSError:
         return False
     return state != "Z"
+
+
+#: Environment variable that marks the processes a test starts (and their children), to find leftovers.
+MARK = "ROVER_SWEEP_TEST_MARK"
+
+
+def marked(mark):
+    """Live processes whose environment carries ``MARK=mark``."""
+    import psutil
+
+    found = []
+    for proc in psutil.process_iter():
+        try:
+            if proc.environ().get(MARK) == mark:
+                found.append(proc)
+        except (psutil.AccessDenied, psutil.NoSuchProcess, psutil.ZombieProcess):
+            pass
+    return found

@@ -19,7 +19,7 @@ from pathlib import Path
 
 import pytest
 
-from processes import alive, children, lines_in, part_file, start, wait_until
+from processes import children, lines_in, marked, part_file, start, wait_until
 
 GRACE = 5.0   # rover_cosim.supervise.GRACE
 
@@ -249,19 +249,6 @@ def _sweep_env(tmp_path):
     return {**os.environ, "TMPDIR": str(tmpdir), "ROVER_SWEEP_TEST_MARK": mark}, mark
 
 
-def _marked(mark):
-    import psutil
-
-    found = []
-    for proc in psutil.process_iter():
-        try:
-            if proc.environ().get("ROVER_SWEEP_TEST_MARK") == mark:
-                found.append(proc)
-        except (psutil.AccessDenied, psutil.NoSuchProcess, psutil.ZombieProcess):
-            pass
-    return found
-
-
 def test_sigterm_to_a_sweep_whose_case_hangs_leaves_no_process(tmp_path, plant_fmu, faulty_fmu):
     env, mark = _sweep_env(tmp_path)
     out = tmp_path / "s"
@@ -274,7 +261,7 @@ def test_sigterm_to_a_sweep_whose_case_hangs_leaves_no_process(tmp_path, plant_f
     _, err = _finish(proc)
     assert proc.returncode == 143, err
     assert _last_line(err).startswith("rover-cosim: interrupted (SIGTERM): 2 of 3 cases done")
-    wait_until(lambda: not _marked(mark), "no sweep process left", patience=30)
+    wait_until(lambda: not marked(mark), "no sweep process left", patience=30)
     assert list(Path(env["TMPDIR"]).iterdir()) == []
 
 
@@ -290,7 +277,7 @@ def test_a_sweep_case_that_hangs_times_out_and_the_rest_complete(tmp_path, plant
     rows = read_summary(out / "summary.csv")
     assert [r["status"] for r in rows] == ["complete", "failed", "complete"]
     assert rows[1]["reason"].startswith("timed out after 1 s at t = 0.1 s (the worker did not stop within")
-    assert not _marked(mark)
+    assert not marked(mark)
     assert list(Path(env["TMPDIR"]).iterdir()) == []
 
 

@@ -10,6 +10,7 @@ import uuid
 
 import pytest
 
+from processes import marked
 from rover_cosim.scenario import ConfigError, RunConfig, prepare, run_case
 from rover_cosim.sweep import METRICS, parse_grid, parse_paths, plan, read_summary, run_sweep
 
@@ -35,24 +36,11 @@ def _marked_env(tmp_path):
     return {**os.environ, "TMPDIR": str(tmpdir), "ROVER_SWEEP_TEST_MARK": mark}, tmpdir, mark
 
 
-def _processes_with(mark):
-    import psutil
-
-    found = []
-    for proc in psutil.process_iter():
-        try:
-            if proc.environ().get("ROVER_SWEEP_TEST_MARK") == mark:
-                found.append(proc)
-        except (psutil.AccessDenied, psutil.NoSuchProcess, psutil.ZombieProcess):
-            pass
-    return found
-
-
 def _assert_no_leftovers(mark, what, timeout=30):
     deadline = time.monotonic() + timeout
-    while _processes_with(mark) and time.monotonic() < deadline:
+    while marked(mark) and time.monotonic() < deadline:
         time.sleep(0.2)
-    left = _processes_with(mark)
+    left = marked(mark)
     assert not left, f"{what}: processes left behind: {[p.cmdline() for p in left]}"
 
 
