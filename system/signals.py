@@ -31,6 +31,7 @@ import os
 import signal
 import socket
 import threading
+import time
 
 #: The signals that stop a run, and the exit status each gives (128 + number).
 STOP_SIGNALS = (signal.SIGINT, signal.SIGTERM, signal.SIGHUP)
@@ -323,3 +324,20 @@ def _alive(pid):
             return f.read().rpartition(b")")[2].split()[0] != b"Z"
     except OSError:
         return False
+
+
+def stop_arrives(stop_signals, patience=2.0):
+    """Whether ``stop_signals`` holds a stop request, or one arrives within ``patience`` seconds.
+
+    For code that has just seen something fail that a stop makes fail (a
+    child process gone, a cluster's tasks cancelled): a signal sent to the
+    whole process group reaches the children too, and they may fail of it
+    before this process has run its own handler.  Without ``stop_signals``
+    there is nothing to wait for: False.
+    """
+    if stop_signals is None:
+        return False
+    deadline = time.monotonic() + patience
+    while not stop_signals.requested and time.monotonic() < deadline:
+        time.sleep(0.02)
+    return stop_signals.requested

@@ -296,3 +296,32 @@ def test_a_stop_while_figures_are_drawn(tmp_path, long_results, signum, target, 
     wait_until(lambda: any(figures.iterdir()), "the first figure written", proc)
     took, _, err = _stop(proc, signum, target)
     _check_stopped(proc, took, err, code, name, mark)
+
+
+# -- a case Dask cancelled -------------------------------------------------------------------------------
+
+
+def test_a_case_dask_cancelled_is_the_stop_when_one_arrives_else_a_failed_row():
+    """Ctrl-C to the group reaches a LocalCluster's workers too: the scheduler cancels their cases, and a
+    future can be done *because* it was cancelled before the sweep reads its own signal.  Such a future is
+    the stop (the sweep then writes its summary), never an exception out of the backend; cancelled with no
+    stop, it is a failed row that is not cached."""
+    _need_dask()
+    from distributed import Client, LocalCluster
+
+    from rover_cosim.signals import StopSignals
+    from rover_cosim.sweep.dask_backend import _taken
+
+    with LocalCluster(n_workers=1, threads_per_worker=1, processes=False, dashboard_address=":0") as cluster, \
+            Client(cluster) as client:
+        # a resource no worker has: the case waits and never runs, so nothing is left running to close
+        future = client.submit(time.sleep, 60, pure=False, resources={"absent": 1})
+        client.cancel([future])
+        wait_until(future.cancelled, "the case cancelled", patience=30)
+        row = _taken(future, None)
+        assert row["status"] == "failed" and row["transient"], row
+        assert row["reason"].startswith("the Dask scheduler cancelled the case:"), row
+        with StopSignals() as stop:
+            os.kill(os.getpid(), signal.SIGINT)   # recorded, not raised (raising=False)
+            wait_until(lambda: stop.requested, "the signal recorded", patience=5)
+            assert _taken(future, stop) is None

@@ -20,6 +20,7 @@ from .. import __version__
 from ..components import FMUError
 from ..results import sha256, write_atomic
 from ..scenario import ConfigError
+from ..signals import stop_arrives
 from .execute import _LOCK, _STATE, _VERIFIED, _quiet_fmus, close_cache, run_point
 
 
@@ -274,11 +275,14 @@ def _run_dask(todo, keep, plan_, address, workers, client=None, timeout=None, st
                 except BaseException as exc:
                     # Ctrl-C to the whole process group also stops a LocalCluster's workers, and Dask
                     # then forgets their futures ("already forgotten") before this loop reads the signal
-                    if _cancelled(exc) and _stop_arrives(stop_signals):
+                    if _cancelled(exc) and stop_arrives(stop_signals):
                         return
                     raise
                 for future in done:
-                    yield futures.pop(future), _outcome(future.exception, future.result)
+                    outcome = _taken(future, stop_signals)
+                    if outcome is None:   # cancelled by the stop: the stop is the news
+                        return
+                    yield futures.pop(future), outcome
                 if stop_signals is not None and stop_signals.requested:
                     for future in list(futures):
                         if future.status == "finished":
@@ -295,6 +299,25 @@ def _run_dask(todo, keep, plan_, address, workers, client=None, timeout=None, st
             _close_dask(client, cluster, quick=not finished)
 
 
+def _taken(future, stop_signals):
+    """The outcome of a finished ``future``; None if it was cancelled by a stop that is arriving.
+
+    Ctrl-C to the whole process group reaches a LocalCluster's workers too; the
+    scheduler then cancels their tasks, and a future can be *done* because it was
+    cancelled, before this process has read its own signal.  Cancelled without a
+    stop (the scheduler gave up on it), it is a failed row that is not cached.
+    """
+    try:
+        return _outcome(future.exception, future.result)
+    except BaseException as exc:
+        if not _cancelled(exc):
+            raise
+        if stop_arrives(stop_signals):
+            return None
+        return {"status": "failed", "reason": f"the Dask scheduler cancelled the case: {exc}",
+                "wall_time_s": float("nan"), "metrics": None, "transient": True}
+
+
 def _cancelled(exc):
     """Whether ``exc`` is Dask saying that futures were cancelled (distributed's FuturesCancelledError)."""
     import asyncio
@@ -302,16 +325,6 @@ def _cancelled(exc):
 
     return isinstance(exc, (asyncio.CancelledError, concurrent.futures.CancelledError)) \
         or type(exc).__name__ == "FuturesCancelledError"
-
-
-def _stop_arrives(stop_signals, patience=2.0):
-    """Whether a stop is requested, or is within ``patience`` seconds (the signal that cancelled the futures)."""
-    if stop_signals is None:
-        return False
-    deadline = time.monotonic() + patience
-    while not stop_signals.requested and time.monotonic() < deadline:
-        time.sleep(0.02)
-    return stop_signals.requested
 
 
 def _close_dask(client, cluster, quick=False):

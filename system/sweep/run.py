@@ -76,7 +76,7 @@ def run_sweep(plan_, out_dir, workers=None, dask=None, keep_results=False, clien
 
 def _run_sweep(plan_, out_dir, cache_dir, results_dir, workers, dask, keep_results, client, progress, timeout,
                stop_signals, schema, log):
-    from ..signals import Interrupted, describe
+    from ..signals import Interrupted, describe, stop_arrives
     damaged = []
 
     workers = _workers(workers)
@@ -172,6 +172,13 @@ def _run_sweep(plan_, out_dir, cache_dir, results_dir, workers, dask, keep_resul
         interrupted = interrupted or (stop_signals is not None and stop_signals.requested)
     except Interrupted as exc:    # raised where the sweep was (the command line's StopSignals)
         interrupted, signum = True, exc.signum
+    except Exception:
+        # A stop to the whole process group also reaches the backend's workers, and the backend can fail of
+        # that (a LocalCluster's worker gone mid-call) before this process reads its own signal: then the
+        # failure is the stop, and the cases finished so far are summarised like any stop's.
+        if not stop_arrives(stop_signals):
+            raise
+        interrupted = True
     finally:
         if own_signals is not None:
             own_signals.__exit__(None, None, None)
