@@ -20,9 +20,6 @@ from rover_cosim_build import build_fmus
 #: the same parametrization, the same command on a shorter run).  A test id here, or a prefix of one, names
 #: it.  ``pytest -m slow`` runs them (and the docs' slow commands); ``pytest -m "slow or not slow"`` runs all.
 SLOW = (
-    # flaky under the two-process suite (a defect, not fixed yet): Ctrl-C to the group while a LocalCluster's
-    # case never returns sometimes leaves no summary.csv
-    "tests/test_hostile_stop.py::test_a_stop_while_a_case_never_returns[Ctrl-C to the group-dask local]",
     "tests/test_benchmark.py::test_benchmark_command_on_dask_writes_the_same_bytes_as_the_local_pool",
     "tests/test_contract.py::test_export_refuses_feed_through_on_the_commands_declared_or_not",
     "tests/test_csv_path.py::test_omsimulator_runs_the_table_export_like_our_jacobi_master",
