@@ -24,7 +24,20 @@ def _files(folder):
 
 
 def _children():
-    return {pid for pid in children(os.getpid()) if alive(pid)}
+    """This process's live children but multiprocessing's resource tracker: the first pool that spawns its
+    workers (it does when this process has other threads) starts the tracker, which lives as long as this
+    process, as in any program that uses multiprocessing."""
+    from multiprocessing import resource_tracker
+
+    tracker = getattr(resource_tracker._resource_tracker, "_pid", None)
+    return {pid for pid in children(os.getpid()) if alive(pid) and pid != tracker}
+
+
+def _command_line(pid):
+    try:
+        return Path(f"/proc/{pid}/cmdline").read_bytes().replace(b"\0", b" ").decode(errors="replace")
+    except OSError:
+        return "(gone)"
 
 
 @pytest.fixture
@@ -32,7 +45,8 @@ def no_worker_left():
     """After the test, no child process of this one that was not there before it (other tests leave some)."""
     before = _children()
     yield
-    assert _children() - before == set()
+    left = _children() - before
+    assert left == set(), {pid: _command_line(pid) for pid in left}
 
 
 def test_parallel_report_is_byte_identical_to_the_serial_one(plant_fmu, controller_fmu, tmp_path, monkeypatch,
