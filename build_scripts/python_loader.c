@@ -315,16 +315,28 @@ static Instance *reuse(const char *name, fmi2Type type, const char *guid, const 
     return self;
 }
 
-/* At unload: free the idle instances, while their Python still runs (a Python host
- * finalizes its interpreter before the libraries' destructors run at exit). */
+/* At unload: free the idle instances, if this thread may call into Python now.
+ *
+ * This runs as the library's destructor, inside dlclose, which holds the dynamic
+ * linker's lock.  Freeing an instance runs Python and needs the GIL, and a thread
+ * that holds the GIL may be waiting for that very lock: Python imports an extension
+ * module with dlopen while holding the GIL.  A C host that unloads one FMU while
+ * another thread of it instantiates another (pythonfmu imports the model's modules)
+ * deadlocked so (tests/test_c_host.py, the threads tests).  So only a thread that
+ * already holds the GIL frees them: a Python host, which unloads through ctypes
+ * without releasing it.  In any other thread they are left as they are: Python
+ * objects that nothing will call again (pythonfmu's binary, unloaded below, keeps no
+ * pointer into them, nor they into it), at most MAX_IDLE per load of this library.
+ * After Python has finished (a Python host at exit) nothing can be freed either. */
 static void free_idle(void) {
     int (*is_initialized)(void) = (int (*)(void))dlsym(RTLD_DEFAULT, "Py_IsInitialized");
-    int alive = real_library && is_initialized && is_initialized();
+    int (*holds_gil)(void) = (int (*)(void))dlsym(RTLD_DEFAULT, "PyGILState_Check");
+    int may_free = real_library && is_initialized && is_initialized() && holds_gil && holds_gil();
     while (idle) {
         Instance *self = idle;
         idle = self->next;
-        if (!alive)
-            self->real = NULL; /* Python is gone: nothing can be freed safely; the process is ending */
+        if (!may_free)
+            self->real = NULL; /* not freed: see above */
         destroy(self);
     }
     idle_count = 0;

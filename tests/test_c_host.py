@@ -451,3 +451,20 @@ def test_instantiating_and_freeing_1000_times_keeps_memory_bounded(threads_host,
 
 if os.name != "posix" or sys.platform != "linux":  # pragma: no cover
     pytest.skip("the loader is for Linux", allow_module_level=True)
+
+
+def test_unloading_an_fmu_never_waits_for_pythons_gil(threads_host, fmu_dir, tmp_path):
+    """dlclose runs the loader's destructor under the dynamic linker's lock; a thread that holds the GIL may be
+    waiting for that lock (Python's import of an extension module dlopens with the GIL held).  An unload that
+    needed the GIL then deadlocked a threaded host: one thread unloading an FMU, another instantiating one
+    (seen: the threads test above hung).  So the unload must finish while another thread holds the GIL; the
+    freed instances the loader keeps idle are then left to the process instead of freed."""
+    job = tmp_path / "loop.txt"
+    job.write_text(figure3_job(fmu_dir / "RoverPlant.fmu", fmu_dir / "IntegralController.fmu",
+                               fmu_dir / "TrajectorySource.fmu",
+                               {inst: tmp_path / inst for inst in ("trajectory", "controller", "plant")},
+                               stop_time=0.01))
+    p = subprocess.run([str(threads_host), "unload-holding-gil", str(job)], capture_output=True, text=True,
+                       env=CLEAN_ENV, timeout=120)
+    assert p.stdout.splitlines()[-1:] == ["unloaded while the GIL was held"], (p.returncode, p.stdout, p.stderr[-2000:])
+    assert p.returncode == 0, p.stderr[-2000:]

@@ -10,6 +10,8 @@
  *   env -i ./fmi2_threads sequential JOB.txt [JOB.txt ...]   the same jobs, one after another
  *   env -i ./fmi2_threads cycles=K   JOB.txt                 the job K times in one thread: prints
  *                                                             the resident set size as it goes
+ *   env -i ./fmi2_threads unload-holding-gil JOB.txt         the job, then its binaries unloaded by a
+ *                                                             thread while this one holds Python's GIL
  *
  * A job file is a list of lines (blank lines and '#' comments are skipped):
  *
@@ -36,16 +38,26 @@
  * "cycles=K" keeps the binaries loaded, runs the job K times, and prints
  * "cycle C rss_kib R" after cycles 1, 2, 5, 10, 20, 50, 100, 200, ... and K;
  * every cycle's results must equal the first's, bit for bit.
- * FMU log messages go to stderr.  Exit status: 0 ok, 1 an FMI call failed,
- * 2 bad arguments or job file.
+ * "unload-holding-gil" runs the job (its instances are freed, which keeps them
+ * idle in the loader), takes the GIL of the Python the FMUs started, and has
+ * another thread dlclose the binaries: it prints "unloaded while the GIL was held"
+ * if that thread returns within 20 s, else "unloading waited for the GIL" (exit 1;
+ * the GIL is then released, so that the unload can finish).  A thread that holds
+ * the GIL may itself be waiting for the dynamic linker's lock, which dlclose holds
+ * (Python's import of an extension module), so an unload that waits for the GIL
+ * can deadlock a threaded host.
+ * FMU log messages go to stderr.  Exit status: 0 ok, 1 an FMI call failed (or the
+ * unload waited), 2 bad arguments or job file.
  */
 #define _GNU_SOURCE
 #include <dlfcn.h>
 #include <pthread.h>
 #include <stdarg.h>
+#include <errno.h>
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
+#include <time.h>
 #include <unistd.h>
 
 typedef void *fmi2Component;
@@ -377,9 +389,44 @@ static int print_results(Job *jobs, int njobs) {
     return status;
 }
 
+static void *unload_thread(void *arg) {
+    unload((Job *)arg);
+    return NULL;
+}
+
+/* See "unload-holding-gil" above. */
+static int unload_holding_gil(Job *job) {
+    if (!load(job) || !simulate(job, 0))
+        return print_results(job, 1);
+    int (*ensure)(void) = (int (*)(void))dlsym(RTLD_DEFAULT, "PyGILState_Ensure");
+    void (*release)(int) = (void (*)(int))dlsym(RTLD_DEFAULT, "PyGILState_Release");
+    if (!ensure || !release) {
+        fprintf(stderr, "fmi2_threads: the FMUs started no Python (no PyGILState_Ensure in the process)\n");
+        return 1;
+    }
+    int state = ensure();
+    pthread_t thread;
+    if (pthread_create(&thread, NULL, unload_thread, job) != 0) {
+        fprintf(stderr, "fmi2_threads: cannot start a thread\n");
+        return 1;
+    }
+    struct timespec deadline;
+    clock_gettime(CLOCK_REALTIME, &deadline);
+    deadline.tv_sec += 20;
+    int waited = pthread_timedjoin_np(thread, NULL, &deadline) == ETIMEDOUT;
+    printf("%s\n", waited ? "unloading waited for the GIL" : "unloaded while the GIL was held");
+    fflush(stdout);
+    release(state);
+    if (waited)
+        pthread_join(thread, NULL);
+    for (int i = 0; i < job->ncomps; ++i)
+        job->comps[i].lib = NULL; /* unloaded */
+    return waited;
+}
+
 int main(int argc, char **argv) {
     if (argc < 3) {
-        fprintf(stderr, "usage: %s parallel|sequential|cycles=K JOB.txt [JOB.txt ...]\n", argv[0]);
+        fprintf(stderr, "usage: %s parallel|sequential|cycles=K|unload-holding-gil JOB.txt [JOB.txt ...]\n", argv[0]);
         return 2;
     }
     int njobs = argc - 2;
@@ -444,6 +491,9 @@ int main(int argc, char **argv) {
         unload(job);
         return status;
     }
-    fprintf(stderr, "fmi2_threads: unknown mode %s (want parallel, sequential or cycles=K with one job)\n", argv[1]);
+    if (strcmp(argv[1], "unload-holding-gil") == 0 && njobs == 1)
+        return unload_holding_gil(&jobs[0]);
+    fprintf(stderr, "fmi2_threads: unknown mode %s (want parallel, sequential, cycles=K or unload-holding-gil "
+            "with one job)\n", argv[1]);
     return 2;
 }
