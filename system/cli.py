@@ -987,19 +987,21 @@ def _dispatch(args):
     """
     import threading
 
-    from .signals import StopSignals
+    from .signals import Interrupted, StopSignals, active
 
     if threading.current_thread() is not threading.main_thread():
         return COMMANDS[args.command](args)
+    before = active()   # entry()'s record-only watch, which saw the start of the process
     with StopSignals(raising=True) as stop:
         _STOP["signals"] = stop
         try:
+            if before is not None and before.requested:   # stopped before the command began
+                raise Interrupted(before.first)
             return COMMANDS[args.command](args)
         except Exception:
             # a stop raised inside code it then made fail (an FMU's Python, raising out of fmi2Instantiate,
             # comes back as "cannot instantiate"): the stop is what happened
             if stop.requested:
-                from .signals import Interrupted
                 raise Interrupted(stop.first) from None
             raise
         finally:
@@ -1127,9 +1129,13 @@ def entry():
     """
     import signal
 
-    from .signals import STOP_SIGNALS, adopt_orphans
+    from .signals import STOP_SIGNALS, StopSignals, adopt_orphans
 
     adopt_orphans()
+    # Signals are recorded, never raised, around the command's own watch (_dispatch), for the life of the
+    # process (it ends in os._exit below): one that arrives once the outcome is decided (a Ctrl-C repeated
+    # after the run has been stopped and reported) changes nothing; one before the watch begins stops it.
+    StopSignals().__enter__()
     code = main()
     for s in STOP_SIGNALS:   # the outcome is decided: a late signal changes nothing
         signal.signal(s, signal.SIG_IGN)
