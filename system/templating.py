@@ -1,6 +1,6 @@
 """Generated prose: Jinja2 templates beside their modules, filled from a context of numbers.
 
-A report module (``report.py``, later ``benchmark.py``) computes a context dict
+A report module (``report.py``, ``benchmark_report.py``) computes a context dict
 from its results: the values, already selected, and the small facts and
 choices that are logic, under names that say what they are.  The sentences are
 in ``system/templates/NAME.j2`` (package data, read with
@@ -19,7 +19,10 @@ by :func:`render`.  One :class:`jinja2.Environment` serves every template:
 The formats are the project's, as filters: ``{{ r.max_error_m | m }}``,
 ``{{ r.saturated_fraction | pct }}``, ``{{ flag | yes }}``, ``{{ v | g }}``,
 ``{{ v | fmt(".5f") }}`` (any Python format spec), ``{{ t | ms(".2f") }}``
-(seconds shown in ms), ``{{ names | and_list }}``, ``{{ items | plural }}``.
+(seconds shown in ms), ``{{ d | mm(".2f") }}``, ``{{ d | cm }}`` (metres shown in mm, cm),
+``{{ f | share }}`` (a percentage that says "< 0.1 %" rather than round a non-zero share to 0),
+``{{ ratio | times }}``, ``{{ names | and_list }}``, ``{{ items | plural }}``, ``{{ name | capital }}``
+and ``{{ v | repr }}`` (a value as Python writes it, for code on the page).
 """
 import functools
 from importlib import resources
@@ -62,6 +65,39 @@ def ms(seconds, spec="g"):
     return f"{1e3 * seconds:{spec}} ms"
 
 
+def mm(metres, spec="g"):
+    """A length in metres, shown in millimetres (the number only): ``mm(0.005)`` is "5"."""
+    return f"{1e3 * metres:{spec}}"
+
+
+def cm(metres, spec="g"):
+    """A length in metres, shown in centimetres (the number only): ``cm(0.01)`` is "1"."""
+    return f"{1e2 * metres:{spec}}"
+
+
+def share(fraction):
+    """A share of the steps or of a lap as in the tables: "4.0 %", "< 0.1 %" when it is not 0 but rounds to it."""
+    if 0 < fraction < 0.0005:
+        return "< 0.1 %"
+    return pct(fraction)
+
+
+def times(ratio):
+    """A ratio: "1.81×", "143×"; 1000 and above in scientific notation, "1.1e+03×"."""
+    return f"{ratio:.3g}×" if ratio < 1000 else f"{ratio:.1e}×"
+
+
+def capital(text):
+    """``text`` with its first letter a capital (the rest as it is, unlike Jinja's ``capitalize``)."""
+    text = str(text)
+    return text[:1].upper() + text[1:]
+
+
+def python_repr(value):
+    """``value`` as Python writes it (``repr``): for values in code shown on the page, such as 20.0."""
+    return repr(value)
+
+
 def and_list(items):
     """"a", "a and b", "a, b and c" (each item as text)."""
     items = [str(i) for i in items]
@@ -76,7 +112,8 @@ def plural(items, suffix="s"):
     return suffix if count > 1 else ""
 
 
-FILTERS = {"m": m, "pct": pct, "yes": yes, "g": g, "fmt": fmt, "ms": ms, "and_list": and_list, "plural": plural}
+FILTERS = {"m": m, "pct": pct, "yes": yes, "g": g, "fmt": fmt, "ms": ms, "mm": mm, "cm": cm, "share": share,
+           "times": times, "capital": capital, "repr": python_repr, "and_list": and_list, "plural": plural}
 
 
 # -- the environment -------------------------------------------------------------------------------

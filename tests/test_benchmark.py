@@ -443,10 +443,15 @@ def test_readme_quotes_the_committed_ranking(committed):
     assert text.index("\n## Controller benchmark\n") > text.index("\n## Reproduction report\n")
     section = text.split("\n## Controller benchmark\n", 1)[1].split("\n## ", 1)[0]
     assert "docs/benchmark/BENCHMARK.md" in section
+    # the committed report's rankings table (test_committed_markdown_is_rendered_from_committed_results checks
+    # that the report is the committed results')
+    report = (COMMITTED / benchmark.REPORT_NAME).read_text().split("\n## Rankings\n", 1)[1].split("\n## ", 1)[0]
     for s in SCENARIOS:
         line = next((l for l in section.splitlines() if l.startswith(f"| {s.name} |")), None)
         assert line is not None, f"README: no row for {s.name}"
-        assert [c.strip() for c in line.split("|")[2:-1]] == benchmark.ranking_cells(committed, s.name), \
+        ranked = next((l for l in report.splitlines() if l.startswith(f"| [{s.name}](#{s.name}) |")), None)
+        assert ranked is not None, f"BENCHMARK.md: no ranking of {s.name}"
+        assert [c.strip() for c in line.split("|")[2:-1]] == [c.strip() for c in ranked.split("|")[2:-1]], \
             f"README, {s.name}: not the committed ranking"
 
 
