@@ -75,10 +75,14 @@ def cm(metres, spec="g"):
     return f"{1e2 * metres:{spec}}"
 
 
+#: The smallest share :func:`share` shows (0.1 %); a share not 0 that rounds below it is "< 0.1 %".
+SMALLEST_SHARE_SHOWN = 0.001
+
+
 def share(fraction):
-    """A share of the steps or of a lap as in the tables: "4.0 %", "< 0.1 %" when it is not 0 but rounds to it."""
-    if 0 < fraction < 0.0005:
-        return "< 0.1 %"
+    """A share of the steps or of a lap as in the tables: "4.0 %", "< 0.1 %" when it is not 0 but rounds to 0.0 %."""
+    if 0 < fraction < SMALLEST_SHARE_SHOWN / 2:
+        return f"< {pct(SMALLEST_SHARE_SHOWN)}"
     return pct(fraction)
 
 
