@@ -12,7 +12,7 @@ from rover_models.kinematics import WHEEL_BASE
 from rover_models.trajectories import FEASIBILITY_MARGIN
 
 from .benchmark import (COMMAND, RETUNED, ROUND_OFF_M, SAME, SHORT_NAMES, _ran_in, _scenario, _settled,
-                        _worst_settled, cases_for, rover5_sentences, rover5_section, why)
+                        _worst_settled, cases_for, rover5_sentences, rover5_section)
 from .scenario import RunConfig
 from .templating import SMALLEST_SHARE_SHOWN
 
@@ -103,7 +103,7 @@ def _scenario_context(results, s):
         "figure": results["figures"].get(name),
         "findings": findings(results, name),
         "rover5_text": " ".join(rover5_sentences(results, name)),
-        "why": " ".join(why(results, name)),
+        "why": mechanism_findings(results, name),
     }
 
 
@@ -211,4 +211,243 @@ def _ratios(results, scenario, against, controllers=None):
         here, ref = _worst_settled(results, scenario, c), _worst_settled(results, against, c)
         if here is not None and ref:
             out.append({"controller": c, "ratio": here / ref})
+    return out
+
+
+# -- why: the mechanisms behind the numbers ---------------------------------------------------------
+
+#: A prediction "agrees" with its measurement when within this relative difference (stated in the sentences).
+AGREE = 0.05
+#: How much wider tests/test_mechanisms.py makes the sliding-mode boundary layers (the noise scenario).
+WIDER_LAYERS = 10
+
+
+def mechanism_findings(results, scenario):
+    """The facts the "why" paragraph of ``scenario`` states (None: it has none), from its runs and
+    ``results["mechanisms"]``; ``kind`` names the mechanism (the scenario it explains).
+
+    Each mechanism is derived in :mod:`rover_cosim.mechanisms` and checked
+    against runs in tests/test_mechanisms.py; a sentence that sets a
+    prediction beside a measurement says how close they are, and claims the
+    mechanism only when they agree within :data:`AGREE` (the fact ``agree``).
+    """
+    facts = results.get("mechanisms") or {}
+    kinds = {"nominal": ("hold_delay", _hold_delay), "offset": ("offset", _offset_decay), "noise": ("noise", _noise),
+             "bias": ("bias", _bias_balance), "mismatch": ("mismatch", _mismatch), "tight": ("tight", _tight),
+             "h5": ("step", _step_stability), "h20": ("step", _step_stability)}
+    if scenario not in kinds:
+        return None
+    kind, fn = kinds[scenario]
+    found = fn(_ran_in(results, scenario), scenario, facts)
+    return None if found is None else {"kind": kind, **found}
+
+
+def _metrics_of(results, scenario, controller, path):
+    case = next(iter(cases_for(results, scenario, controller, path)), None)
+    return case["metrics"] if case is not None and case["status"] == "complete" else None
+
+
+def _agreement(pairs):
+    """The largest |measured / predicted - 1| of (predicted, measured) pairs, or None if one is missing."""
+    if not pairs or any(p is None or m is None or p <= 0 for p, m in pairs):
+        return None
+    return max(abs(m / p - 1.0) for p, m in pairs)
+
+
+def _worst_path(results, scenario, controller):
+    r = next((r for r in results["rankings"].get(scenario, []) if r["controller"] == controller), None)
+    return r["worst_path"] if r else None
+
+
+def _hold_delay(results, scenario, facts):
+    """The sample-and-hold delay against the settled errors of nominal: the paths where it is zero (round-off),
+    and each controller's worst path, predicted and measured."""
+    delay = facts.get("hold_delay")
+    if not delay:
+        return None
+    rows = []
+    for controller, by_path in delay.items():
+        for path, predicted in by_path.items():
+            m = _metrics_of(results, scenario, controller, path)
+            if predicted is not None:
+                rows.append((controller, path, predicted, m["settled_rms_error_m"] if m else None))
+    if not rows:
+        return None
+    zero = sorted({p for _, p, pred, meas in rows if pred < ROUND_OFF_M})
+    if any(meas is None or meas >= ROUND_OFF_M for _, p, _, meas in rows if p in zero):
+        zero = []
+    modelled = [r for r in rows if r[2] >= ROUND_OFF_M]
+    dev = _agreement([(pred, meas) for _, _, pred, meas in modelled])
+    worst = {}
+    if dev is not None:
+        for controller, path, pred, meas in modelled:
+            if controller not in worst or meas > worst[controller][2]:
+                worst[controller] = (path, pred, meas)
+    return {"round_off_paths": zero, "deviation": dev, "agree": dev is not None and dev <= AGREE,
+            "worst": [{"controller": c, "path": path, "predicted_m": p, "measured_m": m}
+                      for c, (path, p, m) in sorted(worst.items(), key=lambda kv: kv[1][2])],
+            "sliding_mode_least": "SlidingModeController" in worst and len(worst) > 1
+            and min(worst, key=lambda c: worst[c][1]) == "SlidingModeController"}
+
+
+def _offset_decay(results, scenario, facts):
+    """How the error decays after the offset start: the integral controller's decay from the wide tube to the
+    tube against ln(ratio)/k_p; the others' on a slow path against a steady one; the start on the costliest path."""
+    f = facts.get("integral_offset")
+    if not f or "IntegralController" not in results["controllers"]:
+        return None
+    wide = None
+    times = {}
+    for c in results["controllers"]:
+        for p in results["paths"]:
+            m = _metrics_of(results, scenario, c, p)
+            if m is None or m.get("wide_tube_time_s") is None or m["tube_time_s"] is None:
+                continue
+            wide = m["wide_tube_m"]
+            times[c, p] = (m["wide_tube_time_s"], m["tube_time_s"] - m["wide_tube_time_s"])
+    mine = [times.get(("IntegralController", p)) for p in results["paths"]]
+    if wide is None or None in mine:
+        return None
+    dev = _agreement([(f["decay_time_s"], t[1]) for t in mine])
+    out = {"wide_tube_m": wide, "decays_s": [t[1] for t in mine], "deviation": dev, "agree": dev <= AGREE,
+           "ratio": f["ratio"], "decay_time_s": f["decay_time_s"], "k_p": f["k_p"], "per_metre": [], "start": None}
+    if not out["agree"]:
+        return out
+    others = [c for c in results["controllers"] if c != "IntegralController"]
+    slow = max(results["paths"], key=lambda p: max((times.get((c, p), (0, 0))[1] for c in others), default=0))
+    steady = next((p for p in results["paths"] if p != slow and all((c, p) in times for c in others)), None)
+    pairs = [(c, times[c, slow][1], times[c, steady][1]) for c in others if (c, slow) in times and steady
+             and (c, steady) in times]
+    if pairs and all(a > b for _, a, b in pairs):
+        out["per_metre"] = [{"controller": c, "slow_path": slow, "slow_s": a, "steady_path": steady, "steady_s": b}
+                            for c, a, b in pairs]
+    start = min(results["paths"], key=lambda p: -max((times.get((c, p), (0, 0))[0] for c in others), default=0))
+    if ("IntegralController", start) in times:
+        late = [c for c in others if (c, start) in times and times[c, start][0] > times["IntegralController", start][0]]
+        if late:
+            saturated = {c: _metrics_of(results, scenario, c, start)["saturated_fraction"]
+                         for c in late + ["IntegralController"]}
+            out["start"] = {"path": start, "integral_s": times["IntegralController", start][0],
+                            "integral_saturated": saturated["IntegralController"],
+                            "late": [{"controller": c, "wide_tube_s": times[c, start][0], "saturated": saturated[c]}
+                                     for c in late]}
+    return out
+
+
+def _noise(results, scenario, facts):
+    """Under pose noise: the integral controller's drift on its worst path (when the lag accounts for the error
+    within AGREE, and the jitter exceeds the wheel margin), and the sliding mode's re-initialisation and chatter."""
+    drift = sliding = None
+    f = facts.get("integral_noise")
+    path = _worst_path(results, scenario, "IntegralController")
+    m = _metrics_of(results, scenario, "IntegralController", path) if path else None
+    p = (f or {}).get("paths", {}).get(path)
+    if p and m and "radius_m" in p and m["settled_growth_m_s"] is not None and m["path_turned_rad"]:
+        lag = abs(m["path_turned_rad"]) - abs(m["turned_rad"])
+        arc = p["radius_m"] * lag
+        outer = m["settled_mean_" + p["outer_wheel"] + "_m_s"]
+        dev = abs(m["final_error_m"] / arc - 1) if arc > 0 else None
+        if dev is not None and dev <= AGREE and m["settled_growth_m_s"] > 0 and p["wheel_jitter_m_s"] > p["margin_m_s"] \
+                and outer < p["outer_wheel_need_m_s"]:
+            rest = [(q, _metrics_of(results, scenario, "IntegralController", q)) for q in results["paths"] if q != path]
+            step = next(iter(cases_for(results, scenario, "IntegralController", path)))["step"]
+            drift = {"path": path, "metrics": m, "path_facts": p, "tau_s": f["tau"],
+                     "turned_fraction": m["turned_rad"] / m["path_turned_rad"], "lag_rad": lag, "arc_m": arc,
+                     "deviation": dev, "outer_wheel_m_s": outer,
+                     "omega_n": (facts.get("integral_steering") or {}).get("omega_n"), "noise_rate_khz": 1e-3 / step,
+                     "rest": [{"path": q, "near_limit_fraction": f["paths"][q]["near_limit_fraction"],
+                               "settled_rms_error_m": mq["settled_rms_error_m"]}
+                              for q, mq in rest if mq is not None and q in f["paths"]]}
+    s = facts.get("sliding_mode_hold")
+    if s and "SlidingModeController" in results["controllers"] and s["time_constant_s"]:
+        sat = {c: max((_metrics_of(results, scenario, c, q) or {}).get("saturated_fraction") or 0.0
+                      for q in results["paths"]) for c in results["controllers"]}
+        top = max(sat, key=sat.get)
+        sliding = {**s, "gain_1_s": 1 / s["time_constant_s"], "wider": WIDER_LAYERS,
+                   "wider_gain_1_s": (1 / WIDER_LAYERS) / s["time_constant_s"], "most_saturated": None}
+        if top == "SlidingModeController" and sat[top] > 0:
+            q = max(results["paths"], key=lambda q: (_metrics_of(results, scenario, top, q) or {}).get(
+                "saturated_fraction") or 0.0)
+            sliding["most_saturated"] = {"fraction": sat[top], "path": q}
+    return None if drift is None and sliding is None else {"drift": drift, "sliding": sliding}
+
+
+def _bias_balance(results, scenario, facts):
+    """Under the heading bias: each law's balance (the offset of its heading term), and how well that and the
+    position bias predict the settled errors."""
+    bias = facts.get("bias")
+    offsets = facts.get("bias_offsets") or {}
+    if not bias:
+        return None
+    pairs = []
+    for controller, by_path in bias.items():
+        for path, predicted in by_path.items():
+            m = _metrics_of(results, scenario, controller, path)
+            pairs.append((predicted, m["settled_rms_error_m"] if m else None))
+    dev = _agreement(pairs)
+    s = _scenario(results, scenario)["sensor"] or {}
+    if dev is None or not s.get("bias_theta"):
+        return None
+    from .benchmark import MECHANISM_LAWS
+
+    last = results["rankings"][scenario][-1]["controller"]
+    balanced = [{"controller": c, **offsets.get(c, {})} for c in results["controllers"]
+                if c in MECHANISM_LAWS and c in bias and (c == "PIDController" or c in offsets)]
+    return {"last": last if last in bias else None, "bias_theta_rad": s["bias_theta"], "deviation": dev,
+            "agree": dev <= AGREE, "balanced": balanced}
+
+
+def _mismatch(results, scenario, facts):
+    """Under the actuator mismatch: the integral controller's steady error predicted and measured, per path."""
+    f = facts.get("integral_mismatch")
+    if not f:
+        return None
+    pairs = [(pred, (_metrics_of(results, scenario, "IntegralController", p) or {}).get("settled_rms_error_m"))
+             for p, pred in f.items()]
+    dev = _agreement(pairs)
+    if dev is None:
+        return None
+    return {"integral_last": results["rankings"][scenario][-1]["controller"] == "IntegralController",
+            "deviation": dev, "agree": dev <= AGREE,
+            "paths": [{"path": p, "predicted_m": pred, "measured_m": meas} for p, (pred, meas) in zip(f, pairs)]}
+
+
+def _tight(results, scenario, facts):
+    """With the tight wheel limit: per circle path, the integral controller's speed against v_max − b|ω_r|/2 and
+    the share of the path's turning each controller turns through (only where they agree within AGREE)."""
+    f = (facts.get("integral_tight") or {}).get("paths") or {}
+    out = []
+    for path, t in f.items():
+        m = _metrics_of(results, scenario, "IntegralController", path)
+        if m is None or m["settled_mean_speed_m_s"] is None:
+            continue
+        dev = abs(m["settled_mean_speed_m_s"] / t["speed_m_s"] - 1)
+        turned = {c: mc["turned_rad"] / mc["path_turned_rad"] for c in results["controllers"]
+                  if (mc := _metrics_of(results, scenario, c, path)) is not None and mc["path_turned_rad"]}
+        others = [c for c in results["controllers"] if c != "IntegralController" and c in turned]
+        if dev > AGREE or not others:
+            continue
+        out.append({"path": path, "speed_m_s": m["settled_mean_speed_m_s"], "predicted_m_s": t["speed_m_s"],
+                    "deviation": dev, "integral_turned": turned["IntegralController"],
+                    "others_turned": [{"controller": c, "fraction": turned[c]} for c in others]})
+    return {"paths": out} if out else None
+
+
+def _step_stability(results, scenario, facts):
+    """At a coarser step: the integral controller's steering loop against its stability bound (stable, or
+    unstable with every path's run ending outside the tube), or None."""
+    f = facts.get("integral_steering")
+    s = _scenario(results, scenario)
+    if not f or s["step"] is None or "IntegralController" not in results["controllers"]:
+        return None
+    entry = next((e for e in f["steps"] if e["step_s"] == s["step"]), None)
+    if entry is None:
+        return None
+    out = {**f, **entry, "stable": entry["root_modulus"] < 1.0, "max_saturated": None}
+    if out["stable"]:
+        return out
+    m = [_metrics_of(results, scenario, "IntegralController", p) for p in results["paths"]]
+    if any(x is None for x in m) or any(x["tube_time_s"] is not None for x in m):
+        return None
+    out["max_saturated"] = max(x["saturated_fraction"] for x in m)
     return out
