@@ -69,12 +69,6 @@ def _cache_schema():
     return SWEEP_CACHE.extend("benchmark", metrics)
 
 
-#: Two values within this factor of each other are "about the same" in the sentences.
-SAME = 1.1
-#: A run's peak motor voltage is "the steady voltage of a track at the path's top speed" within this, V.
-STEADY_V = 0.05
-#: The errors where a track is held are "within" the displacement (R2) when at most this many times it.
-HOLD_ERROR_BOUND = 1.25
 #: Errors below this are round-off (as in rover_cosim.plots).
 ROUND_OFF_M = 1e-12
 
@@ -513,74 +507,16 @@ def ranking(results, scenario):
     return rows
 
 
-
-def _name(controller):
+def short_name(controller):
+    """How the sentences and the legends name a controller: "Integral", "PID (retuned)"; an FMU by its label."""
     if controller.endswith(RETUNED):
-        return _name(controller[:-len(RETUNED)]) + RETUNED
+        return short_name(controller[:-len(RETUNED)]) + RETUNED
     return SHORT_NAMES.get(controller, controller)
-
-
-def _m(value):
-    """A length: 3 significant digits (None: n/a)."""
-    if value is None:
-        return "n/a"
-    return f"{value:.2e} m"
-
-
-def _num(value, digits=3):
-    return "n/a" if value is None else f"{value:.{digits}g}"
-
-
-def _pct(fraction):
-    if fraction is None:
-        return "n/a"
-    if 0 < fraction < 0.0005:
-        return "< 0.1 %"
-    return f"{100 * fraction:.1f} %"
-
-
-def _s(value):
-    return "never" if value is None else f"{value:.2f} s"
-
-
-def _list(items):
-    items = list(items)
-    if len(items) <= 1:
-        return "".join(items)
-    return ", ".join(items[:-1]) + " and " + items[-1]
-
-
-def _times(ratio):
-    return f"{ratio:.3g}×" if ratio < 1000 else f"{ratio:.1e}×"
-
-
-def _capital(text):
-    return text[:1].upper() + text[1:]
 
 
 def _scenario(results, name):
     return next(s for s in results["scenarios"] if s["name"] == name)
 
-
-def _value(metric, value):
-    return _s(value) if metric == "tube_time_s" else _m(value)
-
-
-def _settled(results, scenario, controller, path):
-    case = next(iter(cases_for(results, scenario, controller, path)), None)
-    if case is None or case["status"] != "complete":
-        return None
-    return case["metrics"]["settled_rms_error_m"]
-
-
-def _worst_settled(results, scenario, controller):
-    values = [_settled(results, scenario, controller, p) for p in results["paths"]]
-    return max(values) if values and None not in values else None
-
-
-def _ran_in(results, scenario):
-    """``results`` with only the controllers that ran in ``scenario`` (retuned variants run in some only)."""
-    return {**results, "controllers": [c for c in results["controllers"] if cases_for(results, scenario, c)]}
 
 
 # -- the figures --------------------------------------------------------------------------------
@@ -627,7 +563,7 @@ def plot_scenario(results, traces, scenario, out, fmt="png", dpi=110, root=None)
                 if case is None:
                     continue
                 if case["status"] != "complete" or trace is None:
-                    failed.append(_name(controller))
+                    failed.append(short_name(controller))
                     continue
                 values = np.array(trace["values"])
                 bins = len(values)
@@ -665,7 +601,7 @@ def plot_scenario(results, traces, scenario, out, fmt="png", dpi=110, root=None)
         handles = [plt.Line2D([], [], color=_style(results, c, i)[0], ls=_style(results, c, i)[1], lw=1.6)
                    for i, c in enumerate(shown_here)]
         fig.suptitle("\n".join(title), fontsize=9, y=1 - 0.05 / height, va="top")
-        fig.legend(handles, [_name(c) for c in shown_here], loc="upper center", ncol=min(len(handles), 4),
+        fig.legend(handles, [short_name(c) for c in shown_here], loc="upper center", ncol=min(len(handles), 4),
                    bbox_to_anchor=(0.5, 1 - (0.2 * len(title) + 0.08) / height), frameon=False, fontsize=8)
         fig.subplots_adjust(top=1 - (header + 0.25) / height, bottom=0.5 / height, left=0.1, right=0.98,
                             hspace=0.5)
@@ -678,8 +614,6 @@ def plot_scenario(results, traces, scenario, out, fmt="png", dpi=110, root=None)
 # -- the Markdown -----------------------------------------------------------------------------------
 
 
-
-
 def render_markdown(results):
     """BENCHMARK.md from the results dict alone: :func:`rover_cosim.benchmark_report.render_markdown`."""
     from .benchmark_report import render_markdown as render
@@ -690,15 +624,6 @@ def render_markdown(results):
 # -- the Rover 5 scenarios: motors, encoders, slip (issue 18) -------------------------------------------
 
 
-def _rover5(s):
-    """Whether scenario ``s`` (a dict) is one of the Rover 5's: a plant of its own, or the odometry."""
-    return bool(s.get("plant") or s.get("sensor_fmu"))
-
-
-def _published(results):
-    return [c for c in results["controllers"] if c not in results.get("retuned", {})]
-
-
 def _style(results, controller, i):
     """(colour, line style) of a controller's trace: a retuned variant dashed, in its controller's colour."""
     base = results.get("retuned", {}).get(controller, {}).get("controller")
@@ -706,208 +631,3 @@ def _style(results, controller, i):
         j = results["controllers"].index(base) if base in results["controllers"] else i
         return COLORS.get(base, EXTRA_COLORS[j % len(EXTRA_COLORS)]), (0, (4, 2))
     return COLORS.get(controller, EXTRA_COLORS[i % len(EXTRA_COLORS)]), "-"
-
-
-
-
-def _ratios(results, scenario, against, controllers):
-    parts = []
-    for c in controllers:
-        here, ref = _worst_settled(results, scenario, c), _worst_settled(results, against, c)
-        if here is not None and ref:
-            parts.append(f"{_name(c)} {_times(here / ref)}")
-    return parts
-
-
-def _motor(results, scenario, controller, path, key):
-    case = next(iter(cases_for(results, scenario, controller, path)), None)
-    return None if case is None or "motors" not in case else case["motors"][key]
-
-
-def rover5_sentences(results, scenario):
-    """What the numbers of a Rover 5 scenario show, beyond :func:`sentences`; each computed from ``results``.
-
-    The mechanisms they state are checked by tests/test_rover5.py: the holds where a
-    track reverses (R2), the odometry's sample-and-hold lag, the slip's geometry.
-    """
-    s = _scenario(results, scenario)
-    if not _rover5(s):
-        return []
-    names = [x["name"] for x in results["scenarios"]]
-    settle = results["settings"]["settle_time_s"]
-    facts = results.get("rover5", {})
-    paths = results["paths"]
-    published = _published(results)
-    retuned = [c for c in results.get("retuned", {}) if cases_for(results, scenario, c)]
-    out = []
-    odometry = s.get("sensor_fmu") == "OdometrySensor"
-    motors = bool(s.get("plant"))
-    chi = s["sets"].get("plant.chi", 1.0)
-    # against the scenario it adds to
-    against = ("dynamic-odometry" if chi != 1.0 else "odometry" if motors and odometry else "nominal")
-    if against in names:
-        parts = _ratios(results, scenario, against, published)
-        if parts:
-            out.append(f"Against {against}, the worst path's RMS error after {settle:g} s is multiplied by: "
-                       f"{', '.join(parts)}.")
-    done = [c for c in cases_for(results, scenario) if c["status"] == "complete"]
-
-    if motors and done and chi == 1.0:
-        # where the tracks reverse, static friction holds them
-        quiet = [p for p in paths if p in facts.get("paths", {}) and not facts["paths"][p]["reversals"]]
-        busy = {p: facts["paths"][p]["reversals"] for p in paths if facts.get("paths", {}).get(p, {}).get("reversals")}
-        if quiet and not any(_motor(results, scenario, c["controller"], p, "holds") for c in done for p in quiet
-                             if c["path"] == p):
-            out.append(f"On path{'s' if len(quiet) > 1 else ''} {_list(quiet)} both tracks run forward all lap and "
-                       f"no track is ever held.")
-        if busy:
-            counts = sorted({len(r) for r in busy.values()})
-            longest = max((c["motors"]["longest_hold_s"] for c in done if "motors" in c and c["path"] in busy),
-                          default=None)
-            stick = max(r["stick_s"] for rs in busy.values() for r in rs)
-            deficit = max(r["deficit_m"] for rs in busy.values() for r in rs)
-            shift = max(r["displacement_m"] for rs in busy.values() for r in rs)
-            there = [c for c in done if c["path"] in busy]
-            low = min(there, key=lambda c: c["metrics"]["max_error_m"])
-            high = max(there, key=lambda c: c["metrics"]["max_error_m"])
-            held = sorted({_motor(results, scenario, c["controller"], c["path"], "holds") for c in there})
-            out.append(
-                f"On path{'s' if len(busy) > 1 else ''} {_list(busy)} a track's speed changes sign "
-                f"{_list(str(n) for n in counts)} times a lap, and each time static friction holds it at rest "
-                f"(the deadband): the runs count {_list(str(n) for n in held)} holds a lap, the longest "
-                f"{_s(longest)}. Held, the track's PI driver must swing the motor current from Coulomb friction one "
-                f"way to static friction the other before the track turns again: at the path's own rate of "
-                f"command that is {_s(stick)} after the command passes through zero (eq. R2 of "
-                f"`rover_cosim.rover5`"
-                + ("; in the loop sooner, as the controller pushes the held track's command on" if longest is not None
-                   and longest < stick else "") + "). "
-                f"Meanwhile the held track falls up to {_m(deficit)} behind its command, which would take the "
-                f"robot's centre {_m(shift)} off if nothing corrected it; the largest errors there are "
-                f"{_m(low['metrics']['max_error_m'])} ({_name(low['controller'])}) to "
-                f"{_m(high['metrics']['max_error_m'])} ({_name(high['controller'])})"
-                + (f", at most {_times(high['metrics']['max_error_m'] / shift)} that displacement"
-                   if high["metrics"]["max_error_m"] <= HOLD_ERROR_BOUND * shift else "") + ".")
-        peak = max(done, key=lambda c: c["motors"]["max_voltage_V"] if "motors" in c else 0.0)
-        V = facts.get("motors", {}).get("V_bat_V")
-        limited = max((c["motors"]["voltage_limited_fraction"] or 0.0) for c in done if "motors" in c)
-        if "motors" in peak and V:
-            steady = facts.get("paths", {}).get(peak["path"], {})
-            # the peak is a track's steady voltage at the path's top speed when the two agree to STEADY_V
-            steady = steady if steady and abs(peak["motors"]["max_voltage_V"] -
-                                              steady["steady_voltage_at_peak_V"]) <= STEADY_V else None
-            if limited == 0:
-                out.append(f"No motor voltage reaches the battery's {V:g} V: the highest is "
-                           f"{peak['motors']['max_voltage_V']:.2f} V ({_name(peak['controller'])}, path "
-                           f"{peak['path']})"
-                           + (f", the steady voltage of a track at the path's top speed, "
-                              f"{steady['peak_track_speed_m_s']:.3f} m/s ({steady['steady_voltage_at_peak_V']:.2f} V)"
-                              if steady else "")
-                           + ", so the driver never saturates.")
-            else:
-                out.append(f"A motor voltage is at the battery's {V:g} V on up to {_pct(limited)} of the steps.")
-    if odometry and not motors and done:
-        lag = {p: f for p, f in facts.get("paths", {}).items() if p in paths}
-        odo = facts.get("odometry", {})
-        if "I" in lag and odo:
-            values = [_settled(results, scenario, c, "I") for c in published]
-            values = [v for v in values if v is not None]
-            if values:
-                out.append(
-                    f"On path I, at its constant {lag['I']['speed_m_s']:.3f} m/s, the controllers track the pose "
-                    f"the odometry sampled last, on average (T_s − h)/2 = {1e3 * (odo['T_s'] - odo['step_s']) / 2:g} "
-                    f"ms old, so the robot runs ahead of the path by v (T_s − h)/2 = "
-                    f"{1e3 * lag['I']['sample_hold_lag_m']:.2f} mm; the counts' quantisation (one count: "
-                    f"r dφ = {1e3 * odo['count_m']:.3f} mm) moves that, and the published controllers' RMS errors "
-                    f"after {settle:g} s on path I are {1e3 * min(values):.2f} to {1e3 * max(values):.2f} mm.")
-    if chi != 1.0 and done:
-        pred = {p: facts["paths"][p]["slip"]["settled_max_error_m"] for p in paths if p in facts.get("paths", {})}
-        if pred:
-            seen = {p: [c["metrics"]["settled_max_error_m"] for c in done if c["path"] == p] for p in pred}
-            out.append(
-                f"With chi = {chi:g} the odometry sees every turn {chi:g} times too large, so a robot that keeps "
-                f"its odometry's pose on the path turns only 1/{chi:g} of each of the path's turns: a robot that "
-                f"did so exactly would end up, after {settle:g} s, at most "
-                + _list(f"{_m(v)} off on path {p}" for p, v in pred.items())
-                + "; the runs' max errors after " + f"{settle:g} s are "
-                + _list(f"{_m(min(v))} to {_m(max(v))} on path {p}" for p, v in seen.items() if v)
-                + ". No gain can see it: the odometry's pose is all any controller gets.")
-    if retuned:
-        parts = []
-        for label in retuned:
-            base = results["retuned"][label]["controller"]
-            here, ref = _worst_settled(results, scenario, label), _worst_settled(results, scenario, base)
-            if here is not None and ref:
-                parts.append(f"{_name(base)} {_times(here / ref)}")
-        if parts:
-            out.append(f"Retuned for the motors, the worst path's RMS error after {settle:g} s is, against the "
-                       f"published gains: {', '.join(parts)}.")
-        rule = facts.get("rule", {})
-        if odometry and rule.get("omega_star_with_odometry_rad_s") is not None:
-            out.append(f"The retuning is for the motors alone: with the odometry's sample-and-hold in the loop "
-                       f"too, the same {rule['pm_min_deg']:g}° of phase margin allows the integral controller's "
-                       f"steering loop only ω_n = {rule['omega_star_with_odometry_rad_s']:.1f} rad/s, below the "
-                       f"ω* = {rule['omega_star_rad_s']:.1f} rad/s the variants are tuned to "
-                       f"([below](#the-rover-5s-motors-against-the-steering-loop)).")
-    return out
-
-
-
-
-def rover5_section(results):
-    """The section on the motors against the integral controller's steering loop, and the retuning (lines)."""
-    f = results.get("rover5")
-    if not f:
-        return []
-    m, paper, rule = f["motors"], f["paper"], f["rule"]
-    L = ["## The Rover 5's motors against the steering loop", ""]
-    L.append(
-        f"The tracks follow their speed commands through the PI driver with a bandwidth of "
-        f"{m['bandwidth_straight_rad_s']:.1f} rad/s on a straight run and {m['bandwidth_turning_rad_s']:.1f} rad/s "
-        f"turning ([docs/INTERFACE.md](../INTERFACE.md#roverplantdynamic-the-rover-5-with-its-motors)). The "
-        f"integral controller's steering loop, L(s) = ω_n² T_m(s) / (s (s + 2ζω_n)) with T_m the tracks' speed "
-        f"loop (`rover_cosim.rover5`), has Table 1's ω_n = {paper['omega_n_rad_s']:g} rad/s and ζ = "
-        f"{paper['zeta']:g}: on the kinematic plant (T_m = 1) it crosses over at "
-        f"{paper['crossover_kinematic_rad_s']:.1f} rad/s with a phase margin of "
-        f"{paper['phase_margin_kinematic_deg']:.1f}°. There the tracks pass {paper['motor_gain_at_crossover']:.3f} "
-        f"of a commanded speed difference, {paper['motor_lag_at_crossover_deg']:.1f}° late, so with the motors in "
-        f"the loop it crosses over at {paper['crossover_rad_s']:.1f} rad/s with "
-        f"{paper['phase_margin_deg']:.1f}°: **the steering loop is faster than the motors can follow**. An "
-        f"initial heading error overshoots the path by {100 * paper['heading_overshoot']:.1f} % of itself instead "
-        f"of the reference model's {100 * paper['heading_overshoot_kinematic']:.2f} % (`tests/test_rover5.py` "
-        f"checks both against runs). The largest ω_n that keeps a phase margin of {rule['pm_min_deg']:g}° is "
-        f"ω* = {rule['omega_star_rad_s']:.1f} rad/s, {rule['omega_star_over_bandwidth']:.2f} of the turning "
-        f"bandwidth, where the overshoot is {100 * rule['heading_overshoot']:.1f} %; with the odometry's "
-        f"sample-and-hold (about T_s/2 of delay) in the loop as well it is "
-        f"{rule['omega_star_with_odometry_rad_s']:.1f} rad/s.")
-    L.append("")
-    integral = "IntegralController"
-    label = integral + RETUNED
-    if "dynamic" in [x["name"] for x in results["scenarios"]] and label in results.get("retuned", {}):
-        here, ref = _worst_settled(results, "dynamic", label), _worst_settled(results, "dynamic", integral)
-        if here is not None and ref:
-            L.append(f"On the dynamic plant the integral controller's worst-path RMS error after "
-                     f"{results['settings']['settle_time_s']:g} s is {_m(ref)} with ω_n = {paper['omega_n_rad_s']:g} "
-                     f"rad/s and {_m(here)} with ω* ({_times(here / ref)})"
-                     + (": from the reference start the paths ask little of the steering loop, and what limits it "
-                        "there is the tracks' friction (the [dynamic](#dynamic) scenario says where; "
-                        "`tests/test_rover5.py` removes the friction and the error falls below a third), not the "
-                        "loop's bandwidth." if here / ref > 1.0 / SAME else "."))
-            L.append("")
-    if results.get("retuned"):
-        L.append("**The retuning.** " + rule["method"].replace("omega*", "ω*").replace("omega_n", "ω_n")
-                 .replace("zeta", "ζ").replace("alpha", "α").replace("lambda", "λ").replace("theta", "θ")
-                 .replace("p_max", "p_max").replace(" deg", "°")
-                 + " The variants run in the scenarios "
-                 + _list(x["name"] for x in results["scenarios"] if x.get("retuned"))
-                 + ", beside the published gains; the others test the published gains only.")
-        L.append("")
-        L.append("| controller | fastest published pole p_max (rad/s) | α | retuned parameters |")
-        L.append("| --- | --- | --- | --- |")
-        for label, r in results["retuned"].items():
-            base = r["controller"]
-            info = f["retuning"].get(base, {})
-            alpha = info.get("alpha")
-            L.append(f"| {label} | {_num(info.get('p_max_rad_s'), 4)} | {_num(alpha, 4) if alpha else '–'} | "
-                     + ", ".join(f"{k} = {v:.4g}" for k, v in r["parameters"].items()) + " |")
-        L.append("")
-    return L

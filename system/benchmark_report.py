@@ -11,11 +11,16 @@ import math
 from rover_models.kinematics import WHEEL_BASE
 from rover_models.trajectories import FEASIBILITY_MARGIN
 
-from .benchmark import (COMMAND, RETUNED, ROUND_OFF_M, SAME, SHORT_NAMES, _ran_in, _scenario, _settled,
-                        _worst_settled, cases_for, rover5_sentences, rover5_section)
+from .benchmark import COMMAND, RETUNED, ROUND_OFF_M, _scenario, cases_for, short_name
 from .scenario import RunConfig
 from .templating import SMALLEST_SHARE_SHOWN
 
+#: Two values within this factor of each other are "about the same" in the sentences.
+SAME = 1.1
+#: A run's peak motor voltage is "the steady voltage of a track at the path's top speed" within this, V.
+STEADY_V = 0.05
+#: The errors where a track is held are "within" the displacement (R2) when at most this many times it.
+HOLD_ERROR_BOUND = 1.25
 #: A run's settled error is "within 5 %" of another's (its nominal run's, the position bias) within this.
 NEAR = 0.05
 
@@ -35,11 +40,21 @@ def render_markdown(results):
     return render(TEMPLATE_NAME, markdown_context(results)).rstrip() + "\n"
 
 
-def short_name(controller):
-    """How the sentences name a controller: "Integral", "PID", "PID (retuned)"; an FMU of the user's by its label."""
-    if controller.endswith(RETUNED):
-        return short_name(controller[:-len(RETUNED)]) + RETUNED
-    return SHORT_NAMES.get(controller, controller)
+def _settled(results, scenario, controller, path):
+    case = next(iter(cases_for(results, scenario, controller, path)), None)
+    if case is None or case["status"] != "complete":
+        return None
+    return case["metrics"]["settled_rms_error_m"]
+
+
+def _worst_settled(results, scenario, controller):
+    values = [_settled(results, scenario, controller, p) for p in results["paths"]]
+    return max(values) if values and None not in values else None
+
+
+def _ran_in(results, scenario):
+    """``results`` with only the controllers that ran in ``scenario`` (retuned variants run in some only)."""
+    return {**results, "controllers": [c for c in results["controllers"] if cases_for(results, scenario, c)]}
 
 
 def _is_rover5(s):
@@ -82,7 +97,7 @@ def markdown_context(results):
         "motors_measured": any("motors" in c for c in results["cases"]),
         "battery_V": results.get("rover5", {}).get("motors", {}).get("V_bat_V"),
         "scenarios": [_scenario_context(results, s) for s in results["scenarios"]],
-        "rover5_section": "\n".join(rover5_section(results)),
+        "rover5": rover5_section_facts(results),
         "failed": [c for c in results["cases"] if c["status"] != "complete"],
         "example_scenario": example_scenario,
         "example": example,
@@ -102,7 +117,7 @@ def _scenario_context(results, s):
         "motors": any("motors" in c for c in cases_for(results, name)),
         "figure": results["figures"].get(name),
         "findings": findings(results, name),
-        "rover5_text": " ".join(rover5_sentences(results, name)),
+        "rover5": rover5_findings(results, name),
         "why": mechanism_findings(results, name),
     }
 
@@ -451,3 +466,137 @@ def _step_stability(results, scenario, facts):
         return None
     out["max_saturated"] = max(x["saturated_fraction"] for x in m)
     return out
+
+
+# -- the Rover 5 scenarios: motors, encoders, slip (issue 18) -------------------------------------------
+
+def rover5_findings(results, scenario):
+    """What a Rover 5 scenario's paragraph states beyond :func:`findings` (None for the other scenarios).
+
+    The mechanisms are checked by tests/test_rover5.py: the holds where a track
+    reverses (R2), the odometry's sample-and-hold lag, the slip's geometry.
+    """
+    s = _scenario(results, scenario)
+    if not _is_rover5(s):
+        return None
+    names = [x["name"] for x in results["scenarios"]]
+    facts = results.get("rover5", {})
+    paths = results["paths"]
+    published = [c for c in results["controllers"] if c not in results.get("retuned", {})]
+    odometry = s.get("sensor_fmu") == "OdometrySensor"
+    motors = bool(s.get("plant"))
+    chi = s["sets"].get("plant.chi", 1.0)
+    # against the scenario it adds to
+    against = "dynamic-odometry" if chi != 1.0 else "odometry" if motors and odometry else "nominal"
+    done = [c for c in cases_for(results, scenario) if c["status"] == "complete"]
+    f = {"against": against, "against_ratios": _ratios(results, scenario, against, published) if against in names
+         else [], "unheld_paths": [], "holds": None, "voltage": None, "odometry_lag": None, "slip": None}
+    if motors and done and chi == 1.0:
+        f.update(_motor_facts(results, scenario, done, facts))
+    if odometry and not motors and done:
+        f["odometry_lag"] = _odometry_lag(results, scenario, facts, published)
+    if chi != 1.0 and done:
+        f["slip"] = _slip(facts, paths, done, chi)
+    retuned = [c for c in results.get("retuned", {}) if cases_for(results, scenario, c)]
+    f["retuned_ratios"] = []
+    for label in retuned:
+        base = results["retuned"][label]["controller"]
+        here, ref = _worst_settled(results, scenario, label), _worst_settled(results, scenario, base)
+        if here is not None and ref:
+            f["retuned_ratios"].append({"controller": base, "ratio": here / ref})
+    rule = facts.get("rule", {})
+    f["odometry_rule"] = rule if retuned and odometry and rule.get("omega_star_with_odometry_rad_s") is not None \
+        else None
+    return f
+
+
+def _motor_facts(results, scenario, done, facts):
+    """On the motors: the paths where no track is ever held; where the tracks reverse, the holds (R2) against the
+    errors; the peak motor voltage against the battery and against a track's steady voltage at the top speed."""
+    out = {}
+    paths = results["paths"]
+    quiet = [p for p in paths if p in facts.get("paths", {}) and not facts["paths"][p]["reversals"]]
+    busy = {p: facts["paths"][p]["reversals"] for p in paths if facts.get("paths", {}).get(p, {}).get("reversals")}
+    if quiet and not any(_motor(results, scenario, c["controller"], p, "holds") for c in done for p in quiet
+                         if c["path"] == p):
+        out["unheld_paths"] = quiet
+    if busy:
+        longest = max((c["motors"]["longest_hold_s"] for c in done if "motors" in c and c["path"] in busy),
+                      default=None)
+        stick = max(r["stick_s"] for rs in busy.values() for r in rs)
+        shift = max(r["displacement_m"] for rs in busy.values() for r in rs)
+        there = [c for c in done if c["path"] in busy]
+        high = max(there, key=lambda c: c["metrics"]["max_error_m"])
+        out["holds"] = {
+            "paths": list(busy), "reversals": sorted({len(r) for r in busy.values()}),
+            "holds": sorted({_motor(results, scenario, c["controller"], c["path"], "holds") for c in there}),
+            "longest_s": longest, "stick_s": stick, "sooner_in_the_loop": longest is not None and longest < stick,
+            "deficit_m": max(r["deficit_m"] for rs in busy.values() for r in rs), "displacement_m": shift,
+            "least": min(there, key=lambda c: c["metrics"]["max_error_m"]), "most": high,
+            "most_over_displacement": high["metrics"]["max_error_m"] / shift,
+            "within_displacement": high["metrics"]["max_error_m"] <= HOLD_ERROR_BOUND * shift}
+    peak = max(done, key=lambda c: c["motors"]["max_voltage_V"] if "motors" in c else 0.0)
+    V = facts.get("motors", {}).get("V_bat_V")
+    limited = max((c["motors"]["voltage_limited_fraction"] or 0.0) for c in done if "motors" in c)
+    if "motors" in peak and V:
+        steady = facts.get("paths", {}).get(peak["path"], {})
+        # the peak is a track's steady voltage at the path's top speed when the two agree to STEADY_V
+        steady = steady if steady and abs(peak["motors"]["max_voltage_V"] -
+                                          steady["steady_voltage_at_peak_V"]) <= STEADY_V else None
+        out["voltage"] = {"battery_V": V, "limited_fraction": limited, "never_limited": limited == 0, "peak": peak,
+                          "steady": steady}
+    return out
+
+
+def _motor(results, scenario, controller, path, key):
+    case = next(iter(cases_for(results, scenario, controller, path)), None)
+    return None if case is None or "motors" not in case else case["motors"][key]
+
+
+def _odometry_lag(results, scenario, facts, published):
+    """On path I (constant speed): the odometry's sample-and-hold lag, and the published controllers' settled
+    RMS errors there, least and most; None without path I or without the odometry's facts."""
+    lag = {p: f for p, f in facts.get("paths", {}).items() if p in results["paths"]}
+    odo = facts.get("odometry", {})
+    if "I" not in lag or not odo:
+        return None
+    values = [v for v in (_settled(results, scenario, c, "I") for c in published) if v is not None]
+    if not values:
+        return None
+    return {"path": lag["I"], "odometry": odo, "mean_age_s": (odo["T_s"] - odo["step_s"]) / 2,
+            "least_m": min(values), "most_m": max(values)}
+
+
+def _slip(facts, paths, done, chi):
+    """With slip: what a robot that kept its odometry's pose on the path would be off by, per path, against the
+    runs' settled max errors (least and most, per path)."""
+    pred = {p: facts["paths"][p]["slip"]["settled_max_error_m"] for p in paths if p in facts.get("paths", {})}
+    if not pred:
+        return None
+    seen = {p: [c["metrics"]["settled_max_error_m"] for c in done if c["path"] == p] for p in pred}
+    return {"chi": chi, "predicted": [{"path": p, "off_m": v} for p, v in pred.items()],
+            "seen": [{"path": p, "least_m": min(v), "most_m": max(v)} for p, v in seen.items() if v]}
+
+
+def rover5_section_facts(results):
+    """The section on the motors against the integral controller's steering loop, and the retuning: the analysis
+    (rover_cosim.rover5), the dynamic plant's error with the published and the retuned ω_n, the retuned gains."""
+    f = results.get("rover5")
+    if not f:
+        return None
+    integral = "IntegralController"
+    label = integral + RETUNED
+    out = {**f, "dynamic": None, "retuned_in": [x["name"] for x in results["scenarios"] if x.get("retuned")],
+           "method": _symbols(f["rule"]["method"]) if results.get("retuned") else None}
+    if "dynamic" in [x["name"] for x in results["scenarios"]] and label in results.get("retuned", {}):
+        here, ref = _worst_settled(results, "dynamic", label), _worst_settled(results, "dynamic", integral)
+        if here is not None and ref:
+            out["dynamic"] = {"published_m": ref, "retuned_m": here, "ratio": here / ref,
+                              "friction_limited": here / ref > 1.0 / SAME}
+    return out
+
+
+def _symbols(text):
+    """``text`` (rover_cosim.rover5's description of the rule) with the symbols spelt out in it written as symbols."""
+    return (text.replace("omega*", "ω*").replace("omega_n", "ω_n").replace("zeta", "ζ").replace("alpha", "α")
+            .replace("lambda", "λ").replace("theta", "θ").replace(" deg", "°"))
