@@ -1,8 +1,9 @@
 """The reports' templates (rover_cosim.templating, system/templates/): numbers come from the context, never
 from the template; a missing value is an error; the formats; the templates ship with the package.
 
-The committed docs/reproduction/REPRODUCTION.md is the oracle for the output itself: tests/test_report.py
-checks that it equals render_markdown(committed results.json), byte for byte.
+The committed docs/reproduction/REPRODUCTION.md and docs/benchmark/BENCHMARK.md are the oracles for the output
+itself: tests/test_report.py and tests/test_benchmark.py check that each equals render_markdown(committed
+results.json), byte for byte.
 """
 import ast
 import copy
@@ -16,7 +17,7 @@ import jinja2
 import jinja2.meta
 import pytest
 
-from rover_cosim import report, templating
+from rover_cosim import benchmark_report, report, templating
 
 REPO = Path(__file__).resolve().parents[1]
 TEMPLATES = REPO / "system" / "templates"
@@ -52,6 +53,20 @@ ALLOWED = {
         (r"1e-7 m and 4 m", "an illustration of the error axis' range"),
         # the section "On a real Rover 5"
         (r"#[\w-]*rover-5[\w-]*", "links to headings that name the Rover 5"),
+    ],
+    "BENCHMARK.md.j2": [
+        # references: the paper's table and its references [2]-[4], with the years of the papers cited
+        (r"Table 1|ref\. \[[2-4]\]|et al\. (?:1990|2006)", "the paper's Table 1, references [2]-[4] and their years"),
+        (r"#[\w-]*rover-5[\w-]*", "links to headings that name the Rover 5"),
+        # the mathematics of the mechanisms (rover_cosim.mechanisms, rover_cosim.rover5)
+        (r"\(h/2\)|h/2|\(v_R − v_L\)/2|b\|ω_r\|/2|\(T_s − h\)/2|T_s/2|2\(√\(1 \+ ζ²\) − ζ\)|\(1 \+ τ k_p\)|2ζω_n",
+         "formulas: the hold's delay, the wheel speeds, the stability bound, the steady error, the loop"),
+        (r"only 1/|1/s", "1/χ of each turn; the unit 1/s"),
+        (r"atan\(k_y e_y\) = 0|T_m = 1", "the sliding surface held at 0; the kinematic plant's unit motor"),
+        (r"; 0 when e never|gain k < 1", "the definitions: the tube time is 0 for a run that never leaves it; k < 1"),
+        # facts of the code and of the tests, stated as text
+        (r"`anti_windup = 1`", "the sliding-mode FMU's parameter value for conditional integration (the old rule)"),
+        (r"RMS error below 0\.1 mm", "the bound tests/test_mechanisms.py asserts without the wheel limit"),
     ],
 }
 #: A format spec passed to a filter (fmt(".5f"), pct(".2f"), ms(".0f")).
@@ -117,6 +132,67 @@ def test_the_number_check_finds_a_number_typed_into_the_template(written, typed,
     monkeypatch.setattr(sys.modules[__name__], "TEMPLATES", tmp_path)
     with pytest.raises(AssertionError, match="numbers that do not come from the context"):
         test_template_types_no_number_of_its_own(report.TEMPLATE_NAME)
+
+
+@pytest.mark.parametrize("written, typed", [
+    ("{{ feasibility_margin | pct(\".0f\") }} of the Rover 5's limit", "90 % of the Rover 5's limit"),
+    ("within {{ w.deviation | pct(\".2g\") }}: {{ listed(w.worst, predicted) }}", "within 0.026 %: {{ listed(w.worst, predicted) }}"),
+    ("sampled at {{ d.noise_rate_khz | g }} kHz", "sampled at 1 kHz"),
+    ("h = {{ default_step_s | ms }} unless", "h = 1 ms unless"),
+    ("{% if f.last_ratio is not none %}", "{% if f.last_ratio is not none and f.last_ratio > 1.1 %}"),
+])
+def test_the_number_check_finds_a_number_typed_into_the_benchmark_template(written, typed, tmp_path, monkeypatch):
+    """BENCHMARK.md.j2 with one value typed in where the context gave it: the check above fails."""
+    name = benchmark_report.TEMPLATE_NAME
+    source = (TEMPLATES / name).read_text(encoding="utf-8")
+    assert source.count(written) >= 1, f"the template no longer has {written!r}: update this test"
+    (tmp_path / name).write_text(source.replace(written, typed, 1), encoding="utf-8")
+    monkeypatch.setattr(sys.modules[__name__], "TEMPLATES", tmp_path)
+    with pytest.raises(AssertionError, match="numbers that do not come from the context"):
+        test_template_types_no_number_of_its_own(name)
+
+
+@pytest.fixture(scope="module")
+def committed_benchmark():
+    return json.loads((REPO / "docs" / "benchmark" / "results.json").read_text())
+
+
+def test_benchmark_template_reads_exactly_the_context(committed_benchmark):
+    """The names BENCHMARK.md.j2 reads are the keys of benchmark_report.markdown_context: none missing, none unused."""
+    source = (TEMPLATES / benchmark_report.TEMPLATE_NAME).read_text(encoding="utf-8")
+    tree = templating.ENVIRONMENT.parse(source)
+    # Jinja counts a name {% set %} in a branch of a macro as read from the context too: those are the template's own
+    local = {n.name for a in tree.find_all((jinja2.nodes.Assign, jinja2.nodes.AssignBlock))
+             for n in [a.target, *a.target.find_all(jinja2.nodes.Name)] if isinstance(n, jinja2.nodes.Name)}
+    read = jinja2.meta.find_undeclared_variables(tree) - local
+    given = set(benchmark_report.markdown_context(committed_benchmark))
+    assert not local & given, f"the template sets names the context gives: {sorted(local & given)}"
+    assert read == given, f"read but not given: {sorted(read - given)}; given but not read: {sorted(given - read)}"
+
+
+def _case(results, scenario, controller, path):
+    return next(c for c in results["cases"] if (c["scenario"], c["controller"], c["path"]) == (scenario, controller, path))
+
+
+@pytest.mark.parametrize("where, remove, missing", [
+    ("the settings", lambda r: r["settings"].pop("trace_bins"), "trace_bins"),
+    ("a path's lap", lambda r: r["path_facts"]["II"].pop("period_s"), "period_s"),
+    ("a table cell", lambda r: _case(r, "bias", "PIDController", "III")["metrics"].pop("effort_m2_s3"), "effort_m2_s3"),
+    ("a motor cell", lambda r: _case(r, "dynamic", "PIDController", "II")["motors"].pop("max_current_A"),
+     "max_current_A"),
+    ("a mechanism", lambda r: r["mechanisms"]["integral_offset"].pop("k_p"), "k_p"),
+    ("the stability bound", lambda r: r["mechanisms"]["integral_steering"].pop("zeta"), "zeta"),
+    ("the noise's drift", lambda r: r["mechanisms"]["integral_noise"].pop("tau"), "tau"),
+    ("the odometry", lambda r: r["rover5"]["odometry"].pop("count_m"), "count_m"),
+    ("the motors' analysis", lambda r: r["rover5"]["paper"].pop("phase_margin_deg"), "phase_margin_deg"),
+])
+def test_a_value_missing_from_the_benchmark_results_is_an_error(committed_benchmark, where, remove, missing):
+    from rover_cosim import benchmark
+
+    results = copy.deepcopy(committed_benchmark)
+    remove(results)
+    with pytest.raises((jinja2.UndefinedError, KeyError), match=missing):
+        benchmark.render_markdown(results)
 
 
 def test_reproduction_template_reads_exactly_the_context(committed):
@@ -204,6 +280,12 @@ def test_strict_environment():
     ("and_list", ([],), ""), ("and_list", ([8],), "8"), ("and_list", ([6, 8],), "6 and 8"),
     ("and_list", (["8", 13, 22],), "8, 13 and 22"),
     ("plural", ([1],), ""), ("plural", ([1, 2],), "s"), ("plural", (3,), "s"),
+    ("mm", (0.005,), "5"), ("mm", (0.0117, ".1f"), "11.7"), ("cm", (0.01,), "1"), ("cm", (0.0005, ".2f"), "0.05"),
+    ("share", (0.0,), "0.0 %"), ("share", (0.0004,), "< 0.1 %"), ("share", (0.0005,), "0.1 %"),
+    ("share", (0.496,), "49.6 %"),
+    ("times", (1.8125,), "1.81×"), ("times", (143.2,), "143×"), ("times", (1100.0,), "1.1e+03×"),
+    ("capital", ("my controller",), "My controller"), ("capital", ("PID (retuned)",), "PID (retuned)"),
+    ("repr", (20.0,), "20.0"), ("repr", (0.01,), "0.01"), ("repr", (300,), "300"),
 ])
 def test_formats(name, args, expected):
     assert templating.FILTERS[name](*args) == expected, (name, args)
