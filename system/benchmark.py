@@ -146,6 +146,35 @@ def retuned_variants(labels, scenarios):
 COMMAND = "rover-cosim benchmark"
 
 
+def command_line(out=DEFAULT_OUT, scenarios=None, controllers=None, paths=None, stop_time=None, fmt="png",
+                 dpi=None):
+    """The command line that writes what a benchmark with these options writes (the report quotes it): the
+    options that change the report, in one order; :data:`COMMAND` for the committed benchmark.
+
+    ``--workers``, ``--dask``, ``--timeout`` and ``--cache`` change where and how fast the runs go, not what is
+    written, and are not in it.  ``dpi``: None is the default resolution.
+    """
+    import os
+    import shlex
+
+    from .options import DEFAULT_DPI
+
+    words = COMMAND.split()
+    if Path(out) != Path(DEFAULT_OUT):
+        words += ["--out", str(out)]
+    for option, value in (("--scenario", scenarios), ("--controller", controllers), ("--path", paths)):
+        if value:
+            words += [option, ",".join(map(str, value))]
+    if stop_time is not None:
+        words += ["--stop-time", f"{stop_time:g}"]
+    if fmt != "png":
+        words += ["--format", fmt]
+    if dpi is not None and dpi != DEFAULT_DPI:
+        words += ["--dpi", str(dpi)]
+    # a name the locale could not decode (LC_ALL=C, 'bé') holds surrogates: shown as the bytes it was, in UTF-8
+    return os.fsencode(shlex.join(words)).decode("utf-8", "replace")
+
+
 def run_benchmark(out_dir=DEFAULT_OUT, cache_dir=DEFAULT_CACHE, paths=tuple(PATHS), controllers=CONTROLLERS,
                   scenarios=None, workers=None, dask=None, client=None, stop_time=None, fmt="png", dpi=110,
                   fmus=None, monitor=MONITOR, timeout=None, stop_signals=None, progress=True, log=None,

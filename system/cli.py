@@ -457,21 +457,10 @@ class _Progress:
             sys.stderr.write("\r" + " " * 40 + "\r")
 
 
-def _fmt(x, unit=""):
-    return f"{x:.3e}{unit}" if math.isfinite(x) else "nan"
-
-
-def _metrics_lines(m):
-    return [
-        f"tracking error    max {_fmt(m.max_error, ' m')}   RMS {_fmt(m.rms_error, ' m')}   "
-        f"(max |z1| {_fmt(m.max_abs_z1, ' m')}, max |z2| {_fmt(m.max_abs_z2, ' m')})",
-        f"wheel speed       max |v| {m.max_wheel:.5f} m/s  (limit {m.v_max:g} m/s), "
-        f"saturated {100 * m.saturated_fraction:.1f} % of the time" if getattr(m, "wheel_speeds", "plant") == "plant"
-        else f"wheel command     max |v_cmd| {m.max_wheel:.5f} m/s  (limit {m.v_max:g} m/s), at or beyond the "
-             f"limit {100 * m.saturated_fraction:.1f} % of the time (the plant reports no v_L, v_R)"
-        if m.wheel_speeds == "commands" else "wheel speed       not measured: the plant reports no v_L, v_R and the "
-                                             "controller no v_L_cmd, v_R_cmd",
-    ]
+def _note(text):
+    """A note of rover_cosim.run_notes on stderr (None: nothing to say)."""
+    if text is not None:
+        print(text, file=sys.stderr)
 
 
 def _controller_name(case):
@@ -481,6 +470,8 @@ def _controller_name(case):
 
 
 def summary(case, metrics, result):
+    from .run_notes import metrics_lines
+
     m = metrics
     controller = _controller_name(case)
     # --guidance reaches only a controller with that parameter (the integral controller)
@@ -491,59 +482,10 @@ def summary(case, metrics, result):
         *([f"path table        {case.path_file.table.describe()}; SHA-256 {case.path_file.sha256}"]
           if case.path_file is not None else []),
         f"time scale        s = {case.time_scale:g}  (auto: {case.auto_time_scale:g})",
-        *_metrics_lines(m),
+        *metrics_lines(m),
         f"wall time         {result.wall_time:.2f} s ({1e6 * result.wall_time / max(result.steps, 1):.1f} us per step)",
     ]
     return "\n".join(lines)
-
-
-#: `run` notes a run whose wheels sat at their limit on more than this share of the steps.
-SATURATED_MOST = 0.5
-
-
-def _note_saturation(case, metrics):
-    """A run whose wheels sat at the limit most of the time measured the limit, not tracking: say so, and why."""
-    share = metrics.saturated_fraction
-    if not metrics.samples or not share > SATURATED_MOST:
-        return
-    said = f"note: a wheel was at its limit of {metrics.v_max:g} m/s on {100 * share:.1f} % of the steps"
-    if case.peak_wheel_demand > metrics.v_max:
-        print(f"{said}: the path asks for more than the robot can do at this time scale, so the tracking error "
-              f"measures the limit, not the controller (--time-scale auto slows the path until it fits)",
-              file=sys.stderr)
-    else:
-        print(f"{said}, although following the path needs at most {case.peak_wheel_demand:.3g} m/s: the controller "
-              f"drove the wheels there itself (lost the path, or the loop is unstable at h = {case.config.step:g} s)",
-              file=sys.stderr)
-
-
-def _note_coarse_step(case):
-    """A step too coarse for the controller's bandwidth makes its sampled steering loop unstable: say so, first.
-
-    Only for a controller with the parameters omega_n and zeta (the integral
-    controller's reference model, eq. 17): its loop sampled at h is stable while
-    omega_n h < 2 (sqrt(1 + zeta^2) - zeta) (rover_cosim.mechanisms, mechanism 1).
-    """
-    from .mechanisms import max_stable_step, stable_omega_n_h
-
-    params, h = case.parameters["controller"], case.config.step
-    omega_n, zeta = params.get("omega_n"), params.get("zeta")
-    if not all(isinstance(v, (int, float)) and math.isfinite(v) and v > 0 for v in (omega_n, zeta)):
-        return
-    bound = stable_omega_n_h(zeta)
-    if omega_n * h < bound:
-        return
-    print(f"note: h = {h:g} s is too coarse for the controller: omega_n h = {omega_n * h:.3g} (omega_n = "
-          f"{omega_n:g} rad/s), at or above {bound:.3g}, the stability bound of its sampled steering loop at zeta = "
-          f"{zeta:g}; the heading will oscillate and the error grow (a step below {max_stable_step(omega_n, zeta):.3g} "
-          f"s, or a smaller controller.omega_n, keeps it stable). Running anyway.", file=sys.stderr)
-
-
-def _note_unused_guidance(case):
-    """--guidance only reaches a controller with a `guidance` parameter (a swapped-in one may have none)."""
-    if case.config.guidance != "tracking" and "guidance" not in case.parameters["controller"]:
-        print(f"note: --guidance {case.config.guidance} has no effect: {Path(case.fmus['controller']).name} "
-              f"has no parameter guidance", file=sys.stderr)
 
 
 def _run_keeping_results(run, progress):
@@ -572,19 +514,6 @@ def _check_results_out(args):
 
     if args.out is not None:
         args.out = results_file(args.out, create=False)
-
-
-def _check_out_is_not_the_path(args):
-    """--out must not overwrite the --path table it is computed from."""
-    from .scenario import is_path_file
-
-    if args.out is None or not is_path_file(args.path):
-        return
-    table, out = Path(args.path), Path(args.out)
-    same = out.resolve() == table.resolve() or (out.exists() and table.exists() and os.path.samefile(out, table))
-    if same:
-        raise UsageError(f"rover-cosim run: --out {args.out} is the path table given by --path {args.path}; the "
-                         f"results would replace it: give another file")
 
 
 def _results_output(args):
@@ -645,24 +574,22 @@ def _cmd_run(args):
 
     if args.system is not None:
         return _cmd_run_system(args)
+    from .outputs import check_out_is_not_the_path
+    from .run_notes import note_coarse_step, note_infeasible_time_scale, note_saturation, note_unused_guidance
+
     _check_results_out(args)
-    _check_out_is_not_the_path(args)
+    check_out_is_not_the_path(args.out, args.path)
     _guard({"controller": args.controller, "plant": args.plant}, args)
     config = _config_from(args)
     case = prepare(config, log=lambda msg: print(msg, file=sys.stderr))
-    _note_unused_guidance(case)
-    limit = case.parameters["plant"]["v_max"]
-    if case.peak_wheel_demand > limit:
-        print(f"note: at time scale {case.time_scale:g}, path {config.path} needs wheel speeds up to "
-              f"{case.peak_wheel_demand:.3g} m/s, {case.peak_wheel_demand / limit:.1f} x the limit of {limit:g} m/s; "
-              f"the wheels will saturate (--time-scale auto gives {case.auto_time_scale:g}). Running anyway.",
-              file=sys.stderr)
-    _note_coarse_step(case)
+    _note(note_unused_guidance(case))
+    _note(note_infeasible_time_scale(case))
+    _note(note_coarse_step(case))
     progress = _Progress(case.stop_time)
     result, metrics, meta, code, written = _run_with_results(CaseJob(case), args, progress)
     args.results_written = True
     print(summary(case, metrics, result))
-    _note_saturation(case, metrics)
+    _note(note_saturation(case, metrics))
     _report_outcome(args, result, meta, code, written)
     return code
 
@@ -673,6 +600,7 @@ _SYSTEM_REPLACES = {"path": "I", "time_scale": "auto", "guidance": "tracking", "
 
 
 def _cmd_run_system(args):
+    from .run_notes import metrics_lines
     from .scenario import parse_set
     from .ssp import load_ssp, resolve_system
     from .supervise import SystemJob
@@ -698,7 +626,7 @@ def _cmd_run_system(args):
     lines = [f"system {args.system}, {args.algorithm}, h = {meta['step']:g} s, {result.steps} steps "
              f"to t = {result.end_time:.6g} s"]
     if metrics is not None:
-        lines += _metrics_lines(metrics)
+        lines += metrics_lines(metrics)
     if result.last_row is not None:
         lines.append("final             " + ", ".join(f"{c} = {result.last_row[i]:.17g}" for i, c in
                                                        enumerate(result.columns) if c in ("x", "y", "theta")))
@@ -710,6 +638,7 @@ def _cmd_run_system(args):
 
 def _cmd_export(args):
     from .export import export
+    from .run_notes import note_unused_guidance
     from .scenario import prepare
 
     if args.algorithm == "gauss-seidel":
@@ -734,7 +663,7 @@ def _cmd_export(args):
         raise UsageError(f"rover-cosim export: --out {args.out} must be a folder for --format osp")
     _guard({"controller": args.controller, "plant": args.plant, "trajectory": args.trajectory}, args, export=True)
     case = prepare(_config_from(args), log=lambda msg: print(msg, file=sys.stderr))
-    _note_unused_guidance(case)
+    _note(note_unused_guidance(case))
     path = export(case, args.format, args.out, trajectory_fmu=args.trajectory)
     print(f"wrote {path}")
     print(f"path {case.config.path}, time scale {case.time_scale:g}, start {case.config.start}, "
@@ -822,7 +751,7 @@ def _cmd_report(args):
 def _cmd_benchmark(args):
     from rover_models.trajectories import PATHS
 
-    from .benchmark import CONTROLLERS, DEFAULT_CACHE, DEFAULT_OUT, REPORT_NAME, run_benchmark
+    from .benchmark import CONTROLLERS, DEFAULT_CACHE, DEFAULT_OUT, REPORT_NAME, command_line, run_benchmark
     from .outputs import output_folder
     from .scenario import scenario_named
     from .sweep import SweepInterrupted
@@ -852,7 +781,9 @@ def _cmd_benchmark(args):
     kwargs = {"controllers": controllers} if controllers else {}
     try:
         results = run_benchmark(out, cache, paths=args.path or tuple(PATHS), scenarios=scenarios,
-                                command=_benchmark_command(args),
+                                command=command_line(out=args.out, scenarios=args.scenario,
+                                                     controllers=args.controller, paths=args.path,
+                                                     stop_time=args.stop_time, fmt=args.format, dpi=args.dpi),
                                 workers=args.workers, dask=args.dask, stop_time=args.stop_time, fmt=args.format,
                                 dpi=args.dpi, timeout=args.timeout, stop_signals=_STOP.get("signals"), log=say,
                                 **kwargs)
@@ -870,32 +801,6 @@ def _cmd_benchmark(args):
               f"reasons", file=sys.stderr)
     print(out / REPORT_NAME)
     return EXIT_OK
-
-
-def _benchmark_command(args):
-    """The command line that writes what this benchmark writes: the options that change the report, in one order.
-
-    --workers, --dask, --timeout and --cache change where and how fast the runs go, not what is written.
-    """
-    import shlex
-
-    from .benchmark import DEFAULT_OUT
-    from .options import DEFAULT_DPI
-
-    words = ["rover-cosim", "benchmark"]
-    if args.out != DEFAULT_OUT:
-        words += ["--out", str(args.out)]
-    for option, value in (("--scenario", args.scenario), ("--controller", args.controller), ("--path", args.path)):
-        if value:
-            words += [option, ",".join(map(str, value))]
-    if args.stop_time is not None:
-        words += ["--stop-time", f"{args.stop_time:g}"]
-    if args.format != "png":
-        words += ["--format", args.format]
-    if args.dpi != DEFAULT_DPI:
-        words += ["--dpi", str(args.dpi)]
-    # a name the locale could not decode (LC_ALL=C, 'bé') holds surrogates: shown as the bytes it was, in UTF-8
-    return os.fsencode(shlex.join(words)).decode("utf-8", "replace")
 
 
 def _cmd_sweep(args):

@@ -481,6 +481,26 @@ class PartFile(os.PathLike):
 # -- a run's results: the CSV and its sidecar, replaced together ---------------------
 
 
+def check_out_is_not_the_path(out, path, command="rover-cosim run"):
+    """``--out`` must not overwrite the ``--path`` table (a CSV file) it is computed from.
+
+    Raises
+    ------
+    OutputPathError
+        When ``out`` is that file (the same name, or a link to it).
+    """
+    from .scenario import is_path_file
+
+    if out is None or not is_path_file(path):
+        return
+    table, out_path = Path(path), Path(out)
+    same = out_path.resolve() == table.resolve() or (out_path.exists() and table.exists()
+                                                     and os.path.samefile(out_path, table))
+    if same:
+        raise OutputPathError(f"{command}: --out {out} is the path table given by --path {path}; the results "
+                              f"would replace it: give another file")
+
+
 def _sidecar_of(csv_path):
     return Path(csv_path).with_suffix(".json")
 

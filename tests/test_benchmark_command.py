@@ -3,13 +3,16 @@ import json
 from pathlib import Path
 
 from rover_cosim import benchmark
-from rover_cosim.cli import _benchmark_command, build_parser
+from rover_cosim.benchmark import command_line
+from rover_cosim.cli import build_parser
 
 COMMITTED = Path(__file__).resolve().parents[1] / "docs" / "benchmark" / "results.json"
 
 
 def _command(*argv):
-    return _benchmark_command(build_parser().parse_args(["benchmark", *argv]))
+    args = build_parser().parse_args(["benchmark", *argv])
+    return command_line(out=args.out, scenarios=args.scenario, controllers=args.controller, paths=args.path,
+                        stop_time=args.stop_time, fmt=args.format, dpi=args.dpi)
 
 
 def test_the_command_names_what_changes_the_report_in_one_order():
