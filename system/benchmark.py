@@ -8,8 +8,9 @@ a local process pool or Dask, every finished case cached), measures each with
 
 * ``results.json``: every measured number, the scenario table and the settings;
 * ``figures/error-<scenario>.png``: the controllers' tracking error over time, one figure per scenario;
-* ``BENCHMARK.md``, rendered from ``results.json`` alone (:func:`render_markdown`):
-  the rankings, the tables and the sentences are computed from the numbers.
+* ``BENCHMARK.md``, rendered from ``results.json`` alone (:func:`render_markdown`, in
+  :mod:`rover_cosim.benchmark_report`: the facts computed from the numbers, the sentences in the template
+  ``templates/BENCHMARK.md.j2``).
 
 Nothing machine-specific (paths, wall times) goes into those files: the same
 code gives the same bytes, from a fresh run or from the cache.
@@ -498,7 +499,7 @@ def _peak_demand_rates(trajectory, b, samples=4000):
     return best
 
 
-# -- ranking and sentences -------------------------------------------------------------------------
+# -- ranking -----------------------------------------------------------------------------------
 
 def cases_for(results, scenario=None, controller=None, path=None):
     return [c for c in results["cases"] if (scenario is None or c["scenario"] == scenario)
@@ -514,7 +515,7 @@ def ranking(results, scenario):
     value on some path (never in the tube, no settled samples) after those
     whose metric has one everywhere.  Ties keep the listed order.
     """
-    metric = _scenario(results, scenario)["rank_by"]
+    metric = scenario_entry(results, scenario)["rank_by"]
     rows = []
     for order, controller in enumerate(results["controllers"]):
         cases = cases_for(results, scenario, controller)
@@ -543,7 +544,8 @@ def short_name(controller):
     return SHORT_NAMES.get(controller, controller)
 
 
-def _scenario(results, name):
+def scenario_entry(results, name):
+    """The scenario ``name`` of ``results`` (its dict in results.json)."""
     return next(s for s in results["scenarios"] if s["name"] == name)
 
 
@@ -567,7 +569,7 @@ def plot_scenario(results, traces, scenario, out, fmt="png", dpi=110, root=None)
 
     from . import plots
 
-    s = _scenario(results, scenario)
+    s = scenario_entry(results, scenario)
     settle = results["settings"]["settle_time_s"]
     tube = results["settings"]["tube_m"]
     paths = results["paths"]

@@ -11,7 +11,7 @@ import math
 from rover_models.kinematics import WHEEL_BASE
 from rover_models.trajectories import FEASIBILITY_MARGIN
 
-from .benchmark import COMMAND, RETUNED, ROUND_OFF_M, _scenario, cases_for, short_name
+from .benchmark import COMMAND, RETUNED, ROUND_OFF_M, cases_for, scenario_entry, short_name
 from .scenario import RunConfig
 from .templating import SMALLEST_SHARE_SHOWN
 
@@ -128,7 +128,7 @@ def findings(results, scenario):
     results = _ran_in(results, scenario)
     ranks = results["rankings"][scenario]
     paths = results["paths"]
-    s = _scenario(results, scenario)
+    s = scenario_entry(results, scenario)
     metric = s["rank_by"]
     ranked = [r for r in ranks if r["worst"] is not None and not r["failed"]]
     f = {"metric": metric, "first": ranked[0] if ranked else None, "rest": ranked[1:],
@@ -400,7 +400,7 @@ def _bias_balance(results, scenario, facts):
             m = _metrics_of(results, scenario, controller, path)
             pairs.append((predicted, m["settled_rms_error_m"] if m else None))
     dev = _agreement(pairs)
-    s = _scenario(results, scenario)["sensor"] or {}
+    s = scenario_entry(results, scenario)["sensor"] or {}
     if dev is None or not s.get("bias_theta"):
         return None
     from .benchmark import MECHANISM_LAWS
@@ -452,7 +452,7 @@ def _step_stability(results, scenario, facts):
     """At a coarser step: the integral controller's steering loop against its stability bound (stable, or
     unstable with every path's run ending outside the tube), or None."""
     f = facts.get("integral_steering")
-    s = _scenario(results, scenario)
+    s = scenario_entry(results, scenario)
     if not f or s["step"] is None or "IntegralController" not in results["controllers"]:
         return None
     entry = next((e for e in f["steps"] if e["step_s"] == s["step"]), None)
@@ -476,7 +476,7 @@ def rover5_findings(results, scenario):
     The mechanisms are checked by tests/test_rover5.py: the holds where a track
     reverses (R2), the odometry's sample-and-hold lag, the slip's geometry.
     """
-    s = _scenario(results, scenario)
+    s = scenario_entry(results, scenario)
     if not _is_rover5(s):
         return None
     names = [x["name"] for x in results["scenarios"]]
