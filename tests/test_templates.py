@@ -306,3 +306,27 @@ def test_templates_are_package_data():
         assert resources.files("rover_cosim").joinpath(templating.TEMPLATES, name).is_file(), name
     with pytest.raises(jinja2.TemplateNotFound):
         templating.render("NO-SUCH.md.j2", {})
+
+
+def test_the_benchmark_page_follows_results_unlike_the_committed_ones(committed_benchmark):
+    """Sentences the committed page does not have: a failed run, an FMU of the user's (named by its label)."""
+    from rover_cosim import benchmark
+
+    results = copy.deepcopy(committed_benchmark)
+    results["controllers"].append("my_law")
+    for c in list(results["cases"]):
+        if c["controller"] == "PIDController" and c["scenario"] == "nominal":
+            results["cases"].append({**copy.deepcopy(c), "controller": "my_law"})
+    for c in results["cases"]:
+        if c["controller"] == "my_law" and c["path"] == "II":
+            c.update(status="failed", reason="the FMU failed in fmi2DoStep", metrics=None)
+    results["rankings"] = {s["name"]: benchmark.ranking(results, s["name"]) for s in results["scenarios"]}
+    text = benchmark.render_markdown(results)
+    nominal = text.split("\n## nominal\n", 1)[1].split("\n## ", 1)[0]
+    assert "My_law ranks after the others: 1 of its 3 runs failed (reasons below)." in nominal, nominal[:2000]
+    assert "| 5 | my_law | " in nominal and " / failed / " in nominal and "| 1 of 3 |" in nominal
+    assert "| my_law | an FMU given to `rover-cosim benchmark --controller` |" in text
+    assert "- nominal, my_law, path II: the FMU failed in fmi2DoStep" in text
+    assert "None: all" not in text
+    assert "| [nominal](#nominal) | RMS error after 20 s | Sliding mode (4.61e-08 m) | " in text
+    assert "| my_law (1 failed) |" in text
