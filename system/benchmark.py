@@ -1522,6 +1522,8 @@ def rover5_sentences(results, scenario):
                     f"{1e3 * lag['I']['sample_hold_lag_m']:.2f} mm; the counts' quantisation (one count: "
                     f"r dφ = {1e3 * odo['count_m']:.3f} mm) moves that, and the published controllers' RMS errors "
                     f"after {settle:g} s on path I are {1e3 * min(values):.2f} to {1e3 * max(values):.2f} mm.")
+    if odometry and done and chi == 1.0:
+        out.extend(held_pose_sentences(results, scenario))
     if chi != 1.0 and done:
         pred = {p: facts["paths"][p]["slip"]["settled_max_error_m"] for p in paths if p in facts.get("paths", {})}
         if pred:
@@ -1551,6 +1553,124 @@ def rover5_sentences(results, scenario):
                        f"steering loop only ω_n = {rule['omega_star_with_odometry_rad_s']:.1f} rad/s, below the "
                        f"ω* = {rule['omega_star_rad_s']:.1f} rad/s the variants are tuned to "
                        f"([below](#the-rover-5s-motors-against-the-steering-loop)).")
+    return out
+
+
+#: Predicted and measured shares of steps at the limit "agree" within this, absolute (held_pose_sentences).
+HELD_POSE_AGREE = 0.02
+
+
+def held_pose_facts(results, scenario):
+    """What mechanism 9 of :mod:`rover_cosim.mechanisms` (a pose held while the reference moves on) predicts for
+    the runs of an odometry ``scenario``, from ``results`` alone (no run): per controller whose law it models,
+    the share of steps with a wheel command at the limit on each of paths I-III, and on the circle (path I) the
+    outer wheel's ramp S and the headroom H = v_max - its need.  The gains are the published ones
+    (:data:`rover_cosim.rover5.PUBLISHED`, the FMUs' defaults) with a retuned variant's parameters over them;
+    T_s, h and the count are the odometry's (``results["rover5"]["odometry"]``).  None if there is nothing to
+    predict.
+    """
+    from rover_models.kinematics import WHEEL_BASE
+
+    from . import mechanisms as mm
+    from .rover5 import PUBLISHED
+
+    odo = results.get("rover5", {}).get("odometry")
+    paths = [p for p in results["paths"] if p in PATHS and p in results["path_facts"]]
+    if not odo or "I" not in paths:
+        return None
+    out = {"T_s": odo["T_s"], "step_s": odo["step_s"], "count_m": odo["count_m"], "controllers": {}}
+    v_r, omega_r = make_trajectory("I", results["path_facts"]["I"]["time_scale"]).body_velocity(0.0)
+    out.update(speed_m_s=v_r, omega_r_rad_s=omega_r, reference_step_m=v_r * odo["step_s"])
+    for label in results["controllers"]:
+        base = results.get("retuned", {}).get(label, {}).get("controller", label)
+        law = MECHANISM_LAWS.get(base, (None,))[0]
+        cases = {c["path"]: c for c in cases_for(results, scenario, label) if c["status"] == "complete"}
+        if law in (None, "integral") or base not in PUBLISHED or not cases:
+            continue
+        gains = {**PUBLISHED[base], **results.get("retuned", {}).get(label, {}).get("parameters", {})}
+        v_max = next(iter(cases.values()))["metrics"]["v_max_m_s"]
+        ramps = mm.held_pose_ramp(law, gains, v_r, omega_r, WHEEL_BASE)
+        outer = 0 if omega_r < 0 else 1
+        out["controllers"][label] = {
+            "ramp_m_s2": ramps[outer], "headroom_m_s": v_max - (v_r + 0.5 * WHEEL_BASE * abs(omega_r)),
+            "predicted": {p: mm.held_pose_saturation(p, results["path_facts"][p]["time_scale"], law, gains,
+                                                     WHEEL_BASE, v_max, odo["T_s"]) for p in paths if p in cases},
+            "measured": {p: cases[p]["metrics"]["saturated_fraction"] for p in paths if p in cases}}
+    return out if out["controllers"] else None
+
+
+def held_pose_sentences(results, scenario):
+    """Why a controller's wheel commands are at the limit so often with the odometry: mechanism 9 of
+    :mod:`rover_cosim.mechanisms`, predicted by :func:`held_pose_facts` and set beside the measured shares
+    (checked by tests/test_mechanisms.py).  [] when no controller's commands are at the limit on 1 % of the
+    steps or more, or the prediction does not apply."""
+    f = held_pose_facts(results, scenario)
+    if f is None:
+        return []
+    c = f["controllers"]
+    busy = sorted((k for k in c if max(c[k]["measured"].values()) >= 0.01), key=lambda k: -c[k]["measured"]["I"])
+    if not busy:
+        return []
+    quiet = [k for k in c if k not in busy]
+    motors = bool(_scenario(results, scenario).get("plant"))
+    T, H = f["T_s"], c[busy[0]]["headroom_m_s"]
+    others = [p for p in results["paths"] if p != "I" and all(p in c[k]["predicted"] for k in busy)]
+    dev = max(abs(c[k]["measured"][p] - c[k]["predicted"][p]) for k in busy for p in c[k]["predicted"])
+
+    def shares(key, path):
+        return ", ".join(_pct(c[k][key][path]) for k in busy)
+
+    names = _list(_name(k) for k in busy)
+    if motors:
+        low = all(c[k]["measured"][p] >= c[k]["predicted"][p] for k in busy for p in c[k]["predicted"])
+        if not low:
+            return []
+        return [f"The same held pose drives {names} to the limit here, and more: the kinematic plant's prediction "
+                f"(as in [odometry](#odometry)), {shares('predicted', 'I')} of the steps on path I, is below the "
+                f"measured {shares('measured', 'I')} on every path; the motors add a limit of their own, the "
+                f"battery's voltage, which that prediction leaves out."]
+    if dev > HELD_POSE_AGREE:
+        return [f"A pose held for T_s = {1e3 * T:g} ms while the reference moves on does not predict the shares of "
+                f"steps at the limit of {names} (off by up to {100 * dev:.1f} points; "
+                f"`rover_cosim.mechanisms.held_pose_saturation`)."]
+    top = max(abs(c[k]["ramp_m_s2"]) * T / 2 for k in quiet) if quiet else None
+    integral = [k for k in results["controllers"] if results.get("retuned", {}).get(k, {}).get("controller", k)
+                == "IntegralController" and cases_for(results, scenario, k)]
+    integral_zero = integral and all(not (x["metrics"]["saturated_fraction"] or 0.0) for k in integral
+                                     for x in cases_for(results, scenario, k) if x["status"] == "complete")
+    text = (f"Why {names} are at the limit so often: between two odometry samples the pose they see is held for "
+            f"T_s = {1e3 * T:g} ms while the reference moves on, so the along-track error they see ramps up by "
+            f"v_r T_s = {1e3 * f['speed_m_s'] * T:.2f} mm on path I (the heading error by |ω_r| T_s = "
+            f"{1e3 * abs(f['omega_r_rad_s']) * T:.2f} mrad) and falls back at each sample. Through each law's gains "
+            f"on those errors the outer wheel's command ramps at S = "
+            + ", ".join(f"{abs(c[k]['ramp_m_s2']):.3g}" for k in busy)
+            + f" m/s² in that order, ±S T_s/2 = ±" + ", ".join(f"{abs(c[k]['ramp_m_s2']) * T / 2:.3f}" for k in busy)
+            + f" m/s about the path's wheel speed, against the headroom H = {H:.4f} m/s by which path I's outer wheel stays below "
+              f"v_max")
+    if top is not None:
+        text += f" (the published gains: ±{top:.4f} m/s at most, within it)"
+    text += (f". A robot that stays on the path averages the path's wheel speeds, so the loop raises the ramp "
+             f"until its clipped mean is the path's again; the counts' quantisation (one count, "
+             f"{1e3 * f['count_m']:.3f} mm, is {f['count_m'] / f['reference_step_m']:.1f} of the reference's "
+             f"{1e3 * f['reference_step_m']:.3f} mm steps) spreads the ramp evenly, and a share 1 − √(H/A), "
+             f"A = S T_s/2, of the steps is at the limit: predicted {shares('predicted', 'I')} on path I against the "
+             f"measured {shares('measured', 'I')}")
+    groups = {}
+    for p in others:   # paths with the same shares (II and III have the same speeds) said once
+        groups.setdefault((shares("predicted", p), shares("measured", p)), []).append(p)
+    if groups:
+        text += ("; " + "; ".join(f"{pred} on path{'s' if len(ps) > 1 else ''} {_list(ps)} against {meas}"
+                                  for (pred, meas), ps in groups.items())
+                 + ", where the outer wheel is near v_max for part of the lap only")
+    text += f" (within {100 * dev:.1f} percentage points, `rover_cosim.mechanisms.held_pose_saturation`)."
+    out = [text, f"It is the hold, not the counts: with counts 100 times finer the shares are whole numbers of "
+                 f"steps of the {round(T / f['step_s'])} in a hold, as predicted, and with the controller stepping "
+                 f"at T_s the ramp and nearly every step at the limit are gone (tests/test_mechanisms.py)."]
+    if integral_zero:
+        out.append("The integral controller's wheel commands are its own integrator states (eq. 12), which a held "
+                   "pose does not make jump: none is at the limit, retuned or not.")
+    out.append("This belongs to the laws with gains this high seeing a pose held for many of their steps, not to "
+               "a defect of the implementation.")
     return out
 
 
