@@ -7,6 +7,7 @@ against the committed numbers (render_markdown only claims a mechanism when
 prediction and measurement agree; these tests say how closely they must).
 """
 import copy
+import functools
 import json
 import math
 from pathlib import Path
@@ -420,6 +421,157 @@ def test_the_committed_offset_decay_is_exp_minus_k_p_t(committed):
     text = _section(_text(), "offset")
     assert "Why the integral controller recovers first" in text and "ln 5/k_p = 1.61 s" in text
     assert "their error falls more slowly on a slower path" in text
+
+
+# -- 9. a pose held while the reference moves on (odometry) ----------------------------------------------
+
+#: The odometry's defaults (rover_models.odometry): 1000 counts per 3 revolutions, T_s = 10 ms.
+COUNTS_PER_REV, T_S = 1000.0 / 3.0, 0.01
+
+
+@functools.lru_cache(maxsize=1)
+def _retuned():
+    """rover5.retuned_gains()'s parameters by controller (a root search: computed once)."""
+    from rover_cosim import rover5
+
+    return {k: dict(v["parameters"]) for k, v in rover5.retuned_gains()["controllers"].items()}
+
+
+def _gains(controller, retuned=True):
+    from rover_cosim import rover5
+
+    return {**rover5.PUBLISHED[controller], **(_retuned()[controller] if retuned else {})}
+
+
+def _path_I_rates():
+    v_r, omega_r = Trajectory("I", auto_time_scale("I", WHEEL_BASE, V_MAX)).body_velocity(0.0)
+    return v_r, omega_r, V_MAX - (v_r + 0.5 * WHEEL_BASE * abs(omega_r))
+
+
+@pytest.mark.parametrize("retuned", [False, True], ids=["published", "retuned"])
+def test_the_held_pose_ramp_is_the_laws_proportional_gains(retuned):
+    """S = G_x v_r -/+ (b/2) G_theta omega_r, with the gains at zero error read off each law's equations."""
+    for v_r, omega_r in ((0.2338, -0.1169), (0.25, 0.3)):
+        for controller, g_x, g_theta in (
+                ("KanayamaController", lambda g: g["K_x"], lambda g: v_r * g["K_theta"]),
+                ("PIDController", lambda g: g["Kp_x"], lambda g: v_r * g["Kd_y"]),
+                ("SlidingModeController", lambda g: g["lambda_x"] + g["k_x"] / g["phi_x"],
+                 lambda g: g["lambda_theta"] + g["k_theta"] / g["phi_theta"] + g["k_y"] * v_r)):
+            g = _gains(controller, retuned)
+            ramp = mm.held_pose_ramp(benchmark.MECHANISM_LAWS[controller][0], g, v_r, omega_r, WHEEL_BASE)
+            expected = (g_x(g) * v_r - 0.5 * WHEEL_BASE * g_theta(g) * omega_r,
+                        g_x(g) * v_r + 0.5 * WHEEL_BASE * g_theta(g) * omega_r)
+            np.testing.assert_allclose(ramp, expected, rtol=1e-6, err_msg=f"{controller}, omega_r = {omega_r}")
+
+
+@pytest.mark.parametrize("half, headroom", [(0.099, 0.0278), (0.049, 0.0278), (0.5, 0.013), (0.02, 0.0278)])
+def test_the_limit_share_is_where_the_clipped_mean_is_the_paths_wheel_speed(half, headroom):
+    """The band [m - A, m + A] (uniform), and the N = 10 levels: find by bisection the centre m at which the
+    clipped mean is the path's wheel speed, and count what is at the limit (measured relative to n = 0)."""
+    def centre(values_at):
+        lo, hi = -1.0, 1.0
+        for _ in range(60):
+            mid = 0.5 * (lo + hi)
+            lo, hi = (mid, hi) if np.minimum(values_at(mid), headroom).mean() < 0.0 else (lo, mid)
+        return 0.5 * (lo + hi)
+
+    band = np.linspace(-half, half, 100001)
+    m = centre(lambda c: c + band)
+    assert mm.held_pose_limit_share(2 * half / T_S, T_S, headroom) == pytest.approx(
+        (m + band >= headroom).mean(), abs=1e-4), (half, headroom)
+    levels = (2 * half / T_S) * 0.001 * (np.arange(10) - 4.5)
+    m = centre(lambda c: c + levels)
+    assert mm.held_pose_limit_levels(2 * half / T_S, 0.001, T_S, headroom) == (m + levels >= headroom - 1e-12).mean()
+
+
+def _odometry_share(fmu_dir, controller, sensor=None, step=0.001, stop_time=10.0):
+    """The share of steps at the limit of ``controller`` retuned, path I, the odometry scenario, 10 s."""
+    fmus = {n: fmu_dir / f"{n}.fmu" for n in ("RoverPlant", "PoseSensor", "OdometrySensor", controller)}
+    retuned = _retuned()[controller]
+    sets = {f"controller.{k}": v for k, v in retuned.items()}
+    config = apply_scenario("odometry", RunConfig(path="I", plant=fmus["RoverPlant"], controller=fmus[controller],
+                                                  sensor_fmu=fmus["PoseSensor"], stop_time=stop_time, step=step,
+                                                  output_interval=stop_time, sets=sets), fmus=fmus)
+    config.sensor.update(sensor or {})
+    _, metrics, meta = run_case(prepare(config))
+    assert all(meta["parameters"]["controller"][k] == v for k, v in retuned.items()), "the retuned gains ran"
+    return metrics.as_dict()["saturated_fraction"]
+
+
+@pytest.mark.parametrize("controller, sensor, dither", [
+    ("PIDController", {}, True),
+    ("SlidingModeController", {}, True),
+    ("KanayamaController", {}, True),
+    ("PIDController", {"T_s": 0.005}, True),
+    ("PIDController", {"T_s": 0.02}, True),
+    ("PIDController", {"counts_per_rev": 100 * COUNTS_PER_REV}, False),
+    ("KanayamaController", {"counts_per_rev": 100 * COUNTS_PER_REV}, False),
+    ("PIDController", {"counts_per_rev": 100 * COUNTS_PER_REV, "T_s": 0.005}, False),
+], ids=["PID", "sliding mode", "Kanayama", "PID T_s 5 ms", "PID T_s 20 ms", "PID fine counts", "Kanayama fine counts",
+        "PID fine counts T_s 5 ms"])
+def test_the_share_at_the_limit_is_the_held_pose_prediction(fmu_dir, controller, sensor, dither):
+    """The retuned controller on path I with the odometry, 10 s from the reference start (the share is that of
+    the whole lap within 0.001 on path I, a circle at constant speed: 0.474 for the PID over 10 s and the lap).
+    With the Rover 5's counts the dithered band 1 - sqrt(H/A) holds within 0.015 (seen at most 0.011, T_s = 5 ms;
+    the band's width is the model's, uncertain by about one of the N levels' spacing S h); with counts 100 times
+    finer there is no dither and the share is the whole number of levels at the limit, within 0.01 (seen 0.002)."""
+    v_r, omega_r, headroom = _path_I_rates()
+    T_s = sensor.get("T_s", T_S)
+    law = benchmark.MECHANISM_LAWS[controller][0]
+    slope = max(mm.held_pose_ramp(law, _gains(controller), v_r, omega_r, WHEEL_BASE))
+    predicted = (mm.held_pose_limit_share(slope, T_s, headroom) if dither else
+                 mm.held_pose_limit_levels(slope, 0.001, T_s, headroom))
+    measured = _odometry_share(fmu_dir, controller, sensor)
+    assert measured == pytest.approx(predicted, abs=0.015 if dither else 0.01), (controller, sensor, predicted)
+    assert predicted == pytest.approx(mm.held_pose_saturation("I", auto_time_scale("I", WHEEL_BASE, V_MAX), law,
+                                                              _gains(controller), WHEEL_BASE, V_MAX, T_s,
+                                                              h=None if dither else 0.001, samples=8), abs=1e-9)
+
+
+def test_stepping_at_the_sample_period_leaves_no_ramp(fmu_dir):
+    """h = T_s = 10 ms: every step sees a fresh sample, the held pose does not ramp, and the retuned controllers'
+    shares at the limit fall from 25-47 % to below 1 % (seen 0.4 %, the PID: the counts' dither alone)."""
+    for controller in ("PIDController", "SlidingModeController", "KanayamaController"):
+        assert _odometry_share(fmu_dir, controller, step=T_S, stop_time=20.0) < 0.01, controller
+
+
+def test_the_committed_odometry_shares_are_the_held_pose_prediction(committed):
+    f = benchmark.held_pose_facts(committed, "odometry")
+    assert f["T_s"] == T_S and f["count_m"] / f["reference_step_m"] > 2, "a count spans more than two steps"
+    for label, c in f["controllers"].items():
+        for p, predicted in c["predicted"].items():
+            measured = c["measured"][p]
+            if label.endswith(benchmark.RETUNED):
+                assert measured == pytest.approx(predicted, abs=0.01 if p == "I" else 0.02), (label, p)  # 0.4, 1.6 pts
+                assert predicted > 0.02, (label, p)
+            else:
+                assert predicted == 0.0 and measured < 1e-3, (label, p)
+    for label in ("IntegralController", "IntegralController" + benchmark.RETUNED):
+        assert all(c["metrics"]["saturated_fraction"] == 0.0 for c in benchmark.cases_for(committed, "odometry", label))
+    dynamic = benchmark.held_pose_facts(committed, "dynamic-odometry")["controllers"]
+    for label, c in dynamic.items():
+        assert all(c["measured"][p] >= c["predicted"][p] for p in c["predicted"]), f"{label}: a lower bound"
+    top = max(benchmark.cases_for(committed, "odometry"), key=lambda c: c["metrics"]["saturated_fraction"])
+    assert (top["controller"], top["path"]) == ("PIDController (retuned)", "I")
+    pid = f["controllers"][top["controller"]]
+    text = _section(_text(), "odometry")
+    assert "Wheel commands are at the limit on up to 47.4 % of the steps (PID (retuned), path I)" in text
+    assert f"S = {abs(pid['ramp_m_s2']):.3g}, " in text and f"headroom H = {pid['headroom_m_s']:.4f} m/s" in text
+    assert f"predicted {100 * pid['predicted']['I']:.1f} %" in text and "against the measured 47.4 %" in text
+    assert "It is the hold, not the counts" in text and "not to a defect of the implementation" in text
+    assert "is below the measured 53.8 %" in _section(_text(), "dynamic-odometry")
+
+
+def test_the_held_pose_sentence_follows_the_numbers(committed):
+    results = copy.deepcopy(committed)
+    for c in benchmark.cases_for(results, "odometry", "PIDController (retuned)"):
+        c["metrics"]["saturated_fraction"] += 0.05
+    for c in benchmark.cases_for(results, "dynamic-odometry", "KanayamaController (retuned)", "II"):
+        c["metrics"]["saturated_fraction"] = 0.0
+    text = benchmark.render_markdown(results)
+    assert "does not predict the shares of steps at the limit" in _section(text, "odometry")
+    assert "It is the hold" not in _section(text, "odometry")
+    assert "The same held pose drives" not in _section(text, "dynamic-odometry")
 
 
 # -- the sentences follow the numbers ---------------------------------------------------------------------
