@@ -1585,7 +1585,7 @@ def held_pose_facts(results, scenario):
         base = results.get("retuned", {}).get(label, {}).get("controller", label)
         law = MECHANISM_LAWS.get(base, (None,))[0]
         cases = {c["path"]: c for c in cases_for(results, scenario, label) if c["status"] == "complete"}
-        if law in (None, "integral") or base not in PUBLISHED or not cases:
+        if law in (None, "integral") or base not in PUBLISHED or "I" not in cases:
             continue
         gains = {**PUBLISHED[base], **results.get("retuned", {}).get(label, {}).get("parameters", {})}
         v_max = next(iter(cases.values()))["metrics"]["v_max_m_s"]
@@ -1595,7 +1595,7 @@ def held_pose_facts(results, scenario):
             "ramp_m_s2": ramps[outer], "headroom_m_s": v_max - (v_r + 0.5 * WHEEL_BASE * abs(omega_r)),
             "predicted": {p: mm.held_pose_saturation(p, results["path_facts"][p]["time_scale"], law, gains,
                                                      WHEEL_BASE, v_max, odo["T_s"]) for p in paths if p in cases},
-            "measured": {p: cases[p]["metrics"]["saturated_fraction"] for p in paths if p in cases}}
+            "measured": {p: cases[p]["metrics"]["saturated_fraction"] or 0.0 for p in paths if p in cases}}
     return out if out["controllers"] else None
 
 
@@ -1623,15 +1623,20 @@ def held_pose_sentences(results, scenario):
     names = _list(_name(k) for k in busy)
     if motors:
         low = all(c[k]["measured"][p] >= c[k]["predicted"][p] for k in busy for p in c[k]["predicted"])
-        if not low:
+        V = results.get("rover5", {}).get("motors", {}).get("V_bat_V")
+        if not low or not V:
             return []
         return [f"The same held pose drives {names} to the limit here, and more: the kinematic plant's prediction "
                 f"(as in [odometry](#odometry)), {shares('predicted', 'I')} of the steps on path I, is below the "
-                f"measured {shares('measured', 'I')} on every path; the motors add a limit of their own, the "
-                f"battery's voltage, which that prediction leaves out."]
+                f"measured {shares('measured', 'I')} on every path. The rest is the motors' own limit, the "
+                f"battery's voltage: while it holds a track's driver at {V:g} V, the driver's anti-windup "
+                f"(back-calculation) stops its integrator from making up the loss, so the track runs slower on "
+                f"average than its clipped command and the loop raises the ramp further. With the battery out of "
+                f"the driver's reach ({2 * V:g} V), or the anti-windup off, the shares on path I are the prediction "
+                f"within 1.5 percentage points (tests/test_mechanisms.py)."]
     if dev > HELD_POSE_AGREE:
         return [f"A pose held for T_s = {1e3 * T:g} ms while the reference moves on does not predict the shares of "
-                f"steps at the limit of {names} (off by up to {100 * dev:.1f} points; "
+                f"steps at the limit of {names} (off by up to {100 * dev:.1f} percentage points; "
                 f"`rover_cosim.mechanisms.held_pose_saturation`)."]
     top = max(abs(c[k]["ramp_m_s2"]) * T / 2 for k in quiet) if quiet else None
     integral = [k for k in results["controllers"] if results.get("retuned", {}).get(k, {}).get("controller", k)
@@ -1645,8 +1650,8 @@ def held_pose_sentences(results, scenario):
             f"on those errors the outer wheel's command ramps at S = "
             + ", ".join(f"{abs(c[k]['ramp_m_s2']):.3g}" for k in busy)
             + f" m/s² in that order, ±S T_s/2 = ±" + ", ".join(f"{abs(c[k]['ramp_m_s2']) * T / 2:.3f}" for k in busy)
-            + f" m/s about the path's wheel speed, against the headroom H = {H:.4f} m/s by which path I's outer wheel stays below "
-              f"v_max")
+            + f" m/s about the path's wheel speed, against the headroom H = {H:.4f} m/s by which path I's outer "
+              f"wheel stays below v_max")
     if top is not None:
         text += f" (the published gains: ±{top:.4f} m/s at most, within it)"
     text += (f". A robot that stays on the path averages the path's wheel speeds, so the loop raises the ramp "

@@ -16,7 +16,7 @@ import numpy as np
 import pytest
 
 from rover_cosim import benchmark, mechanisms as mm
-from rover_cosim.monitors import BenchmarkMonitor
+from rover_cosim.monitors import BenchmarkMonitor, MotorBenchmarkMonitor
 from rover_cosim.scenario import RunConfig, apply_scenario, prepare, run_case
 from rover_models import control_law, kanayama, pid, sliding_mode as sm
 from rover_models.kinematics import V_MAX, WHEEL_BASE
@@ -484,16 +484,22 @@ def test_the_limit_share_is_where_the_clipped_mean_is_the_paths_wheel_speed(half
     assert mm.held_pose_limit_levels(2 * half / T_S, 0.001, T_S, headroom) == (m + levels >= headroom - 1e-12).mean()
 
 
-def _odometry_share(fmu_dir, controller, sensor=None, step=0.001, stop_time=10.0):
-    """The share of steps at the limit of ``controller`` retuned, path I, the odometry scenario, 10 s."""
-    fmus = {n: fmu_dir / f"{n}.fmu" for n in ("RoverPlant", "PoseSensor", "OdometrySensor", controller)}
+def _odometry_share(fmu_dir, controller, sensor=None, step=0.001, stop_time=10.0, scenario="odometry", plant=None):
+    """The share of steps at the limit of ``controller`` retuned, path I, an odometry scenario, 10 s (measured on
+    the commands, as the benchmark measures it)."""
+    fmus = {n: fmu_dir / f"{n}.fmu" for n in ("RoverPlant", "RoverPlantDynamic", "PoseSensor", "OdometrySensor",
+                                               controller)}
     retuned = _retuned()[controller]
     sets = {f"controller.{k}": v for k, v in retuned.items()}
-    config = apply_scenario("odometry", RunConfig(path="I", plant=fmus["RoverPlant"], controller=fmus[controller],
+    config = apply_scenario(scenario, RunConfig(path="I", plant=fmus["RoverPlant"], controller=fmus[controller],
                                                   sensor_fmu=fmus["PoseSensor"], stop_time=stop_time, step=step,
-                                                  output_interval=stop_time, sets=sets), fmus=fmus)
+                                                  output_interval=stop_time, sets=sets,
+                                                  monitor=benchmark.MONITOR if scenario == "odometry" else
+                                                  MotorBenchmarkMonitor(20.0, 0.01, 10)), fmus=fmus)
     config.sensor.update(sensor or {})
+    config.sets.update({f"plant.{k}": v for k, v in (plant or {}).items()})   # the scenario's own plant's
     _, metrics, meta = run_case(prepare(config))
+    assert all(meta["parameters"]["plant"][k] == v for k, v in (plant or {}).items())
     assert all(meta["parameters"]["controller"][k] == v for k, v in retuned.items()), "the retuned gains ran"
     return metrics.as_dict()["saturated_fraction"]
 
@@ -533,6 +539,26 @@ def test_stepping_at_the_sample_period_leaves_no_ramp(fmu_dir):
     shares at the limit fall from 25-47 % to below 1 % (seen 0.4 %, the PID: the counts' dither alone)."""
     for controller in ("PIDController", "SlidingModeController", "KanayamaController"):
         assert _odometry_share(fmu_dir, controller, step=T_S, stop_time=20.0) < 0.01, controller
+
+
+@pytest.mark.parametrize("controller", ["PIDController", "SlidingModeController", "KanayamaController"])
+def test_on_the_motors_the_battery_adds_the_rest(fmu_dir, controller):
+    """dynamic-odometry, path I, 10 s: with the battery at 14.4 V instead of 7.2 V, out of the PI driver's reach,
+    the share at the limit is the kinematic plant's held-pose prediction within 0.015 (seen at most 0.006); at
+    7.2 V it is above it by more than 0.03 (seen 0.07 for the PID), as in the committed run, unless the
+    driver's anti-windup is off."""
+    v_r, omega_r, headroom = _path_I_rates()
+    slope = max(mm.held_pose_ramp(benchmark.MECHANISM_LAWS[controller][0], _gains(controller), v_r, omega_r,
+                                  WHEEL_BASE))
+    predicted = mm.held_pose_limit_share(slope, T_S, headroom)
+    high = _odometry_share(fmu_dir, controller, scenario="dynamic-odometry", plant={"V_bat": 14.4})
+    assert high == pytest.approx(predicted, abs=0.015), (controller, predicted)
+    if controller == "PIDController":
+        assert _odometry_share(fmu_dir, controller, scenario="dynamic-odometry") > predicted + 0.03
+        # at 7.2 V without the driver's back-calculation (T_t -> infinity) its integrator makes up what the
+        # voltage limit loses, and the track's mean speed is its clipped command's again (seen 0.4757)
+        no_anti_windup = _odometry_share(fmu_dir, controller, scenario="dynamic-odometry", plant={"T_t": 1e6})
+        assert no_anti_windup == pytest.approx(predicted, abs=0.015)
 
 
 def test_the_committed_odometry_shares_are_the_held_pose_prediction(committed):
