@@ -1652,7 +1652,7 @@ def held_pose_sentences(results, scenario):
             + f" m/s² in that order, ±S T_s/2 = ±" + ", ".join(f"{abs(c[k]['ramp_m_s2']) * T / 2:.3f}" for k in busy)
             + f" m/s about the path's wheel speed, against the headroom H = {H:.4f} m/s by which path I's outer "
               f"wheel stays below v_max")
-    if top is not None:
+    if top is not None and top <= H:
         text += f" (the published gains: ±{top:.4f} m/s at most, within it)"
     text += (f". A robot that stays on the path averages the path's wheel speeds, so the loop raises the ramp "
              f"until its clipped mean is the path's again; the counts' quantisation (one count, "

@@ -135,7 +135,12 @@ The mechanisms
    (:func:`held_pose_limit_levels`).  Two wheels ramping the same way reach
    the limit in the same (last) steps of a hold, so the lap's share is, at
    each instant, the larger of the two wheels' shares, averaged over the lap
-   (quasi-statically: the loops settle fast against the path's changes).
+   (quasi-statically: the loops settle fast against the path's changes).  On
+   RoverPlantDynamic the share is higher: while the battery's voltage limits a
+   track's PI driver, its back-calculation anti-windup keeps the driver's
+   integrator from making up the loss, the track runs below its clipped
+   command's mean, and the loop raises the ramp further (with the limit out of
+   reach, or no anti-windup, the share is this one: tests/test_mechanisms.py).
 """
 import math
 
