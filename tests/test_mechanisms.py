@@ -518,7 +518,7 @@ def _odometry_share(fmu_dir, controller, sensor=None, step=0.001, stop_time=10.0
 def test_the_share_at_the_limit_is_the_held_pose_prediction(fmu_dir, controller, sensor, dither):
     """The retuned controller on path I with the odometry, 10 s from the reference start (the share is that of
     the whole lap within 0.001 on path I, a circle at constant speed: 0.474 for the PID over 10 s and the lap).
-    With the Rover 5's counts the dithered band 1 - sqrt(H/A) holds within 0.015 (seen at most 0.011, T_s = 5 ms;
+    With the Rover 5's counts the dithered band 1 - sqrt(H/A) holds within 0.015 (seen at most 0.0125, T_s = 5 ms;
     the band's width is the model's, uncertain by about one of the N levels' spacing S h); with counts 100 times
     finer there is no dither and the share is the whole number of levels at the limit, within 0.01 (seen 0.002)."""
     v_r, omega_r, headroom = _path_I_rates()
