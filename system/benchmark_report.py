@@ -9,11 +9,13 @@ flags here; no function of this module returns a sentence.
 import math
 
 from rover_models.kinematics import WHEEL_BASE
-from rover_models.trajectories import FEASIBILITY_MARGIN
+from rover_models.trajectories import FEASIBILITY_MARGIN, PATHS, make_trajectory
 
-from .benchmark import COMMAND, RETUNED, ROUND_OFF_M, cases_for, scenario_entry, short_name
+from . import mechanisms
+from .benchmark import COMMAND, MECHANISM_LAWS, RETUNED, ROUND_OFF_M, cases_for, scenario_entry, short_name
+from .rover5 import PUBLISHED
 from .scenario import RunConfig
-from .templating import SMALLEST_SHARE_SHOWN
+from .templating import SMALLEST_SHARE_SHOWN, share
 
 #: Two values within this factor of each other are "about the same" in the sentences.
 SAME = 1.1
@@ -403,8 +405,6 @@ def _bias_balance(results, scenario, facts):
     s = scenario_entry(results, scenario)["sensor"] or {}
     if dev is None or not s.get("bias_theta"):
         return None
-    from .benchmark import MECHANISM_LAWS
-
     last = results["rankings"][scenario][-1]["controller"]
     balanced = [{"controller": c, **offsets.get(c, {})} for c in results["controllers"]
                 if c in MECHANISM_LAWS and c in bias and (c == "PIDController" or c in offsets)]
@@ -474,7 +474,9 @@ def rover5_findings(results, scenario):
     """What a Rover 5 scenario's paragraph states beyond :func:`findings` (None for the other scenarios).
 
     The mechanisms are checked by tests/test_rover5.py: the holds where a track
-    reverses (R2), the odometry's sample-and-hold lag, the slip's geometry.
+    reverses (R2), the odometry's sample-and-hold lag, the slip's geometry; the
+    held pose's share of steps at the limit (``held_pose``, mechanism 9 of
+    :mod:`rover_cosim.mechanisms`) by tests/test_mechanisms.py.
     """
     s = scenario_entry(results, scenario)
     if not _is_rover5(s):
@@ -490,11 +492,14 @@ def rover5_findings(results, scenario):
     against = "dynamic-odometry" if chi != 1.0 else "odometry" if motors and odometry else "nominal"
     done = [c for c in cases_for(results, scenario) if c["status"] == "complete"]
     f = {"against": against, "against_ratios": _ratios(results, scenario, against, published) if against in names
-         else [], "unheld_paths": [], "holds": None, "voltage": None, "odometry_lag": None, "slip": None}
+         else [], "unheld_paths": [], "holds": None, "voltage": None, "odometry_lag": None, "held_pose": None,
+         "slip": None}
     if motors and done and chi == 1.0:
         f.update(_motor_facts(results, scenario, done, facts))
     if odometry and not motors and done:
         f["odometry_lag"] = _odometry_lag(results, scenario, facts, published)
+    if odometry and done and chi == 1.0:
+        f["held_pose"] = _held_pose(results, scenario)
     if chi != 1.0 and done:
         f["slip"] = _slip(facts, paths, done, chi)
     retuned = [c for c in results.get("retuned", {}) if cases_for(results, scenario, c)]
@@ -565,6 +570,106 @@ def _odometry_lag(results, scenario, facts, published):
         return None
     return {"path": lag["I"], "odometry": odo, "mean_age_s": (odo["T_s"] - odo["step_s"]) / 2,
             "least_m": min(values), "most_m": max(values)}
+
+
+# -- 9. a pose held while the reference moves on (the odometry: rover_cosim.mechanisms) -----------------
+
+#: A controller's wheel commands are at the limit "so often" (mechanism 9) on this share of the steps or more,
+#: on some path.
+HELD_POSE_BUSY = 0.01
+#: Predicted and measured shares of steps at the limit "agree" (mechanism 9) within this, absolute.
+HELD_POSE_AGREE = 0.02
+#: tests/test_mechanisms.py's runs without the counts' dither have counts this many times finer than the Rover 5's.
+FINE_COUNTS = 100
+#: tests/test_mechanisms.py's runs on the motors with the battery out of the PI driver's reach: at this many
+#: times its voltage.
+BATTERY_OUT_OF_REACH = 2
+#: ... where (and without the driver's anti-windup) the share at the limit on path I is the kinematic plant's
+#: held-pose prediction within this, absolute (the test's tolerance).
+MOTORS_HELD_POSE_WITHIN = 0.015
+
+
+def held_pose_facts(results, scenario):
+    """What mechanism 9 of :mod:`rover_cosim.mechanisms` (a pose held while the reference moves on) predicts for
+    the runs of an odometry ``scenario``, from ``results`` alone (no run): per controller whose law it models,
+    the share of steps with a wheel command at the limit on each of paths I-III, and on the circle (path I) the
+    outer wheel's ramp S and the headroom H = v_max - its need.  The gains are the published ones
+    (:data:`rover_cosim.rover5.PUBLISHED`, the FMUs' defaults) with a retuned variant's parameters over them;
+    T_s, h and the count are the odometry's (``results["rover5"]["odometry"]``).  None if there is nothing to
+    predict.
+    """
+    odo = results.get("rover5", {}).get("odometry")
+    paths = [p for p in results["paths"] if p in PATHS and p in results["path_facts"]]
+    if not odo or "I" not in paths:
+        return None
+    out = {"T_s": odo["T_s"], "step_s": odo["step_s"], "count_m": odo["count_m"], "controllers": {}}
+    v_r, omega_r = make_trajectory("I", results["path_facts"]["I"]["time_scale"]).body_velocity(0.0)
+    out.update(speed_m_s=v_r, omega_r_rad_s=omega_r, reference_step_m=v_r * odo["step_s"])
+    for label in results["controllers"]:
+        base = results.get("retuned", {}).get(label, {}).get("controller", label)
+        law = MECHANISM_LAWS.get(base, (None,))[0]
+        cases = {c["path"]: c for c in cases_for(results, scenario, label) if c["status"] == "complete"}
+        if law in (None, "integral") or base not in PUBLISHED or "I" not in cases:
+            continue
+        gains = {**PUBLISHED[base], **results.get("retuned", {}).get(label, {}).get("parameters", {})}
+        v_max = next(iter(cases.values()))["metrics"]["v_max_m_s"]
+        ramps = mechanisms.held_pose_ramp(law, gains, v_r, omega_r, WHEEL_BASE)
+        outer = 0 if omega_r < 0 else 1
+        out["controllers"][label] = {
+            "ramp_m_s2": ramps[outer], "headroom_m_s": v_max - (v_r + 0.5 * WHEEL_BASE * abs(omega_r)),
+            "predicted": {p: mechanisms.held_pose_saturation(p, results["path_facts"][p]["time_scale"], law, gains,
+                                                             WHEEL_BASE, v_max, odo["T_s"])
+                          for p in paths if p in cases},
+            "measured": {p: cases[p]["metrics"]["saturated_fraction"] or 0.0 for p in paths if p in cases}}
+    return out if out["controllers"] else None
+
+
+def _held_pose(results, scenario):
+    """Why controllers' wheel commands are at the limit so often with the odometry: :func:`held_pose_facts` for
+    the controllers at the limit on :data:`HELD_POSE_BUSY` of the steps or more (``busy``, most on path I first),
+    and what the sentences choose by: ``motors`` (on RoverPlantDynamic: the kinematic plant's prediction is a
+    lower bound there, the battery adds the rest), ``agree`` (within :data:`HELD_POSE_AGREE` on every path).
+    None when no controller is that busy, or the prediction does not apply (on the motors: when a measured
+    share is below it)."""
+    f = held_pose_facts(results, scenario)
+    if f is None:
+        return None
+    c = f["controllers"]
+    busy = sorted((k for k in c if max(c[k]["measured"].values()) >= HELD_POSE_BUSY),
+                  key=lambda k: -c[k]["measured"]["I"])
+    if not busy:
+        return None
+    T = f["T_s"]
+    out = {**f, "busy": [{"controller": k, **c[k], "slope_m_s2": abs(c[k]["ramp_m_s2"]),
+                          "half_band_m_s": abs(c[k]["ramp_m_s2"]) * T / 2} for k in busy],
+           "motors": bool(scenario_entry(results, scenario).get("plant")),
+           "deviation": max(abs(c[k]["measured"][p] - c[k]["predicted"][p]) for k in busy for p in c[k]["predicted"])}
+    out["agree"] = out["deviation"] <= HELD_POSE_AGREE
+    if out["motors"]:
+        low = all(c[k]["measured"][p] >= c[k]["predicted"][p] for k in busy for p in c[k]["predicted"])
+        V = results.get("rover5", {}).get("motors", {}).get("V_bat_V")
+        if not low or not V:
+            return None
+        return {**out, "battery_V": V, "battery_out_of_reach_V": BATTERY_OUT_OF_REACH * V,
+                "within": MOTORS_HELD_POSE_WITHIN}
+    H = c[busy[0]]["headroom_m_s"]
+    quiet = [k for k in c if k not in busy]
+    top = max(abs(c[k]["ramp_m_s2"]) * T / 2 for k in quiet) if quiet else None
+    # the other paths, those whose shares print the same (II and III have the same speeds) said once
+    groups = {}
+    for p in results["paths"]:
+        if p != "I" and all(p in c[k]["predicted"] for k in busy):
+            printed = tuple(share(c[k][key][p]) for key in ("predicted", "measured") for k in busy)
+            groups.setdefault(printed, []).append(p)
+    integral = [k for k in results["controllers"] if results.get("retuned", {}).get(k, {}).get("controller", k)
+                == "IntegralController" and cases_for(results, scenario, k)]
+    return {**out, "headroom_m_s": H, "published_half_band_m_s": top, "published_within": top is not None and top <= H,
+            "along_step_m": f["speed_m_s"] * T, "heading_step_mrad": 1e3 * abs(f["omega_r_rad_s"]) * T,
+            "count_over_step": f["count_m"] / f["reference_step_m"], "steps_per_hold": round(T / f["step_s"]),
+            "fine_counts": FINE_COUNTS, "other_paths": [{"path": ps[0], "paths": ps} for ps in groups.values()],
+            "integral_never_at_limit": bool(integral) and all(
+                not (x["metrics"]["saturated_fraction"] or 0.0) for k in integral
+                for x in cases_for(results, scenario, k) if x["status"] == "complete")}
 
 
 def _slip(facts, paths, done, chi):

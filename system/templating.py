@@ -21,6 +21,7 @@ The formats are the project's, as filters: ``{{ r.max_error_m | m }}``,
 ``{{ v | fmt(".5f") }}`` (any Python format spec), ``{{ t | ms(".2f") }}``
 (seconds shown in ms), ``{{ d | mm(".2f") }}``, ``{{ d | cm }}`` (metres shown in mm, cm),
 ``{{ f | share }}`` (a percentage that says "< 0.1 %" rather than round a non-zero share to 0),
+``{{ d | points }}`` (a difference of shares in percentage points, the number only),
 ``{{ ratio | times }}``, ``{{ names | and_list }}``, ``{{ items | plural }}``, ``{{ name | capital }}``
 and ``{{ v | repr }}`` (a value as Python writes it, for code on the page).
 """
@@ -86,6 +87,11 @@ def share(fraction):
     return pct(fraction)
 
 
+def points(fraction, spec=".1f"):
+    """A difference of two shares in percentage points (the number only): ``points(0.016)`` is "1.6"."""
+    return f"{100 * fraction:{spec}}"
+
+
 def times(ratio):
     """A ratio: "1.81×", "143×"; 1000 and above in scientific notation, "1.1e+03×"."""
     return f"{ratio:.3g}×" if ratio < 1000 else f"{ratio:.1e}×"
@@ -117,7 +123,8 @@ def plural(items, suffix="s"):
 
 
 FILTERS = {"m": m, "pct": pct, "yes": yes, "g": g, "fmt": fmt, "ms": ms, "mm": mm, "cm": cm, "share": share,
-           "times": times, "capital": capital, "repr": python_repr, "and_list": and_list, "plural": plural}
+           "points": points, "times": times, "capital": capital, "repr": python_repr, "and_list": and_list,
+           "plural": plural}
 
 
 # -- the environment -------------------------------------------------------------------------------

@@ -15,10 +15,10 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from rover_cosim import benchmark, mechanisms as mm
+from rover_cosim import benchmark, benchmark_report, mechanisms as mm
 from rover_cosim.monitors import BenchmarkMonitor, MotorBenchmarkMonitor
 from rover_cosim.scenario import RunConfig, apply_scenario, prepare, run_case
-from rover_models import control_law, kanayama, pid, sliding_mode as sm
+from rover_models import control_law, dynamics, kanayama, pid, sliding_mode as sm
 from rover_models.kinematics import V_MAX, WHEEL_BASE
 from rover_models.trajectories import Trajectory, auto_time_scale
 
@@ -427,6 +427,8 @@ def test_the_committed_offset_decay_is_exp_minus_k_p_t(committed):
 
 #: The odometry's defaults (rover_models.odometry): 1000 counts per 3 revolutions, T_s = 10 ms.
 COUNTS_PER_REV, T_S = 1000.0 / 3.0, 0.01
+#: Counts this many times finer: no dither (BENCHMARK.md states the factor from the same constant).
+FINE = benchmark_report.FINE_COUNTS * COUNTS_PER_REV
 
 
 @functools.lru_cache(maxsize=1)
@@ -510,9 +512,9 @@ def _odometry_share(fmu_dir, controller, sensor=None, step=0.001, stop_time=10.0
     ("KanayamaController", {}, True),
     ("PIDController", {"T_s": 0.005}, True),
     ("PIDController", {"T_s": 0.02}, True),
-    ("PIDController", {"counts_per_rev": 100 * COUNTS_PER_REV}, False),
-    ("KanayamaController", {"counts_per_rev": 100 * COUNTS_PER_REV}, False),
-    ("PIDController", {"counts_per_rev": 100 * COUNTS_PER_REV, "T_s": 0.005}, False),
+    ("PIDController", {"counts_per_rev": FINE}, False),
+    ("KanayamaController", {"counts_per_rev": FINE}, False),
+    ("PIDController", {"counts_per_rev": FINE, "T_s": 0.005}, False),
 ], ids=["PID", "sliding mode", "Kanayama", "PID T_s 5 ms", "PID T_s 20 ms", "PID fine counts", "Kanayama fine counts",
         "PID fine counts T_s 5 ms"])
 def test_the_share_at_the_limit_is_the_held_pose_prediction(fmu_dir, controller, sensor, dither):
@@ -543,38 +545,41 @@ def test_stepping_at_the_sample_period_leaves_no_ramp(fmu_dir):
 
 @pytest.mark.parametrize("controller", ["PIDController", "SlidingModeController", "KanayamaController"])
 def test_on_the_motors_the_battery_adds_the_rest(fmu_dir, controller):
-    """dynamic-odometry, path I, 10 s: with the battery at 14.4 V instead of 7.2 V, out of the PI driver's reach,
-    the share at the limit is the kinematic plant's held-pose prediction within 0.015 (seen at most 0.006); at
-    7.2 V it is above it by more than 0.03 (seen 0.07 for the PID), as in the committed run, unless the
-    driver's anti-windup is off."""
+    """dynamic-odometry, path I, 10 s: with the battery at 14.4 V instead of 7.2 V (BATTERY_OUT_OF_REACH times),
+    out of the PI driver's reach, the share at the limit is the kinematic plant's held-pose prediction within
+    0.015 (MOTORS_HELD_POSE_WITHIN; seen at most 0.006); at 7.2 V it is above it by more than 0.03 (seen 0.07
+    for the PID), as in the committed run, unless the driver's anti-windup is off."""
     v_r, omega_r, headroom = _path_I_rates()
     slope = max(mm.held_pose_ramp(benchmark.MECHANISM_LAWS[controller][0], _gains(controller), v_r, omega_r,
                                   WHEEL_BASE))
     predicted = mm.held_pose_limit_share(slope, T_S, headroom)
-    high = _odometry_share(fmu_dir, controller, scenario="dynamic-odometry", plant={"V_bat": 14.4})
-    assert high == pytest.approx(predicted, abs=0.015), (controller, predicted)
+    within = benchmark_report.MOTORS_HELD_POSE_WITHIN   # the tolerance BENCHMARK.md states
+    high = _odometry_share(fmu_dir, controller, scenario="dynamic-odometry",
+                           plant={"V_bat": benchmark_report.BATTERY_OUT_OF_REACH * dynamics.V_RATED})
+    assert high == pytest.approx(predicted, abs=within), (controller, predicted)
     if controller == "PIDController":
         assert _odometry_share(fmu_dir, controller, scenario="dynamic-odometry") > predicted + 0.03
         # at 7.2 V without the driver's back-calculation (T_t -> infinity) its integrator makes up what the
         # voltage limit loses, and the track's mean speed is its clipped command's again (seen 0.4757)
         no_anti_windup = _odometry_share(fmu_dir, controller, scenario="dynamic-odometry", plant={"T_t": 1e6})
-        assert no_anti_windup == pytest.approx(predicted, abs=0.015)
+        assert no_anti_windup == pytest.approx(predicted, abs=within)
 
 
 def test_the_committed_odometry_shares_are_the_held_pose_prediction(committed):
-    f = benchmark.held_pose_facts(committed, "odometry")
+    f = benchmark_report.held_pose_facts(committed, "odometry")
     assert f["T_s"] == T_S and f["count_m"] / f["reference_step_m"] > 2, "a count spans more than two steps"
     for label, c in f["controllers"].items():
         for p, predicted in c["predicted"].items():
             measured = c["measured"][p]
             if label.endswith(benchmark.RETUNED):
-                assert measured == pytest.approx(predicted, abs=0.01 if p == "I" else 0.02), (label, p)  # 0.4, 1.6 pts
+                within = 0.01 if p == "I" else benchmark_report.HELD_POSE_AGREE   # seen 0.4 and 1.6 points
+                assert measured == pytest.approx(predicted, abs=within), (label, p)
                 assert predicted > 0.02, (label, p)
             else:
                 assert predicted == 0.0 and measured < 1e-3, (label, p)
     for label in ("IntegralController", "IntegralController" + benchmark.RETUNED):
         assert all(c["metrics"]["saturated_fraction"] == 0.0 for c in benchmark.cases_for(committed, "odometry", label))
-    dynamic = benchmark.held_pose_facts(committed, "dynamic-odometry")["controllers"]
+    dynamic = benchmark_report.held_pose_facts(committed, "dynamic-odometry")["controllers"]
     for label, c in dynamic.items():
         assert all(c["measured"][p] >= c["predicted"][p] for p in c["predicted"]), f"{label}: a lower bound"
     top = max(benchmark.cases_for(committed, "odometry"), key=lambda c: c["metrics"]["saturated_fraction"])
@@ -585,7 +590,14 @@ def test_the_committed_odometry_shares_are_the_held_pose_prediction(committed):
     assert f"S = {abs(pid['ramp_m_s2']):.3g}, " in text and f"headroom H = {pid['headroom_m_s']:.4f} m/s" in text
     assert f"predicted {100 * pid['predicted']['I']:.1f} %" in text and "against the measured 47.4 %" in text
     assert "It is the hold, not the counts" in text and "not to a defect of the implementation" in text
-    assert "is below the measured 53.8 %" in _section(_text(), "dynamic-odometry")
+    assert f"with counts {benchmark_report.FINE_COUNTS} times finer" in text, "the factor the test above runs"
+    dynamic_text = _section(_text(), "dynamic-odometry")
+    assert "is below the measured 53.8 %" in dynamic_text
+    # the battery the prose names is the one the test above doubles, and the tolerance is that test's
+    assert committed["rover5"]["motors"]["V_bat_V"] == dynamics.V_RATED
+    assert (f"out of the driver's reach ({benchmark_report.BATTERY_OUT_OF_REACH * dynamics.V_RATED:g} V)"
+            in dynamic_text)
+    assert f"within {100 * benchmark_report.MOTORS_HELD_POSE_WITHIN:.1f} percentage points" in dynamic_text
 
 
 def test_the_held_pose_sentence_follows_the_numbers(committed):

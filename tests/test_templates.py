@@ -61,6 +61,7 @@ ALLOWED = {
         # the mathematics of the mechanisms (rover_cosim.mechanisms, rover_cosim.rover5)
         (r"\(h/2\)|h/2|\(v_R − v_L\)/2|b\|ω_r\|/2|\(T_s − h\)/2|T_s/2|2\(√\(1 \+ ζ²\) − ζ\)|\(1 \+ τ k_p\)|2ζω_n",
          "formulas: the hold's delay, the wheel speeds, the stability bound, the steady error, the loop"),
+        (r"1 − √\(H/A\)", "the formula of mechanism 9: the share of a held pose's steps at the limit"),
         (r"only 1/|1/s", "1/χ of each turn; the unit 1/s"),
         (r"atan\(k_y e_y\) = 0|T_m = 1", "the sliding surface held at 0; the kinematic plant's unit motor"),
         (r"; 0 when e never|gain k < 1", "the definitions: the tube time is 0 for a run that never leaves it; k < 1"),
@@ -140,6 +141,10 @@ def test_the_number_check_finds_a_number_typed_into_the_template(written, typed,
     ("sampled at {{ d.noise_rate_khz | g }} kHz", "sampled at 1 kHz"),
     ("h = {{ default_step_s | ms }} unless", "h = 1 ms unless"),
     ("{% if f.last_ratio is not none %}", "{% if f.last_ratio is not none and f.last_ratio > 1.1 %}"),
+    ("with counts {{ h.fine_counts }} times finer", "with counts 100 times finer"),
+    ("reach ({{ h.battery_out_of_reach_V | g }} V)", "reach (14.4 V)"),
+    ("within {{ h.within | points }} percentage points", "within 1.5 percentage points"),
+    ("of the {{ h.steps_per_hold }} in a hold", "of the 10 in a hold"),
 ])
 def test_the_number_check_finds_a_number_typed_into_the_benchmark_template(written, typed, tmp_path, monkeypatch):
     """BENCHMARK.md.j2 with one value typed in where the context gave it: the check above fails."""
@@ -185,6 +190,8 @@ def _case(results, scenario, controller, path):
     ("the noise's drift", lambda r: r["mechanisms"]["integral_noise"].pop("tau"), "tau"),
     ("the odometry", lambda r: r["rover5"]["odometry"].pop("count_m"), "count_m"),
     ("the motors' analysis", lambda r: r["rover5"]["paper"].pop("phase_margin_deg"), "phase_margin_deg"),
+    ("the held pose's wheel limit", lambda r: [c["metrics"].pop("v_max_m_s") for c in r["cases"]
+                                              if c["scenario"] == "odometry"], "v_max_m_s"),
 ])
 def test_a_value_missing_from_the_benchmark_results_is_an_error(committed_benchmark, where, remove, missing):
     from rover_cosim import benchmark
@@ -282,7 +289,7 @@ def test_strict_environment():
     ("plural", ([1],), ""), ("plural", ([1, 2],), "s"), ("plural", (3,), "s"),
     ("mm", (0.005,), "5"), ("mm", (0.0117, ".1f"), "11.7"), ("cm", (0.01,), "1"), ("cm", (0.0005, ".2f"), "0.05"),
     ("share", (0.0,), "0.0 %"), ("share", (0.0004,), "< 0.1 %"), ("share", (0.0005,), "0.1 %"),
-    ("share", (0.496,), "49.6 %"),
+    ("share", (0.496,), "49.6 %"), ("points", (0.016,), "1.6"), ("points", (0.0125, ".2f"), "1.25"),
     ("times", (1.8125,), "1.81×"), ("times", (143.2,), "143×"), ("times", (1100.0,), "1.1e+03×"),
     ("capital", ("my controller",), "My controller"), ("capital", ("PID (retuned)",), "PID (retuned)"),
     ("repr", (20.0,), "20.0"), ("repr", (0.01,), "0.01"), ("repr", (300,), "300"),
