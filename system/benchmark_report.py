@@ -1,0 +1,707 @@
+"""BENCHMARK.md from results.json: the facts its sentences state, computed from the numbers; the prose is a template.
+
+:func:`render_markdown` fills ``templates/BENCHMARK.md.j2`` (rendered by
+:mod:`rover_cosim.templating`) from :func:`markdown_context`, a dict of numbers,
+names, lists and flags selected or computed from ``results`` alone.  Where a
+sentence is chosen among variants by the data, the template chooses, on the
+flags here; no function of this module returns a sentence.
+"""
+import math
+
+from rover_models.kinematics import WHEEL_BASE
+from rover_models.trajectories import FEASIBILITY_MARGIN, PATHS, make_trajectory
+
+from . import mechanisms
+from .benchmark import COMMAND, MECHANISM_LAWS, RETUNED, ROUND_OFF_M, cases_for, scenario_entry, short_name
+from .rover5 import PUBLISHED
+from .scenario import RunConfig
+from .templating import SMALLEST_SHARE_SHOWN, share
+
+#: Two values within this factor of each other are "about the same" in the sentences.
+SAME = 1.1
+#: A run's peak motor voltage is "the steady voltage of a track at the path's top speed" within this, V.
+STEADY_V = 0.05
+#: The errors where a track is held are "within" the displacement (R2) when at most this many times it.
+HOLD_ERROR_BOUND = 1.25
+#: A run's settled error is "within 5 %" of another's (its nominal run's, the position bias) within this.
+NEAR = 0.05
+
+TEMPLATE_NAME = "BENCHMARK.md.j2"
+
+
+def render_markdown(results):
+    """BENCHMARK.md from the results dict alone (every number on the page comes from ``results``).
+
+    Raises
+    ------
+    jinja2.UndefinedError
+        When ``results`` lacks a value the page states.
+    """
+    from .templating import render
+
+    return render(TEMPLATE_NAME, markdown_context(results)).rstrip() + "\n"
+
+
+def _settled(results, scenario, controller, path):
+    case = next(iter(cases_for(results, scenario, controller, path)), None)
+    if case is None or case["status"] != "complete":
+        return None
+    return case["metrics"]["settled_rms_error_m"]
+
+
+def _worst_settled(results, scenario, controller):
+    values = [_settled(results, scenario, controller, p) for p in results["paths"]]
+    return max(values) if values and None not in values else None
+
+
+def _ran_in(results, scenario):
+    """``results`` with only the controllers that ran in ``scenario`` (retuned variants run in some only)."""
+    return {**results, "controllers": [c for c in results["controllers"] if cases_for(results, scenario, c)]}
+
+
+def _is_rover5(s):
+    """Whether scenario ``s`` (a dict) is one of the Rover 5's: a plant of its own, or the odometry."""
+    return bool(s.get("plant") or s.get("sensor_fmu"))
+
+
+def markdown_context(results):
+    """The values BENCHMARK.md.j2 prints, selected from ``results``, and the facts its sentences choose by."""
+    st = results["settings"]
+    facts = results["path_facts"]
+    retuned = results.get("retuned", {})
+    example_scenarios = [x for x in results["scenarios"] if not _is_rover5(x)] or results["scenarios"]
+    example_scenario = example_scenarios[-1]["name"] if example_scenarios else "nominal"
+    example = next((c for c in cases_for(results, example_scenario, "PIDController", "II")
+                    if c["status"] == "complete"), None)
+    return {
+        "version": results["rover_cosim_version"],
+        "command": results.get("generated_by") or COMMAND,
+        "default_command": COMMAND,
+        "published": [c for c in results["controllers"] if c not in retuned],
+        "controllers": results["controllers"],
+        "retuned": retuned,
+        "short": {c: short_name(c) for c in results["controllers"]},
+        "paths": results["paths"],
+        "laps": [{"path": p, **facts[p]} for p in results["paths"] if p in facts],
+        "feasibility_margin": FEASIBILITY_MARGIN,
+        "default_step_s": RunConfig.step,
+        "wheel_base_m": WHEEL_BASE,
+        "run_count": len(results["cases"]),
+        "settle_s": st["settle_time_s"],
+        "tube_m": st["tube_m"],
+        "stop_time_s": st["stop_time_s"],
+        "trace_bins": st["trace_bins"],
+        "round_off_m": ROUND_OFF_M,
+        "same": SAME - 1,
+        "near": NEAR,
+        "smallest_shown": SMALLEST_SHARE_SHOWN,
+        "has_offset_scenario": any(x["name"] == "offset" for x in results["scenarios"]),
+        "motors_measured": any("motors" in c for c in results["cases"]),
+        "battery_V": results.get("rover5", {}).get("motors", {}).get("V_bat_V"),
+        "scenarios": [_scenario_context(results, s) for s in results["scenarios"]],
+        "rover5": rover5_section_facts(results),
+        "failed": [c for c in results["cases"] if c["status"] != "complete"],
+        "example_scenario": example_scenario,
+        "example": example,
+    }
+
+
+def _scenario_context(results, s):
+    """One scenario's section: its definition, its ranking with each controller's case per path, its facts."""
+    name = s["name"]
+    rows = [{**r, "cases": [next(iter(cases_for(results, name, r["controller"], p)), None) for p in results["paths"]]}
+            for r in results["rankings"][name]]
+    return {
+        **s,
+        "plant": s.get("plant"),
+        "sensor_fmu": s.get("sensor_fmu"),
+        "rows": rows,
+        "motors": any("motors" in c for c in cases_for(results, name)),
+        "figure": results["figures"].get(name),
+        "findings": findings(results, name),
+        "rover5": rover5_findings(results, name),
+        "why": mechanism_findings(results, name),
+    }
+
+
+def findings(results, scenario):
+    """What the paragraph of ``scenario`` states, as facts: its ranking, the tube, saturation, effort, and what
+    the scenario itself implies (the offset forgotten, the bias left, the demand beyond the limit, the step)."""
+    results = _ran_in(results, scenario)
+    ranks = results["rankings"][scenario]
+    paths = results["paths"]
+    s = scenario_entry(results, scenario)
+    metric = s["rank_by"]
+    ranked = [r for r in ranks if r["worst"] is not None and not r["failed"]]
+    f = {"metric": metric, "first": ranked[0] if ranked else None, "rest": ranked[1:],
+         "all_round_off": bool(ranked) and metric == "settled_rms_error_m" and ranked[-1]["worst"] < ROUND_OFF_M,
+         "last": None, "last_ratio": None, "close": [],
+         "unranked": [r for r in ranks if r["failed"] or r["worst"] is None]}
+    if len(ranked) > 1:
+        a, last = ranked[0]["worst"], ranked[-1]
+        if a > 0 and last["worst"] > SAME * a:
+            f.update(last=last["controller"], last_ratio=last["worst"] / a)
+        f["close"] = [(x["controller"], y["controller"]) for x, y in zip(ranked, ranked[1:])
+                      if x["worst"] > 0 and y["worst"] <= SAME * x["worst"]]
+    done = [c for c in cases_for(results, scenario) if c["status"] == "complete"]
+    f["done"] = bool(done)
+    f.update(_tube_facts(results, done))
+    f["saturation"] = _saturation_facts(done)
+    f["effort"] = _effort_facts(done, paths)
+    nominal = any(x["name"] == "nominal" for x in results["scenarios"]) and scenario != "nominal"
+    f["offset_kept_by"] = _offset_kept_by(results, done) if s["offset"] is not None and nominal and done else None
+    bias = math.hypot((s["sensor"] or {}).get("bias_x", 0.0), (s["sensor"] or {}).get("bias_y", 0.0))
+    f["position_bias_m"] = bias if bias > 0 and done else None
+    f["settle_within_bias"] = [c for c in results["controllers"] if _settles_at(results, scenario, c, bias)]
+    facts = results["path_facts"]
+    over = [{"path": p, "fraction": facts[p]["demand_over_limit"].get(scenario, 0.0)} for p in paths if p in facts]
+    f["demand_over_limit"] = over if any(o["fraction"] for o in over) else []
+    f["step_ratios"] = _ratios(results, scenario, "nominal") if s["step"] is not None and nominal else []
+    return f
+
+
+def _tube_facts(results, done):
+    """The last run to enter the tube (when every run does), or the runs that end outside it, grouped:
+    [{"everyone": all controllers, "controllers": [...], "paths": [...]}] by the paths where each does."""
+    never = [c for c in done if c["metrics"]["tube_time_s"] is None]
+    late = max(done, key=lambda c: c["metrics"]["tube_time_s"]) if done and not never else None
+    by_controller = {}
+    for c in never:
+        by_controller.setdefault(c["controller"], []).append(c["path"])
+    groups = {}
+    for controller, where in by_controller.items():
+        groups.setdefault(tuple(where), []).append(controller)
+    return {"last_into_tube": late, "always_in_tube": late is not None and late["metrics"]["tube_time_s"] == 0,
+            "outside_tube": [{"everyone": len(controllers) == len(results["controllers"]), "controllers": controllers,
+                              "paths": list(where)} for where, controllers in groups.items()]}
+
+
+def _saturation_facts(done):
+    """The run whose wheel commands are saturated most often, that share, and whether it is 0 or too small to show."""
+    if not done:
+        return None
+    top = max(done, key=lambda c: c["metrics"]["saturated_fraction"] or 0.0)
+    fraction = top["metrics"]["saturated_fraction"] or 0.0
+    return {"case": top, "fraction": fraction, "none": fraction == 0,
+            "too_small_to_show": fraction < SMALLEST_SHARE_SHOWN / 2}
+
+
+def _effort_facts(done, paths):
+    """The least and the most effort summed over the paths (controllers with a run on every path), or None."""
+    effort = {}
+    for c in done:
+        effort.setdefault(c["controller"], []).append(c["metrics"]["effort_m2_s3"])
+    full = {k: sum(v) for k, v in effort.items() if len(v) == len(paths)}
+    if len(full) <= 1:
+        return None
+    lo, hi = min(full, key=full.get), max(full, key=full.get)
+    return {"least": lo, "least_m2_s3": full[lo], "most": hi, "most_m2_s3": full[hi],
+            "about_same": full[lo] > 0 and full[hi] <= SAME * full[lo],
+            "ratio": full[hi] / full[lo] if full[lo] > 0 else None}
+
+
+def _offset_kept_by(results, done):
+    """The runs after an offset start whose settled RMS error is not within NEAR of their nominal run's (and not
+    both round-off): [{"controller", "path", "value_m", "nominal_m"}]."""
+    kept = []
+    for c in done:
+        ref = _settled(results, "nominal", c["controller"], c["path"])
+        value = c["metrics"]["settled_rms_error_m"]
+        if not (ref is not None and value is not None and (abs(value - ref) <= NEAR * ref or
+                                                           max(value, ref) < ROUND_OFF_M)):
+            kept.append({"controller": c["controller"], "path": c["path"], "value_m": value, "nominal_m": ref})
+    return kept
+
+
+def _settles_at(results, scenario, controller, bias):
+    """Whether every path's settled RMS error of ``controller`` is within NEAR of ``bias`` (a length > 0)."""
+    cases = cases_for(results, scenario, controller)
+    return bias > 0 and len(cases) == len(results["paths"]) and all(
+        c["status"] == "complete" and c["metrics"]["settled_rms_error_m"] is not None
+        and abs(c["metrics"]["settled_rms_error_m"] / bias - 1) <= NEAR for c in cases)
+
+
+def _ratios(results, scenario, against, controllers=None):
+    """[{"controller", "ratio"}]: each controller's worst settled RMS error in ``scenario`` over ``against``'s."""
+    out = []
+    for c in results["controllers"] if controllers is None else controllers:
+        here, ref = _worst_settled(results, scenario, c), _worst_settled(results, against, c)
+        if here is not None and ref:
+            out.append({"controller": c, "ratio": here / ref})
+    return out
+
+
+# -- why: the mechanisms behind the numbers ---------------------------------------------------------
+
+#: A prediction "agrees" with its measurement when within this relative difference (stated in the sentences).
+AGREE = 0.05
+#: How much wider tests/test_mechanisms.py makes the sliding-mode boundary layers (the noise scenario).
+WIDER_LAYERS = 10
+
+
+def mechanism_findings(results, scenario):
+    """The facts the "why" paragraph of ``scenario`` states (None: it has none), from its runs and
+    ``results["mechanisms"]``; ``kind`` names the mechanism (the scenario it explains).
+
+    Each mechanism is derived in :mod:`rover_cosim.mechanisms` and checked
+    against runs in tests/test_mechanisms.py; a sentence that sets a
+    prediction beside a measurement says how close they are, and claims the
+    mechanism only when they agree within :data:`AGREE` (the fact ``agree``).
+    """
+    facts = results.get("mechanisms") or {}
+    kinds = {"nominal": ("hold_delay", _hold_delay), "offset": ("offset", _offset_decay), "noise": ("noise", _noise),
+             "bias": ("bias", _bias_balance), "mismatch": ("mismatch", _mismatch), "tight": ("tight", _tight),
+             "h5": ("step", _step_stability), "h20": ("step", _step_stability)}
+    if scenario not in kinds:
+        return None
+    kind, fn = kinds[scenario]
+    found = fn(_ran_in(results, scenario), scenario, facts)
+    return None if found is None else {"kind": kind, **found}
+
+
+def _metrics_of(results, scenario, controller, path):
+    case = next(iter(cases_for(results, scenario, controller, path)), None)
+    return case["metrics"] if case is not None and case["status"] == "complete" else None
+
+
+def _agreement(pairs):
+    """The largest |measured / predicted - 1| of (predicted, measured) pairs, or None if one is missing."""
+    if not pairs or any(p is None or m is None or p <= 0 for p, m in pairs):
+        return None
+    return max(abs(m / p - 1.0) for p, m in pairs)
+
+
+def _worst_path(results, scenario, controller):
+    r = next((r for r in results["rankings"].get(scenario, []) if r["controller"] == controller), None)
+    return r["worst_path"] if r else None
+
+
+def _hold_delay(results, scenario, facts):
+    """The sample-and-hold delay against the settled errors of nominal: the paths where it is zero (round-off),
+    and each controller's worst path, predicted and measured."""
+    delay = facts.get("hold_delay")
+    if not delay:
+        return None
+    rows = []
+    for controller, by_path in delay.items():
+        for path, predicted in by_path.items():
+            m = _metrics_of(results, scenario, controller, path)
+            if predicted is not None:
+                rows.append((controller, path, predicted, m["settled_rms_error_m"] if m else None))
+    if not rows:
+        return None
+    zero = sorted({p for _, p, pred, meas in rows if pred < ROUND_OFF_M})
+    if any(meas is None or meas >= ROUND_OFF_M for _, p, _, meas in rows if p in zero):
+        zero = []
+    modelled = [r for r in rows if r[2] >= ROUND_OFF_M]
+    dev = _agreement([(pred, meas) for _, _, pred, meas in modelled])
+    worst = {}
+    if dev is not None:
+        for controller, path, pred, meas in modelled:
+            if controller not in worst or meas > worst[controller][2]:
+                worst[controller] = (path, pred, meas)
+    return {"round_off_paths": zero, "deviation": dev, "agree": dev is not None and dev <= AGREE,
+            "worst": [{"controller": c, "path": path, "predicted_m": p, "measured_m": m}
+                      for c, (path, p, m) in sorted(worst.items(), key=lambda kv: kv[1][2])],
+            "sliding_mode_least": "SlidingModeController" in worst and len(worst) > 1
+            and min(worst, key=lambda c: worst[c][1]) == "SlidingModeController"}
+
+
+def _offset_decay(results, scenario, facts):
+    """How the error decays after the offset start: the integral controller's decay from the wide tube to the
+    tube against ln(ratio)/k_p; the others' on a slow path against a steady one; the start on the costliest path."""
+    f = facts.get("integral_offset")
+    if not f or "IntegralController" not in results["controllers"]:
+        return None
+    wide = None
+    times = {}
+    for c in results["controllers"]:
+        for p in results["paths"]:
+            m = _metrics_of(results, scenario, c, p)
+            if m is None or m.get("wide_tube_time_s") is None or m["tube_time_s"] is None:
+                continue
+            wide = m["wide_tube_m"]
+            times[c, p] = (m["wide_tube_time_s"], m["tube_time_s"] - m["wide_tube_time_s"])
+    mine = [times.get(("IntegralController", p)) for p in results["paths"]]
+    if wide is None or None in mine:
+        return None
+    dev = _agreement([(f["decay_time_s"], t[1]) for t in mine])
+    out = {"wide_tube_m": wide, "decays_s": [t[1] for t in mine], "deviation": dev, "agree": dev <= AGREE,
+           "ratio": f["ratio"], "decay_time_s": f["decay_time_s"], "k_p": f["k_p"], "per_metre": [], "start": None}
+    if not out["agree"]:
+        return out
+    others = [c for c in results["controllers"] if c != "IntegralController"]
+    slow = max(results["paths"], key=lambda p: max((times.get((c, p), (0, 0))[1] for c in others), default=0))
+    steady = next((p for p in results["paths"] if p != slow and all((c, p) in times for c in others)), None)
+    pairs = [(c, times[c, slow][1], times[c, steady][1]) for c in others if (c, slow) in times and steady
+             and (c, steady) in times]
+    if pairs and all(a > b for _, a, b in pairs):
+        out["per_metre"] = [{"controller": c, "slow_path": slow, "slow_s": a, "steady_path": steady, "steady_s": b}
+                            for c, a, b in pairs]
+    start = min(results["paths"], key=lambda p: -max((times.get((c, p), (0, 0))[0] for c in others), default=0))
+    if ("IntegralController", start) in times:
+        late = [c for c in others if (c, start) in times and times[c, start][0] > times["IntegralController", start][0]]
+        if late:
+            saturated = {c: _metrics_of(results, scenario, c, start)["saturated_fraction"]
+                         for c in late + ["IntegralController"]}
+            out["start"] = {"path": start, "integral_s": times["IntegralController", start][0],
+                            "integral_saturated": saturated["IntegralController"],
+                            "late": [{"controller": c, "wide_tube_s": times[c, start][0], "saturated": saturated[c]}
+                                     for c in late]}
+    return out
+
+
+def _noise(results, scenario, facts):
+    """Under pose noise: the integral controller's drift on its worst path (when the lag accounts for the error
+    within AGREE, and the jitter exceeds the wheel margin), and the sliding mode's re-initialisation and chatter."""
+    drift = sliding = None
+    f = facts.get("integral_noise")
+    path = _worst_path(results, scenario, "IntegralController")
+    m = _metrics_of(results, scenario, "IntegralController", path) if path else None
+    p = (f or {}).get("paths", {}).get(path)
+    if p and m and "radius_m" in p and m["settled_growth_m_s"] is not None and m["path_turned_rad"]:
+        lag = abs(m["path_turned_rad"]) - abs(m["turned_rad"])
+        arc = p["radius_m"] * lag
+        outer = m["settled_mean_" + p["outer_wheel"] + "_m_s"]
+        dev = abs(m["final_error_m"] / arc - 1) if arc > 0 else None
+        if dev is not None and dev <= AGREE and m["settled_growth_m_s"] > 0 and p["wheel_jitter_m_s"] > p["margin_m_s"] \
+                and outer < p["outer_wheel_need_m_s"]:
+            rest = [(q, _metrics_of(results, scenario, "IntegralController", q)) for q in results["paths"] if q != path]
+            step = next(iter(cases_for(results, scenario, "IntegralController", path)))["step"]
+            drift = {"path": path, "metrics": m, "path_facts": p, "tau_s": f["tau"],
+                     "turned_fraction": m["turned_rad"] / m["path_turned_rad"], "lag_rad": lag, "arc_m": arc,
+                     "deviation": dev, "outer_wheel_m_s": outer,
+                     "omega_n": (facts.get("integral_steering") or {}).get("omega_n"), "noise_rate_khz": 1e-3 / step,
+                     "rest": [{"path": q, "near_limit_fraction": f["paths"][q]["near_limit_fraction"],
+                               "settled_rms_error_m": mq["settled_rms_error_m"]}
+                              for q, mq in rest if mq is not None and q in f["paths"]]}
+    s = facts.get("sliding_mode_hold")
+    if s and "SlidingModeController" in results["controllers"] and s["time_constant_s"]:
+        sat = {c: max((_metrics_of(results, scenario, c, q) or {}).get("saturated_fraction") or 0.0
+                      for q in results["paths"]) for c in results["controllers"]}
+        top = max(sat, key=sat.get)
+        sliding = {**s, "gain_1_s": 1 / s["time_constant_s"], "wider": WIDER_LAYERS,
+                   "wider_gain_1_s": (1 / WIDER_LAYERS) / s["time_constant_s"], "most_saturated": None}
+        if top == "SlidingModeController" and sat[top] > 0:
+            q = max(results["paths"], key=lambda q: (_metrics_of(results, scenario, top, q) or {}).get(
+                "saturated_fraction") or 0.0)
+            sliding["most_saturated"] = {"fraction": sat[top], "path": q}
+    return None if drift is None and sliding is None else {"drift": drift, "sliding": sliding}
+
+
+def _bias_balance(results, scenario, facts):
+    """Under the heading bias: each law's balance (the offset of its heading term), and how well that and the
+    position bias predict the settled errors."""
+    bias = facts.get("bias")
+    offsets = facts.get("bias_offsets") or {}
+    if not bias:
+        return None
+    pairs = []
+    for controller, by_path in bias.items():
+        for path, predicted in by_path.items():
+            m = _metrics_of(results, scenario, controller, path)
+            pairs.append((predicted, m["settled_rms_error_m"] if m else None))
+    dev = _agreement(pairs)
+    s = scenario_entry(results, scenario)["sensor"] or {}
+    if dev is None or not s.get("bias_theta"):
+        return None
+    last = results["rankings"][scenario][-1]["controller"]
+    balanced = [{"controller": c, **offsets.get(c, {})} for c in results["controllers"]
+                if c in MECHANISM_LAWS and c in bias and (c == "PIDController" or c in offsets)]
+    return {"last": last if last in bias else None, "bias_theta_rad": s["bias_theta"], "deviation": dev,
+            "agree": dev <= AGREE, "balanced": balanced}
+
+
+def _mismatch(results, scenario, facts):
+    """Under the actuator mismatch: the integral controller's steady error predicted and measured, per path."""
+    f = facts.get("integral_mismatch")
+    if not f:
+        return None
+    pairs = [(pred, (_metrics_of(results, scenario, "IntegralController", p) or {}).get("settled_rms_error_m"))
+             for p, pred in f.items()]
+    dev = _agreement(pairs)
+    if dev is None:
+        return None
+    return {"integral_last": results["rankings"][scenario][-1]["controller"] == "IntegralController",
+            "deviation": dev, "agree": dev <= AGREE,
+            "paths": [{"path": p, "predicted_m": pred, "measured_m": meas} for p, (pred, meas) in zip(f, pairs)]}
+
+
+def _tight(results, scenario, facts):
+    """With the tight wheel limit: per circle path, the integral controller's speed against v_max − b|ω_r|/2 and
+    the share of the path's turning each controller turns through (only where they agree within AGREE)."""
+    f = (facts.get("integral_tight") or {}).get("paths") or {}
+    out = []
+    for path, t in f.items():
+        m = _metrics_of(results, scenario, "IntegralController", path)
+        if m is None or m["settled_mean_speed_m_s"] is None:
+            continue
+        dev = abs(m["settled_mean_speed_m_s"] / t["speed_m_s"] - 1)
+        turned = {c: mc["turned_rad"] / mc["path_turned_rad"] for c in results["controllers"]
+                  if (mc := _metrics_of(results, scenario, c, path)) is not None and mc["path_turned_rad"]}
+        others = [c for c in results["controllers"] if c != "IntegralController" and c in turned]
+        if dev > AGREE or not others:
+            continue
+        out.append({"path": path, "speed_m_s": m["settled_mean_speed_m_s"], "predicted_m_s": t["speed_m_s"],
+                    "deviation": dev, "integral_turned": turned["IntegralController"],
+                    "others_turned": [{"controller": c, "fraction": turned[c]} for c in others]})
+    return {"paths": out} if out else None
+
+
+def _step_stability(results, scenario, facts):
+    """At a coarser step: the integral controller's steering loop against its stability bound (stable, or
+    unstable with every path's run ending outside the tube), or None."""
+    f = facts.get("integral_steering")
+    s = scenario_entry(results, scenario)
+    if not f or s["step"] is None or "IntegralController" not in results["controllers"]:
+        return None
+    entry = next((e for e in f["steps"] if e["step_s"] == s["step"]), None)
+    if entry is None:
+        return None
+    out = {**f, **entry, "stable": entry["root_modulus"] < 1.0, "max_saturated": None}
+    if out["stable"]:
+        return out
+    m = [_metrics_of(results, scenario, "IntegralController", p) for p in results["paths"]]
+    if any(x is None for x in m) or any(x["tube_time_s"] is not None for x in m):
+        return None
+    out["max_saturated"] = max(x["saturated_fraction"] for x in m)
+    return out
+
+
+# -- the Rover 5 scenarios: motors, encoders, slip (issue 18) -------------------------------------------
+
+def rover5_findings(results, scenario):
+    """What a Rover 5 scenario's paragraph states beyond :func:`findings` (None for the other scenarios).
+
+    The mechanisms are checked by tests/test_rover5.py: the holds where a track
+    reverses (R2), the odometry's sample-and-hold lag, the slip's geometry; the
+    held pose's share of steps at the limit (``held_pose``, mechanism 9 of
+    :mod:`rover_cosim.mechanisms`) by tests/test_mechanisms.py.
+    """
+    s = scenario_entry(results, scenario)
+    if not _is_rover5(s):
+        return None
+    names = [x["name"] for x in results["scenarios"]]
+    facts = results.get("rover5", {})
+    paths = results["paths"]
+    published = [c for c in results["controllers"] if c not in results.get("retuned", {})]
+    odometry = s.get("sensor_fmu") == "OdometrySensor"
+    motors = bool(s.get("plant"))
+    chi = s["sets"].get("plant.chi", 1.0)
+    # against the scenario it adds to
+    against = "dynamic-odometry" if chi != 1.0 else "odometry" if motors and odometry else "nominal"
+    done = [c for c in cases_for(results, scenario) if c["status"] == "complete"]
+    f = {"against": against, "against_ratios": _ratios(results, scenario, against, published) if against in names
+         else [], "unheld_paths": [], "holds": None, "voltage": None, "odometry_lag": None, "held_pose": None,
+         "slip": None}
+    if motors and done and chi == 1.0:
+        f.update(_motor_facts(results, scenario, done, facts))
+    if odometry and not motors and done:
+        f["odometry_lag"] = _odometry_lag(results, scenario, facts, published)
+    if odometry and done and chi == 1.0:
+        f["held_pose"] = _held_pose(results, scenario)
+    if chi != 1.0 and done:
+        f["slip"] = _slip(facts, paths, done, chi)
+    retuned = [c for c in results.get("retuned", {}) if cases_for(results, scenario, c)]
+    f["retuned_ratios"] = []
+    for label in retuned:
+        base = results["retuned"][label]["controller"]
+        here, ref = _worst_settled(results, scenario, label), _worst_settled(results, scenario, base)
+        if here is not None and ref:
+            f["retuned_ratios"].append({"controller": base, "ratio": here / ref})
+    rule = facts.get("rule", {})
+    f["odometry_rule"] = rule if retuned and odometry and rule.get("omega_star_with_odometry_rad_s") is not None \
+        else None
+    return f
+
+
+def _motor_facts(results, scenario, done, facts):
+    """On the motors: the paths where no track is ever held; where the tracks reverse, the holds (R2) against the
+    errors; the peak motor voltage against the battery and against a track's steady voltage at the top speed."""
+    out = {}
+    paths = results["paths"]
+    quiet = [p for p in paths if p in facts.get("paths", {}) and not facts["paths"][p]["reversals"]]
+    busy = {p: facts["paths"][p]["reversals"] for p in paths if facts.get("paths", {}).get(p, {}).get("reversals")}
+    if quiet and not any(_motor(results, scenario, c["controller"], p, "holds") for c in done for p in quiet
+                         if c["path"] == p):
+        out["unheld_paths"] = quiet
+    if busy:
+        longest = max((c["motors"]["longest_hold_s"] for c in done if "motors" in c and c["path"] in busy),
+                      default=None)
+        stick = max(r["stick_s"] for rs in busy.values() for r in rs)
+        shift = max(r["displacement_m"] for rs in busy.values() for r in rs)
+        there = [c for c in done if c["path"] in busy]
+        high = max(there, key=lambda c: c["metrics"]["max_error_m"])
+        out["holds"] = {
+            "paths": list(busy), "reversals": sorted({len(r) for r in busy.values()}),
+            "holds": sorted({_motor(results, scenario, c["controller"], c["path"], "holds") for c in there}),
+            "longest_s": longest, "stick_s": stick, "sooner_in_the_loop": longest is not None and longest < stick,
+            "deficit_m": max(r["deficit_m"] for rs in busy.values() for r in rs), "displacement_m": shift,
+            "least": min(there, key=lambda c: c["metrics"]["max_error_m"]), "most": high,
+            "most_over_displacement": high["metrics"]["max_error_m"] / shift,
+            "within_displacement": high["metrics"]["max_error_m"] <= HOLD_ERROR_BOUND * shift}
+    peak = max(done, key=lambda c: c["motors"]["max_voltage_V"] if "motors" in c else 0.0)
+    V = facts.get("motors", {}).get("V_bat_V")
+    limited = max((c["motors"]["voltage_limited_fraction"] or 0.0) for c in done if "motors" in c)
+    if "motors" in peak and V:
+        steady = facts.get("paths", {}).get(peak["path"], {})
+        # the peak is a track's steady voltage at the path's top speed when the two agree to STEADY_V
+        steady = steady if steady and abs(peak["motors"]["max_voltage_V"] -
+                                          steady["steady_voltage_at_peak_V"]) <= STEADY_V else None
+        out["voltage"] = {"battery_V": V, "limited_fraction": limited, "never_limited": limited == 0, "peak": peak,
+                          "steady": steady}
+    return out
+
+
+def _motor(results, scenario, controller, path, key):
+    case = next(iter(cases_for(results, scenario, controller, path)), None)
+    return None if case is None or "motors" not in case else case["motors"][key]
+
+
+def _odometry_lag(results, scenario, facts, published):
+    """On path I (constant speed): the odometry's sample-and-hold lag, and the published controllers' settled
+    RMS errors there, least and most; None without path I or without the odometry's facts."""
+    lag = {p: f for p, f in facts.get("paths", {}).items() if p in results["paths"]}
+    odo = facts.get("odometry", {})
+    if "I" not in lag or not odo:
+        return None
+    values = [v for v in (_settled(results, scenario, c, "I") for c in published) if v is not None]
+    if not values:
+        return None
+    return {"path": lag["I"], "odometry": odo, "mean_age_s": (odo["T_s"] - odo["step_s"]) / 2,
+            "least_m": min(values), "most_m": max(values)}
+
+
+# -- 9. a pose held while the reference moves on (the odometry: rover_cosim.mechanisms) -----------------
+
+#: A controller's wheel commands are at the limit "so often" (mechanism 9) on this share of the steps or more,
+#: on some path.
+HELD_POSE_BUSY = 0.01
+#: Predicted and measured shares of steps at the limit "agree" (mechanism 9) within this, absolute.
+HELD_POSE_AGREE = 0.02
+#: tests/test_mechanisms.py's runs without the counts' dither have counts this many times finer than the Rover 5's.
+FINE_COUNTS = 100
+#: tests/test_mechanisms.py's runs on the motors with the battery out of the PI driver's reach: at this many
+#: times its voltage.
+BATTERY_OUT_OF_REACH = 2
+#: ... where (and without the driver's anti-windup) the share at the limit on path I is the kinematic plant's
+#: held-pose prediction within this, absolute (the test's tolerance).
+MOTORS_HELD_POSE_WITHIN = 0.015
+
+
+def held_pose_facts(results, scenario):
+    """What mechanism 9 of :mod:`rover_cosim.mechanisms` (a pose held while the reference moves on) predicts for
+    the runs of an odometry ``scenario``, from ``results`` alone (no run): per controller whose law it models,
+    the share of steps with a wheel command at the limit on each of paths I-III, and on the circle (path I) the
+    outer wheel's ramp S and the headroom H = v_max - its need.  The gains are the published ones
+    (:data:`rover_cosim.rover5.PUBLISHED`, the FMUs' defaults) with a retuned variant's parameters over them;
+    T_s, h and the count are the odometry's (``results["rover5"]["odometry"]``).  None if there is nothing to
+    predict.
+    """
+    odo = results.get("rover5", {}).get("odometry")
+    paths = [p for p in results["paths"] if p in PATHS and p in results["path_facts"]]
+    if not odo or "I" not in paths:
+        return None
+    out = {"T_s": odo["T_s"], "step_s": odo["step_s"], "count_m": odo["count_m"], "controllers": {}}
+    v_r, omega_r = make_trajectory("I", results["path_facts"]["I"]["time_scale"]).body_velocity(0.0)
+    out.update(speed_m_s=v_r, omega_r_rad_s=omega_r, reference_step_m=v_r * odo["step_s"])
+    for label in results["controllers"]:
+        base = results.get("retuned", {}).get(label, {}).get("controller", label)
+        law = MECHANISM_LAWS.get(base, (None,))[0]
+        cases = {c["path"]: c for c in cases_for(results, scenario, label) if c["status"] == "complete"}
+        if law in (None, "integral") or base not in PUBLISHED or "I" not in cases:
+            continue
+        gains = {**PUBLISHED[base], **results.get("retuned", {}).get(label, {}).get("parameters", {})}
+        v_max = next(iter(cases.values()))["metrics"]["v_max_m_s"]
+        ramps = mechanisms.held_pose_ramp(law, gains, v_r, omega_r, WHEEL_BASE)
+        outer = 0 if omega_r < 0 else 1
+        out["controllers"][label] = {
+            "ramp_m_s2": ramps[outer], "headroom_m_s": v_max - (v_r + 0.5 * WHEEL_BASE * abs(omega_r)),
+            "predicted": {p: mechanisms.held_pose_saturation(p, results["path_facts"][p]["time_scale"], law, gains,
+                                                             WHEEL_BASE, v_max, odo["T_s"])
+                          for p in paths if p in cases},
+            "measured": {p: cases[p]["metrics"]["saturated_fraction"] or 0.0 for p in paths if p in cases}}
+    return out if out["controllers"] else None
+
+
+def _held_pose(results, scenario):
+    """Why controllers' wheel commands are at the limit so often with the odometry: :func:`held_pose_facts` for
+    the controllers at the limit on :data:`HELD_POSE_BUSY` of the steps or more (``busy``, most on path I first),
+    and what the sentences choose by: ``motors`` (on RoverPlantDynamic: the kinematic plant's prediction is a
+    lower bound there, the battery adds the rest), ``agree`` (within :data:`HELD_POSE_AGREE` on every path).
+    None when no controller is that busy, or the prediction does not apply (on the motors: when a measured
+    share is below it)."""
+    f = held_pose_facts(results, scenario)
+    if f is None:
+        return None
+    c = f["controllers"]
+    busy = sorted((k for k in c if max(c[k]["measured"].values()) >= HELD_POSE_BUSY),
+                  key=lambda k: -c[k]["measured"]["I"])
+    if not busy:
+        return None
+    T = f["T_s"]
+    out = {**f, "busy": [{"controller": k, **c[k], "slope_m_s2": abs(c[k]["ramp_m_s2"]),
+                          "half_band_m_s": abs(c[k]["ramp_m_s2"]) * T / 2} for k in busy],
+           "motors": bool(scenario_entry(results, scenario).get("plant")),
+           "deviation": max(abs(c[k]["measured"][p] - c[k]["predicted"][p]) for k in busy for p in c[k]["predicted"])}
+    out["agree"] = out["deviation"] <= HELD_POSE_AGREE
+    if out["motors"]:
+        low = all(c[k]["measured"][p] >= c[k]["predicted"][p] for k in busy for p in c[k]["predicted"])
+        V = results.get("rover5", {}).get("motors", {}).get("V_bat_V")
+        if not low or not V:
+            return None
+        return {**out, "battery_V": V, "battery_out_of_reach_V": BATTERY_OUT_OF_REACH * V,
+                "within": MOTORS_HELD_POSE_WITHIN}
+    H = c[busy[0]]["headroom_m_s"]
+    quiet = [k for k in c if k not in busy]
+    top = max(abs(c[k]["ramp_m_s2"]) * T / 2 for k in quiet) if quiet else None
+    # the other paths, those whose shares print the same (II and III have the same speeds) said once
+    groups = {}
+    for p in results["paths"]:
+        if p != "I" and all(p in c[k]["predicted"] for k in busy):
+            printed = tuple(share(c[k][key][p]) for key in ("predicted", "measured") for k in busy)
+            groups.setdefault(printed, []).append(p)
+    integral = [k for k in results["controllers"] if results.get("retuned", {}).get(k, {}).get("controller", k)
+                == "IntegralController" and cases_for(results, scenario, k)]
+    return {**out, "headroom_m_s": H, "published_half_band_m_s": top, "published_within": top is not None and top <= H,
+            "along_step_m": f["speed_m_s"] * T, "heading_step_mrad": 1e3 * abs(f["omega_r_rad_s"]) * T,
+            "count_over_step": f["count_m"] / f["reference_step_m"], "steps_per_hold": round(T / f["step_s"]),
+            "fine_counts": FINE_COUNTS, "other_paths": [{"path": ps[0], "paths": ps} for ps in groups.values()],
+            "integral_never_at_limit": bool(integral) and all(
+                not (x["metrics"]["saturated_fraction"] or 0.0) for k in integral
+                for x in cases_for(results, scenario, k) if x["status"] == "complete")}
+
+
+def _slip(facts, paths, done, chi):
+    """With slip: what a robot that kept its odometry's pose on the path would be off by, per path, against the
+    runs' settled max errors (least and most, per path)."""
+    pred = {p: facts["paths"][p]["slip"]["settled_max_error_m"] for p in paths if p in facts.get("paths", {})}
+    if not pred:
+        return None
+    seen = {p: [c["metrics"]["settled_max_error_m"] for c in done if c["path"] == p] for p in pred}
+    return {"chi": chi, "predicted": [{"path": p, "off_m": v} for p, v in pred.items()],
+            "seen": [{"path": p, "least_m": min(v), "most_m": max(v)} for p, v in seen.items() if v]}
+
+
+def rover5_section_facts(results):
+    """The section on the motors against the integral controller's steering loop, and the retuning: the analysis
+    (rover_cosim.rover5), the dynamic plant's error with the published and the retuned ω_n, the retuned gains."""
+    f = results.get("rover5")
+    if not f:
+        return None
+    integral = "IntegralController"
+    label = integral + RETUNED
+    out = {**f, "dynamic": None, "retuned_in": [x["name"] for x in results["scenarios"] if x.get("retuned")],
+           "method": _symbols(f["rule"]["method"]) if results.get("retuned") else None}
+    if "dynamic" in [x["name"] for x in results["scenarios"]] and label in results.get("retuned", {}):
+        here, ref = _worst_settled(results, "dynamic", label), _worst_settled(results, "dynamic", integral)
+        if here is not None and ref:
+            out["dynamic"] = {"published_m": ref, "retuned_m": here, "ratio": here / ref,
+                              "friction_limited": here / ref > 1.0 / SAME}
+    return out
+
+
+def _symbols(text):
+    """``text`` (rover_cosim.rover5's description of the rule) with the symbols spelt out in it written as symbols."""
+    return (text.replace("omega*", "ω*").replace("omega_n", "ω_n").replace("zeta", "ζ").replace("alpha", "α")
+            .replace("lambda", "λ").replace("theta", "θ").replace(" deg", "°"))
