@@ -17,6 +17,7 @@ code gives the same bytes, from a fresh run or from the cache.
 """
 import json
 import math
+import os
 from functools import lru_cache
 from pathlib import Path
 
@@ -25,6 +26,7 @@ from rover_models.trajectories import PATHS, make_trajectory
 from . import __version__
 from .monitors import MOTOR_METRICS, BenchmarkMonitor, MotorBenchmarkMonitor
 from .options import BENCHMARK_CACHE, BENCHMARK_CONTROLLERS, BENCHMARK_OUT
+from .outputs import make_folders
 from .scenario import SCENARIOS, ConfigError, RunConfig, apply_scenario, ensure_fmus, scenario_named
 
 DEFAULT_OUT = BENCHMARK_OUT
@@ -260,7 +262,7 @@ def run_benchmark(out_dir=DEFAULT_OUT, cache_dir=DEFAULT_CACHE, paths=tuple(PATH
     results["mechanisms"] = cached_mechanism_facts(plan_, monitor, cache_dir)
     results["rankings"] = {s.name: ranking(results, s.name) for s in scenarios}
     out_dir = Path(out_dir)
-    out_dir.mkdir(parents=True, exist_ok=True)
+    os.close(make_folders(out_dir))   # as mkdir -p; a link planted below the nearest existing parent is refused
     results["figures"] = {}
     for s in scenarios:
         out = out_dir / FIGURE_DIR / f"error-{s.name}.{fmt}"

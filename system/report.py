@@ -16,6 +16,7 @@ from a run; the tests re-render it and re-run cases to check the committed copy.
 """
 import json
 import math
+import os
 import signal
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -28,6 +29,7 @@ from rover_models.trajectories import PATHS, Trajectory
 from . import __version__
 from . import plots
 from .options import BENCHMARK_OUT, REPORT_OUT
+from .outputs import make_folders
 from .reference import simulate_reference
 from .scenario import RunConfig, prepare, run_case
 
@@ -357,7 +359,7 @@ def run_report(out_dir=DEFAULT_OUT, paths=tuple(PATHS), fmt="png", dpi=plots.DEF
         say(f"{BENCHMARK_RESULTS} is missing: the section 'On a real Rover 5' is left out (`rover-cosim benchmark` "
             f"writes it)")
     out_dir = Path(out_dir)
-    out_dir.mkdir(parents=True, exist_ok=True)
+    os.close(make_folders(out_dir))   # as mkdir -p; a link planted below the nearest existing parent is refused
     cases = [(path, config, prepare_one(path, config, fmus=fmus, log=say)) for path in paths
              for config in CONFIGURATIONS]
     first = cases[0][2].parameters
