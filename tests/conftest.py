@@ -83,8 +83,13 @@ SLOW = (
 
 
 def _selected_slow(config):
+    """Whether the -m expression selects a test marked slow (`-m slow`, `-m "slow or not slow"`)."""
     expr = config.getoption("markexpr") or ""
-    return "slow" in expr and "not slow" not in expr
+    if "slow" not in expr:
+        return False
+    from _pytest.mark.expression import Expression   # how pytest itself reads -m
+
+    return Expression.compile(expr).evaluate(lambda name, **_: name == "slow")
 
 
 def pytest_collection_modifyitems(config, items):

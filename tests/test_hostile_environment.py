@@ -225,7 +225,9 @@ def test_the_c_locale_with_non_ascii_paths(work, fmu_dir, locale):
     _no_traceback(cli("sweep", *fmu_args(fmus), "--stop-time", "0.05", "--grid", "controller.k_p=1,2", "--workers",
                       "1", "--out", work / "swé", env=env))
     p = cli("run", "--plant", fmus / "nöne.fmu", "--controller", fmus / "IntegralController.fmu", env=env)
-    error_line(p, 2, "does not exist")
+    # the name as the user typed it (its bytes), never Python's escapes of what the locale could not decode
+    error_line(p, 2, f"FMU file {fmus / 'nöne.fmu'} does not exist")
+    assert "\\udc" not in p.stderr, p.stderr
 
 
 def test_the_benchmark_writes_its_unicode_report_under_the_c_locale(work, fmu_dir):
