@@ -442,21 +442,6 @@ def _config_from(args):
                      start=args.start, sets=sets, plant=args.plant, controller=args.controller)
 
 
-class _Progress:
-    def __init__(self, stop_time):
-        self.stop_time = stop_time
-        self.enabled = sys.stderr.isatty()
-
-    def __call__(self, k, n):
-        if self.enabled:
-            sys.stderr.write(f"\r  {100 * k // n:3d} %  t = {self.stop_time * k / n:.1f} s")
-            sys.stderr.flush()
-
-    def done(self):
-        if self.enabled:
-            sys.stderr.write("\r" + " " * 40 + "\r")
-
-
 def _note(text):
     """A note of rover_cosim.run_notes on stderr (None: nothing to say)."""
     if text is not None:
@@ -575,6 +560,7 @@ def _cmd_run(args):
     if args.system is not None:
         return _cmd_run_system(args)
     from .outputs import check_out_is_not_the_path
+    from .progress import RunProgress
     from .run_notes import note_coarse_step, note_infeasible_time_scale, note_saturation, note_unused_guidance
 
     _check_results_out(args)
@@ -585,7 +571,7 @@ def _cmd_run(args):
     _note(note_unused_guidance(case))
     _note(note_infeasible_time_scale(case))
     _note(note_coarse_step(case))
-    progress = _Progress(case.stop_time)
+    progress = RunProgress(case.stop_time)
     result, metrics, meta, code, written = _run_with_results(CaseJob(case), args, progress)
     args.results_written = True
     print(summary(case, metrics, result))
@@ -600,6 +586,7 @@ _SYSTEM_REPLACES = {"path": "I", "time_scale": "auto", "guidance": "tracking", "
 
 
 def _cmd_run_system(args):
+    from .progress import RunProgress
     from .run_notes import metrics_lines
     from .scenario import parse_set
     from .ssp import load_ssp, resolve_system
@@ -620,7 +607,7 @@ def _cmd_run_system(args):
         _guard(parts, args, names={inst: f"(component {inst} of {args.system})" for inst in parts})
         run = resolve_system(system, step=args.step, stop_time=args.stop_time, output_interval=args.output_interval,
                              algorithm=args.algorithm, sets=sets)
-        progress = _Progress(run.stop_time)
+        progress = RunProgress(run.stop_time)
         result, metrics, meta, code, written = _run_with_results(SystemJob(run), args, progress)
         args.results_written = True
     lines = [f"system {args.system}, {args.algorithm}, h = {meta['step']:g} s, {result.steps} steps "
