@@ -4,7 +4,6 @@ Every user error is one line on stderr and a non-zero exit: 2 for usage errors
 (bad options, bad files, bad parameters), 1 for a simulation that failed.
 """
 import argparse
-import contextlib
 import logging
 import math
 import os
@@ -473,26 +472,6 @@ def summary(case, metrics, result):
     return "\n".join(lines)
 
 
-def _run_keeping_results(run, progress):
-    """Call run() -> (result, metrics, metadata); a failed run still returns what it computed.
-
-    Returns (result, metrics, metadata, exit code): 1 for a failed run, 128 + the
-    signal number for an interrupted one.
-    """
-    from .master import SimulationFailed
-    from .signals import exit_status
-
-    try:
-        return (*run(), EXIT_OK)
-    except SimulationFailed as exc:
-        signum = getattr(exc, "stop_signal", None)
-        code = exit_status(signum) if exc.result.status == "interrupted" and signum else \
-            EXIT_INTERRUPTED if exc.result.status == "interrupted" else EXIT_FAILED
-        return exc.result, exc.metrics, exc.metadata, code
-    finally:
-        progress.done()
-
-
 def _check_results_out(args):
     """--out of run: checked before anything runs (its folder is made when the run starts)."""
     from .outputs import results_file
@@ -501,42 +480,34 @@ def _check_results_out(args):
         args.out = results_file(args.out, create=False)
 
 
-def _results_output(args):
-    """The run's results files (rover_cosim.outputs.ResultFiles), made when the run starts, or None without --out."""
-    from .outputs import ResultFiles, results_file
+def _exit_status(outcome):
+    """The exit status of a run (rover_cosim.run_command.RunOutcome): 1 when it failed, 128 + the signal that stopped it."""
+    from .signals import exit_status
 
-    if args.out is None:
-        return contextlib.nullcontext()
-    results_file(args.out)
-    return ResultFiles(args.out)
-
-
-def _supervised(job, args, progress, output):
-    from .supervise import run_supervised
-
-    def run():
-        return run_supervised(job, timeout=args.timeout, progress=progress, stop_signals=_STOP.get("signals"),
-                              output=output)
-    return run
+    failure = outcome.failure
+    if failure is None:
+        return EXIT_OK
+    signum = getattr(failure, "stop_signal", None)
+    return exit_status(signum) if failure.result.status == "interrupted" and signum else \
+        EXIT_INTERRUPTED if failure.result.status == "interrupted" else EXIT_FAILED
 
 
-def _run_with_results(job, args, progress):
-    """Run ``job`` supervised and put its results in place (before anything is printed).
+def _run(job, args, stop_time):
+    """Run ``job`` supervised (rover_cosim.run_command), its progress on a terminal; its outcome and exit status."""
+    from .progress import RunProgress
+    from .run_command import run_keeping_results
 
-    Returns (result, metrics, metadata, exit code, the CSV written or None).
-    """
-    with _results_output(args) as output:
-        result, metrics, meta, code = _run_keeping_results(_supervised(job, args, progress, output), progress)
-        if args.system is not None:
-            meta["system"] = str(Path(args.system).resolve())
-        written = output.finish(meta) if output is not None else None
-    return result, metrics, meta, code, written
+    outcome = run_keeping_results(job, out=args.out, timeout=args.timeout, progress=RunProgress(stop_time),
+                                  stop_signals=_STOP.get("signals"), system=args.system)
+    args.results_written = True
+    return outcome, _exit_status(outcome)
 
 
-def _report_outcome(args, result, meta, code, written):
+def _report_outcome(args, outcome, code):
     """Say where the results are and how the run ended."""
     from .results import sidecar_path
 
+    result, written = outcome.result, outcome.written
     if written is not None:
         print(f"results           {written} ({result.rows} rows), metadata {sidecar_path(written)}")
         if written != args.out:
@@ -560,7 +531,6 @@ def _cmd_run(args):
     if args.system is not None:
         return _cmd_run_system(args)
     from .outputs import check_out_is_not_the_path
-    from .progress import RunProgress
     from .run_notes import note_coarse_step, note_infeasible_time_scale, note_saturation, note_unused_guidance
 
     _check_results_out(args)
@@ -571,12 +541,10 @@ def _cmd_run(args):
     _note(note_unused_guidance(case))
     _note(note_infeasible_time_scale(case))
     _note(note_coarse_step(case))
-    progress = RunProgress(case.stop_time)
-    result, metrics, meta, code, written = _run_with_results(CaseJob(case), args, progress)
-    args.results_written = True
-    print(summary(case, metrics, result))
-    _note(note_saturation(case, metrics))
-    _report_outcome(args, result, meta, code, written)
+    outcome, code = _run(CaseJob(case), args, case.stop_time)
+    print(summary(case, outcome.metrics, outcome.result))
+    _note(note_saturation(case, outcome.metrics))
+    _report_outcome(args, outcome, code)
     return code
 
 
@@ -586,7 +554,6 @@ _SYSTEM_REPLACES = {"path": "I", "time_scale": "auto", "guidance": "tracking", "
 
 
 def _cmd_run_system(args):
-    from .progress import RunProgress
     from .run_notes import metrics_lines
     from .scenario import parse_set
     from .ssp import load_ssp, resolve_system
@@ -607,10 +574,9 @@ def _cmd_run_system(args):
         _guard(parts, args, names={inst: f"(component {inst} of {args.system})" for inst in parts})
         run = resolve_system(system, step=args.step, stop_time=args.stop_time, output_interval=args.output_interval,
                              algorithm=args.algorithm, sets=sets)
-        progress = RunProgress(run.stop_time)
-        result, metrics, meta, code, written = _run_with_results(SystemJob(run), args, progress)
-        args.results_written = True
-    lines = [f"system {args.system}, {args.algorithm}, h = {meta['step']:g} s, {result.steps} steps "
+        outcome, code = _run(SystemJob(run), args, run.stop_time)
+    result, metrics = outcome.result, outcome.metrics
+    lines = [f"system {args.system}, {args.algorithm}, h = {outcome.metadata['step']:g} s, {result.steps} steps "
              f"to t = {result.end_time:.6g} s"]
     if metrics is not None:
         lines += metrics_lines(metrics)
@@ -619,7 +585,7 @@ def _cmd_run_system(args):
                                                        enumerate(result.columns) if c in ("x", "y", "theta")))
     lines.append(f"wall time         {result.wall_time:.2f} s")
     print("\n".join(lines))
-    _report_outcome(args, result, meta, code, written)
+    _report_outcome(args, outcome, code)
     return code
 
 
