@@ -447,31 +447,6 @@ def _note(text):
         print(text, file=sys.stderr)
 
 
-def _controller_name(case):
-    from .components import read_fmu
-
-    return read_fmu(case.fmus["controller"]).modelName or Path(case.fmus["controller"]).stem
-
-
-def summary(case, metrics, result):
-    from .run_notes import metrics_lines
-
-    m = metrics
-    controller = _controller_name(case)
-    # --guidance reaches only a controller with that parameter (the integral controller)
-    guidance = f", guidance {case.config.guidance}" if "guidance" in case.parameters["controller"] else ""
-    lines = [
-        f"path {case.config.path}, controller {controller}{guidance}, start {case.config.start}, "
-        f"{case.config.algorithm}, h = {case.config.step:g} s, {result.steps} steps to t = {result.end_time:.6g} s",
-        *([f"path table        {case.path_file.table.describe()}; SHA-256 {case.path_file.sha256}"]
-          if case.path_file is not None else []),
-        f"time scale        s = {case.time_scale:g}  (auto: {case.auto_time_scale:g})",
-        *metrics_lines(m),
-        f"wall time         {result.wall_time:.2f} s ({1e6 * result.wall_time / max(result.steps, 1):.1f} us per step)",
-    ]
-    return "\n".join(lines)
-
-
 def _check_results_out(args):
     """--out of run: checked before anything runs (its folder is made when the run starts)."""
     from .outputs import results_file
@@ -481,7 +456,7 @@ def _check_results_out(args):
 
 
 def _exit_status(outcome):
-    """The exit status of a run (rover_cosim.run_command.RunOutcome): 1 when it failed, 128 + the signal that stopped it."""
+    """The exit status of a run (a rover_cosim.run_command.RunOutcome): 1 failed, 128 + the signal that stopped it."""
     from .signals import exit_status
 
     failure = outcome.failure
@@ -531,7 +506,7 @@ def _cmd_run(args):
     if args.system is not None:
         return _cmd_run_system(args)
     from .outputs import check_out_is_not_the_path
-    from .run_notes import note_coarse_step, note_infeasible_time_scale, note_saturation, note_unused_guidance
+    from .run_notes import note_coarse_step, note_infeasible_time_scale, note_saturation, note_unused_guidance, summary
 
     _check_results_out(args)
     check_out_is_not_the_path(args.out, args.path)
@@ -554,7 +529,7 @@ _SYSTEM_REPLACES = {"path": "I", "time_scale": "auto", "guidance": "tracking", "
 
 
 def _cmd_run_system(args):
-    from .run_notes import metrics_lines
+    from .run_notes import system_summary
     from .scenario import parse_set
     from .ssp import load_ssp, resolve_system
     from .supervise import SystemJob
@@ -575,16 +550,7 @@ def _cmd_run_system(args):
         run = resolve_system(system, step=args.step, stop_time=args.stop_time, output_interval=args.output_interval,
                              algorithm=args.algorithm, sets=sets)
         outcome, code = _run(SystemJob(run), args, run.stop_time)
-    result, metrics = outcome.result, outcome.metrics
-    lines = [f"system {args.system}, {args.algorithm}, h = {outcome.metadata['step']:g} s, {result.steps} steps "
-             f"to t = {result.end_time:.6g} s"]
-    if metrics is not None:
-        lines += metrics_lines(metrics)
-    if result.last_row is not None:
-        lines.append("final             " + ", ".join(f"{c} = {result.last_row[i]:.17g}" for i, c in
-                                                       enumerate(result.columns) if c in ("x", "y", "theta")))
-    lines.append(f"wall time         {result.wall_time:.2f} s")
-    print("\n".join(lines))
+    print(system_summary(args.system, args.algorithm, outcome.metadata, outcome.result, outcome.metrics))
     _report_outcome(args, outcome, code)
     return code
 

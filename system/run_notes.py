@@ -1,4 +1,4 @@
-"""What `rover-cosim run` says beside its numbers: the metrics lines of its summary, and the notes.
+"""What `rover-cosim run` says beside its numbers: its summary (of a case, or of an SSP system), and the notes.
 
 A note is one line on stderr for a run whose result would otherwise be
 silently bad: a path the wheels cannot follow at this time scale, a step too
@@ -102,3 +102,41 @@ def note_unused_guidance(case):
     if case.config.guidance != "tracking" and "guidance" not in case.parameters["controller"]:
         return UNUSED_GUIDANCE.format(guidance=case.config.guidance, fmu=Path(case.fmus["controller"]).name)
     return None
+
+
+def controller_name(case):
+    """The controller's name in the summary: its FMU's modelName, else the file's stem."""
+    from .components import read_fmu
+
+    return read_fmu(case.fmus["controller"]).modelName or Path(case.fmus["controller"]).stem
+
+
+def summary(case, metrics, result):
+    """The summary of a run of ``case``: what ran, its time scale, the metrics lines and the wall time."""
+    m = metrics
+    controller = controller_name(case)
+    # --guidance reaches only a controller with that parameter (the integral controller)
+    guidance = f", guidance {case.config.guidance}" if "guidance" in case.parameters["controller"] else ""
+    lines = [
+        f"path {case.config.path}, controller {controller}{guidance}, start {case.config.start}, "
+        f"{case.config.algorithm}, h = {case.config.step:g} s, {result.steps} steps to t = {result.end_time:.6g} s",
+        *([f"path table        {case.path_file.table.describe()}; SHA-256 {case.path_file.sha256}"]
+          if case.path_file is not None else []),
+        f"time scale        s = {case.time_scale:g}  (auto: {case.auto_time_scale:g})",
+        *metrics_lines(m),
+        f"wall time         {result.wall_time:.2f} s ({1e6 * result.wall_time / max(result.steps, 1):.1f} us per step)",
+    ]
+    return "\n".join(lines)
+
+
+def system_summary(system, algorithm, metadata, result, metrics):
+    """The summary of a run of the SSP file ``system``: what ran, the metrics lines, the final pose, the wall time."""
+    lines = [f"system {system}, {algorithm}, h = {metadata['step']:g} s, {result.steps} steps "
+             f"to t = {result.end_time:.6g} s"]
+    if metrics is not None:
+        lines += metrics_lines(metrics)
+    if result.last_row is not None:
+        lines.append("final             " + ", ".join(f"{c} = {result.last_row[i]:.17g}" for i, c in
+                                                       enumerate(result.columns) if c in ("x", "y", "theta")))
+    lines.append(f"wall time         {result.wall_time:.2f} s")
+    return "\n".join(lines)
