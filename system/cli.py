@@ -723,7 +723,7 @@ def _cmd_benchmark(args):
 
 
 def _cmd_sweep(args):
-    from .sweep import SweepInterrupted, best, parse_grid, plan, run_sweep
+    from .sweep import SweepInterrupted, best_lines, parse_grid, plan, run_sweep
 
     if args.workers is not None and args.workers < 1:
         raise UsageError(f"rover-cosim sweep: --workers {args.workers} is out of range: must be an integer >= 1")
@@ -763,7 +763,7 @@ def _cmd_sweep(args):
         pngs = []
     print(f"{len(result.rows)} case{'s' if len(result.rows) != 1 else ''}: {result.computed} run, {result.cached} from the cache, "
           f"{len(result.failed)} failed")
-    for line in _best_lines(result.rows, grid):
+    for line in best_lines(result.rows, grid):
         print(line)
     print(f"summary           {result.path}")
     for png in pngs:
@@ -773,26 +773,6 @@ def _cmd_sweep(args):
               f"status and reason columns of {result.path}", file=sys.stderr)
         code = EXIT_FAILED
     return code
-
-
-def _best_lines(rows, grid):
-    """What the sweep found: the cases at round-off, counted, and the best of the rest."""
-    from .plots import ROUND_OFF_M
-    from .sweep import best, round_off_rows
-
-    lines = []
-    at_round_off = round_off_rows(rows)
-    if at_round_off:
-        n = len(at_round_off)
-        lines.append(f"{n} case{'s' if n != 1 else ''} at round-off (max error below {ROUND_OFF_M:.0e} m: an exact "
-                     f"equilibrium of the loop, which says nothing about the parameters; errors.png greys "
-                     f"{'them' if n != 1 else 'it'} out)")
-    top = best(rows)
-    if top is not None:
-        coords = ", ".join(f"{k} = {top[k]:g}" if k != "path" else f"path {top[k]}" for k in ["path", *grid])
-        rest = " among the rest" if at_round_off else ""
-        lines.append(f"smallest max error{rest} {top['max_error_m']:.3e} m at {coords}")
-    return lines
 
 
 COMMANDS = {"build": _cmd_build, "run": _cmd_run, "export": _cmd_export, "check": _cmd_check, "plot": _cmd_plot,

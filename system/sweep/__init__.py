@@ -47,7 +47,7 @@ from .plan import (CASE_COSTS, MAX_CASES, METRICS, STATUSES, TAIL, GridPoints, P
 from .pool import run_tasks, task_error
 from .progress import Progress
 from .run import SweepInterrupted, run_sweep
-from .summary import Summary, best, read_summary, round_off_rows, write_summary
+from .summary import Summary, best, best_lines, read_summary, round_off_rows, write_summary
 
 __all__ = [
     # planning
@@ -61,7 +61,7 @@ __all__ = [
     "SWEEP_CACHE", "check_cache_entry", "read_cache_entry", "load_outcome",
     # the sweep and what it writes
     "run_sweep", "SweepInterrupted", "SweepLocked", "LOCK_NAME", "Summary", "write_summary", "read_summary",
-    "best", "round_off_rows", "Progress",
+    "best", "best_lines", "round_off_rows", "Progress",
 ]
 # Used from outside the package too: _workers by rover_cosim.report, _fmu_store by the Dask tests.
 from .dask_backend import _fmu_store  # noqa: E402,F401

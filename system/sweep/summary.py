@@ -74,6 +74,28 @@ def round_off_rows(rows, metric="max_error_m"):
     return [r for r in _finite_rows(rows, metric) if r[metric] < floor]
 
 
+def best_lines(rows, grid):
+    """What the sweep found, in lines to print: the cases at round-off, counted, and the best of the rest.
+
+    ``grid`` holds the swept parameters (its keys name the best case's coordinates after its path).
+    """
+    from ..plots import ROUND_OFF_M
+
+    lines = []
+    at_round_off = round_off_rows(rows)
+    if at_round_off:
+        n = len(at_round_off)
+        lines.append(f"{n} case{'s' if n != 1 else ''} at round-off (max error below {ROUND_OFF_M:.0e} m: an exact "
+                     f"equilibrium of the loop, which says nothing about the parameters; errors.png greys "
+                     f"{'them' if n != 1 else 'it'} out)")
+    top = best(rows)
+    if top is not None:
+        coords = ", ".join(f"{k} = {top[k]:g}" if k != "path" else f"path {top[k]}" for k in ["path", *grid])
+        rest = " among the rest" if at_round_off else ""
+        lines.append(f"smallest max error{rest} {top['max_error_m']:.3e} m at {coords}")
+    return lines
+
+
 def _round_off_floor(metric):
     from ..plots import ROUND_OFF_M
 
