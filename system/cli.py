@@ -530,7 +530,7 @@ _SYSTEM_REPLACES = {"path": "I", "time_scale": "auto", "guidance": "tracking", "
 
 def _cmd_run_system(args):
     from .run_notes import system_summary
-    from .scenario import parse_set
+    from .scenario import parse_sets
     from .ssp import load_ssp, resolve_system
     from .supervise import SystemJob
 
@@ -539,10 +539,7 @@ def _cmd_run_system(args):
         raise UsageError(f"rover-cosim run: {', '.join(given)} cannot be combined with --system "
                          f"(the SSP file defines the FMUs and their parameters)")
     _check_results_out(args)
-    sets = {}
-    for text in args.set:
-        inst, param, value = parse_set(text)
-        sets.setdefault(inst, {})[param] = value
+    sets = parse_sets(args.set)
     with load_ssp(args.system) as system:
         from .contract import ROLES
         parts = {i.name: i.fmu for i in system.diagram.instances if i.name in ROLES and i.fmu is not None}
@@ -603,12 +600,9 @@ def _cmd_check(args):
 def _guard(parts, args, export=False, names=None):
     """The contract check of the FMUs a command was given (rover_cosim.contract.guard): notes to stderr, or refusal."""
     from .contract import guard
-    from .scenario import parse_set
+    from .scenario import parse_sets
 
-    sets = {}
-    for text in getattr(args, "set", ()):
-        inst, param, value = parse_set(text)
-        sets.setdefault(inst, {})[param] = value
+    sets = parse_sets(getattr(args, "set", ()))
     for note in guard(parts, algorithm=getattr(args, "algorithm", None) or "gauss-seidel", export=export,
                       parameters=sets, names=names, log=lambda msg: print(msg, file=sys.stderr)):
         print(note, file=sys.stderr)

@@ -316,6 +316,15 @@ def parse_set(text):
     return inst, param, number
 
 
+def parse_sets(texts):
+    """Repeated --set options -> ``{instance: {param: value}}`` (a later one for the same parameter wins)."""
+    sets = {}
+    for text in texts:
+        inst, param, value = parse_set(text)
+        sets.setdefault(inst, {})[param] = value
+    return sets
+
+
 @dataclass
 class Case:
     """A resolved, ready-to-run configuration."""
