@@ -443,70 +443,10 @@ def _config_from(args):
                      start=args.start, sets=sets, plant=args.plant, controller=args.controller)
 
 
-class _Progress:
-    def __init__(self, stop_time):
-        self.stop_time = stop_time
-        self.enabled = sys.stderr.isatty()
-
-    def __call__(self, k, n):
-        if self.enabled:
-            sys.stderr.write(f"\r  {100 * k // n:3d} %  t = {self.stop_time * k / n:.1f} s")
-            sys.stderr.flush()
-
-    def done(self):
-        if self.enabled:
-            sys.stderr.write("\r" + " " * 40 + "\r")
-
-
 def _note(text):
     """A note of rover_cosim.run_notes on stderr (None: nothing to say)."""
     if text is not None:
         print(text, file=sys.stderr)
-
-
-def _controller_name(case):
-    from .components import read_fmu
-
-    return read_fmu(case.fmus["controller"]).modelName or Path(case.fmus["controller"]).stem
-
-
-def summary(case, metrics, result):
-    from .run_notes import metrics_lines
-
-    m = metrics
-    controller = _controller_name(case)
-    # --guidance reaches only a controller with that parameter (the integral controller)
-    guidance = f", guidance {case.config.guidance}" if "guidance" in case.parameters["controller"] else ""
-    lines = [
-        f"path {case.config.path}, controller {controller}{guidance}, start {case.config.start}, "
-        f"{case.config.algorithm}, h = {case.config.step:g} s, {result.steps} steps to t = {result.end_time:.6g} s",
-        *([f"path table        {case.path_file.table.describe()}; SHA-256 {case.path_file.sha256}"]
-          if case.path_file is not None else []),
-        f"time scale        s = {case.time_scale:g}  (auto: {case.auto_time_scale:g})",
-        *metrics_lines(m),
-        f"wall time         {result.wall_time:.2f} s ({1e6 * result.wall_time / max(result.steps, 1):.1f} us per step)",
-    ]
-    return "\n".join(lines)
-
-
-def _run_keeping_results(run, progress):
-    """Call run() -> (result, metrics, metadata); a failed run still returns what it computed.
-
-    Returns (result, metrics, metadata, exit code): 1 for a failed run, 128 + the
-    signal number for an interrupted one.
-    """
-    from .master import SimulationFailed
-    from .signals import exit_status
-
-    try:
-        return (*run(), EXIT_OK)
-    except SimulationFailed as exc:
-        signum = getattr(exc, "stop_signal", None)
-        code = exit_status(signum) if exc.result.status == "interrupted" and signum else \
-            EXIT_INTERRUPTED if exc.result.status == "interrupted" else EXIT_FAILED
-        return exc.result, exc.metrics, exc.metadata, code
-    finally:
-        progress.done()
 
 
 def _check_results_out(args):
@@ -517,42 +457,34 @@ def _check_results_out(args):
         args.out = results_file(args.out, create=False)
 
 
-def _results_output(args):
-    """The run's results files (rover_cosim.outputs.ResultFiles), made when the run starts, or None without --out."""
-    from .outputs import ResultFiles, results_file
+def _exit_status(outcome):
+    """The exit status of a run (a rover_cosim.run_command.RunOutcome): 1 failed, 128 + the signal that stopped it."""
+    from .signals import exit_status
 
-    if args.out is None:
-        return contextlib.nullcontext()
-    results_file(args.out)
-    return ResultFiles(args.out)
-
-
-def _supervised(job, args, progress, output):
-    from .supervise import run_supervised
-
-    def run():
-        return run_supervised(job, timeout=args.timeout, progress=progress, stop_signals=_STOP.get("signals"),
-                              output=output)
-    return run
+    failure = outcome.failure
+    if failure is None:
+        return EXIT_OK
+    signum = getattr(failure, "stop_signal", None)
+    return exit_status(signum) if failure.result.status == "interrupted" and signum else \
+        EXIT_INTERRUPTED if failure.result.status == "interrupted" else EXIT_FAILED
 
 
-def _run_with_results(job, args, progress):
-    """Run ``job`` supervised and put its results in place (before anything is printed).
+def _run(job, args, stop_time):
+    """Run ``job`` supervised (rover_cosim.run_command), its progress on a terminal; its outcome and exit status."""
+    from .progress import RunProgress
+    from .run_command import run_keeping_results
 
-    Returns (result, metrics, metadata, exit code, the CSV written or None).
-    """
-    with _results_output(args) as output:
-        result, metrics, meta, code = _run_keeping_results(_supervised(job, args, progress, output), progress)
-        if args.system is not None:
-            meta["system"] = str(Path(args.system).resolve())
-        written = output.finish(meta) if output is not None else None
-    return result, metrics, meta, code, written
+    outcome = run_keeping_results(job, out=args.out, timeout=args.timeout, progress=RunProgress(stop_time),
+                                  stop_signals=_STOP.get("signals"), system=args.system)
+    args.results_written = True
+    return outcome, _exit_status(outcome)
 
 
-def _report_outcome(args, result, meta, code, written):
+def _report_outcome(args, outcome, code):
     """Say where the results are and how the run ended."""
     from .results import sidecar_path
 
+    result, written = outcome.result, outcome.written
     if written is not None:
         print(f"results           {written} ({result.rows} rows), metadata {sidecar_path(written)}")
         if written != args.out:
@@ -576,7 +508,7 @@ def _cmd_run(args):
     if args.system is not None:
         return _cmd_run_system(args)
     from .outputs import check_out_is_not_the_path
-    from .run_notes import note_coarse_step, note_infeasible_time_scale, note_saturation, note_unused_guidance
+    from .run_notes import note_coarse_step, note_infeasible_time_scale, note_saturation, note_unused_guidance, summary
 
     _check_results_out(args)
     check_out_is_not_the_path(args.out, args.path)
@@ -586,12 +518,10 @@ def _cmd_run(args):
     _note(note_unused_guidance(case))
     _note(note_infeasible_time_scale(case))
     _note(note_coarse_step(case))
-    progress = _Progress(case.stop_time)
-    result, metrics, meta, code, written = _run_with_results(CaseJob(case), args, progress)
-    args.results_written = True
-    print(summary(case, metrics, result))
-    _note(note_saturation(case, metrics))
-    _report_outcome(args, result, meta, code, written)
+    outcome, code = _run(CaseJob(case), args, case.stop_time)
+    print(summary(case, outcome.metrics, outcome.result))
+    _note(note_saturation(case, outcome.metrics))
+    _report_outcome(args, outcome, code)
     return code
 
 
@@ -601,8 +531,8 @@ _SYSTEM_REPLACES = {"path": "I", "time_scale": "auto", "guidance": "tracking", "
 
 
 def _cmd_run_system(args):
-    from .run_notes import metrics_lines
-    from .scenario import parse_set
+    from .run_notes import system_summary
+    from .scenario import parse_sets
     from .ssp import load_ssp, resolve_system
     from .supervise import SystemJob
 
@@ -611,29 +541,16 @@ def _cmd_run_system(args):
         raise UsageError(f"rover-cosim run: {', '.join(given)} cannot be combined with --system "
                          f"(the SSP file defines the FMUs and their parameters)")
     _check_results_out(args)
-    sets = {}
-    for text in args.set:
-        inst, param, value = parse_set(text)
-        sets.setdefault(inst, {})[param] = value
+    sets = parse_sets(args.set)
     with load_ssp(args.system) as system:
         from .contract import ROLES
         parts = {i.name: i.fmu for i in system.diagram.instances if i.name in ROLES and i.fmu is not None}
         _guard(parts, args, names={inst: f"(component {inst} of {args.system})" for inst in parts})
         run = resolve_system(system, step=args.step, stop_time=args.stop_time, output_interval=args.output_interval,
                              algorithm=args.algorithm, sets=sets)
-        progress = _Progress(run.stop_time)
-        result, metrics, meta, code, written = _run_with_results(SystemJob(run), args, progress)
-        args.results_written = True
-    lines = [f"system {args.system}, {args.algorithm}, h = {meta['step']:g} s, {result.steps} steps "
-             f"to t = {result.end_time:.6g} s"]
-    if metrics is not None:
-        lines += metrics_lines(metrics)
-    if result.last_row is not None:
-        lines.append("final             " + ", ".join(f"{c} = {result.last_row[i]:.17g}" for i, c in
-                                                       enumerate(result.columns) if c in ("x", "y", "theta")))
-    lines.append(f"wall time         {result.wall_time:.2f} s")
-    print("\n".join(lines))
-    _report_outcome(args, result, meta, code, written)
+        outcome, code = _run(SystemJob(run), args, run.stop_time)
+    print(system_summary(args.system, args.algorithm, outcome.metadata, outcome.result, outcome.metrics))
+    _report_outcome(args, outcome, code)
     return code
 
 
@@ -685,12 +602,9 @@ def _cmd_check(args):
 def _guard(parts, args, export=False, names=None):
     """The contract check of the FMUs a command was given (rover_cosim.contract.guard): notes to stderr, or refusal."""
     from .contract import guard
-    from .scenario import parse_set
+    from .scenario import parse_sets
 
-    sets = {}
-    for text in getattr(args, "set", ()):
-        inst, param, value = parse_set(text)
-        sets.setdefault(inst, {})[param] = value
+    sets = parse_sets(getattr(args, "set", ()))
     for note in guard(parts, algorithm=getattr(args, "algorithm", None) or "gauss-seidel", export=export,
                       parameters=sets, names=names, log=lambda msg: print(msg, file=sys.stderr)):
         print(note, file=sys.stderr)
@@ -805,7 +719,7 @@ def _cmd_benchmark(args):
 
 
 def _cmd_sweep(args):
-    from .sweep import SweepInterrupted, best, parse_grid, plan, run_sweep
+    from .sweep import SweepInterrupted, best_lines, parse_grid, plan, run_sweep
 
     if args.workers is not None and args.workers < 1:
         raise UsageError(f"rover-cosim sweep: --workers {args.workers} is out of range: must be an integer >= 1")
@@ -845,7 +759,7 @@ def _cmd_sweep(args):
         pngs = []
     print(f"{len(result.rows)} case{'s' if len(result.rows) != 1 else ''}: {result.computed} run, {result.cached} from the cache, "
           f"{len(result.failed)} failed")
-    for line in _best_lines(result.rows, grid):
+    for line in best_lines(result.rows, grid):
         print(line)
     print(f"summary           {result.path}")
     for png in pngs:
@@ -855,26 +769,6 @@ def _cmd_sweep(args):
               f"status and reason columns of {result.path}", file=sys.stderr)
         code = EXIT_FAILED
     return code
-
-
-def _best_lines(rows, grid):
-    """What the sweep found: the cases at round-off, counted, and the best of the rest."""
-    from .plots import ROUND_OFF_M
-    from .sweep import best, round_off_rows
-
-    lines = []
-    at_round_off = round_off_rows(rows)
-    if at_round_off:
-        n = len(at_round_off)
-        lines.append(f"{n} case{'s' if n != 1 else ''} at round-off (max error below {ROUND_OFF_M:.0e} m: an exact "
-                     f"equilibrium of the loop, which says nothing about the parameters; errors.png greys "
-                     f"{'them' if n != 1 else 'it'} out)")
-    top = best(rows)
-    if top is not None:
-        coords = ", ".join(f"{k} = {top[k]:g}" if k != "path" else f"path {top[k]}" for k in ["path", *grid])
-        rest = " among the rest" if at_round_off else ""
-        lines.append(f"smallest max error{rest} {top['max_error_m']:.3e} m at {coords}")
-    return lines
 
 
 COMMANDS = {"build": _cmd_build, "run": _cmd_run, "export": _cmd_export, "check": _cmd_check, "plot": _cmd_plot,
