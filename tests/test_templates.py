@@ -46,7 +46,6 @@ ALLOWED = {
         (r"2 v_max / b|\(v_L \+ v_R\)/2 = 0|2ζω_n|\(u1 − u2\)/2|ω_n² b/2|\(−π/2, π/2\)|bω/2", "formulas"),
         (r"[vθ] [=>] 0|pass(?:es|ed) 0|v_des = 0", "zero, in the argument (at rest, heading 0, the gap passes 0)"),
         # facts of other commands, stated as text
-        (r"about 12 s on 2 quiet cores", "the report's run time, measured by hand (README)"),
         (r"rtol 1e-11", "rover_cosim.reference.simulate_reference's default tolerance"),
         (r"h = 2, 1 and 0\.5 ms", "the steps `python -m rover_cosim.convergence` runs by default"),
         (r"1e-7 m and 4 m", "an illustration of the error axis' range"),
