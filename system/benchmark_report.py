@@ -21,7 +21,8 @@ from .templating import SMALLEST_SHARE_SHOWN, share
 SAME = 1.1
 #: A run's peak motor voltage is "the steady voltage of a track at the path's top speed" within this, V.
 STEADY_V = 0.05
-#: The errors where a track is held are "within" the displacement (R2) when at most this many times it.
+#: The errors where a track is held are "within" the displacement (R2) when at most this many times it: the
+#: displacement and a quarter, which the tracks' lag behind their commands (up to 0.4 mm) can add.
 HOLD_ERROR_BOUND = 1.25
 #: A run's settled error is "within 5 %" of another's (its nominal run's, the position bias) within this.
 NEAR = 0.05
@@ -539,7 +540,7 @@ def _motor_facts(results, scenario, done, facts):
             "deficit_m": max(r["deficit_m"] for rs in busy.values() for r in rs), "displacement_m": shift,
             "least": min(there, key=lambda c: c["metrics"]["max_error_m"]), "most": high,
             "most_over_displacement": high["metrics"]["max_error_m"] / shift,
-            "within_displacement": high["metrics"]["max_error_m"] <= HOLD_ERROR_BOUND * shift}
+            "within_displacement": high["metrics"]["max_error_m"] <= HOLD_ERROR_BOUND * shift, "bound": HOLD_ERROR_BOUND}
     peak = max(done, key=lambda c: c["motors"]["max_voltage_V"] if "motors" in c else 0.0)
     V = facts.get("motors", {}).get("V_bat_V")
     limited = max((c["motors"]["voltage_limited_fraction"] or 0.0) for c in done if "motors" in c)

@@ -22,7 +22,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from rover_cosim import benchmark, rover5
+from rover_cosim import benchmark, benchmark_report, rover5
 from rover_cosim.scenario import SCENARIOS, RunConfig, prepare, run_case
 from rover_models import dynamics, odometry
 from rover_models.control_law import wrap
@@ -260,27 +260,64 @@ def test_the_error_on_path_ii_is_the_tracks_static_friction(fmu_dir, controller)
     assert m0["max_error_m"] < e[worst] / 3, (controller, m0["max_error_m"], e[worst])
 
 
-def test_the_committed_dynamic_runs_hold_a_track_at_every_reversal(committed):
-    """What BENCHMARK.md's dynamic section says: a hold at every reversal (one each with the published gains) and
-    none on path I, each shorter than (R2) for the path's own rate, and no error larger than the uncorrected
-    displacement (R2's |a| tau^2 / 4) and a quarter (the lag of the tracks behind their commands adds up to
-    0.4 mm)."""
+@pytest.mark.parametrize("scenario", ["dynamic", "dynamic-odometry"])
+def test_the_committed_motor_runs_hold_a_track_at_every_reversal(committed, scenario):
+    """What BENCHMARK.md's dynamic and dynamic-odometry sections say: a hold at every reversal (on the true pose,
+    one each with the published gains) and none on path I, each shorter than (R2) for the path's own rate; on the
+    true pose no error larger than the uncorrected displacement (R2's |a| tau^2 / 4) and a quarter (the lag of the
+    tracks behind their commands adds up to 0.4 mm): HOLD_ERROR_BOUND. With the odometry the bound is not met (the
+    page says so: the next test)."""
     analysis = committed["rover5"]["paths"]
+    bound = benchmark_report.HOLD_ERROR_BOUND
+    over = []
     for c in committed["cases"]:
-        if c["scenario"] != "dynamic":
+        if c["scenario"] != scenario:
             continue
         reversals = analysis[c["path"]]["reversals"]
         assert c["status"] == "complete" and "motors" in c, c
-        # a hold at every reversal; a retuned variant's faster loop may stop a track more than once there
-        assert c["motors"]["holds"] >= len(reversals), (c["controller"], c["path"])
-        if c["controller"] in CONTROLLERS:
+        # a hold at every reversal; a retuned variant's faster loop, or the odometry's, may stop a track more
+        # than once there
+        assert c["motors"]["holds"] >= len(reversals), (scenario, c["controller"], c["path"])
+        if c["controller"] in CONTROLLERS and scenario == "dynamic":
             assert c["motors"]["holds"] == len(reversals), (c["controller"], c["path"])
         if reversals:
-            assert 0 < c["motors"]["longest_hold_s"] < max(r["stick_s"] for r in reversals), (c["controller"], c["path"])
-            assert c["metrics"]["max_error_m"] <= 1.25 * max(r["displacement_m"] for r in reversals), \
-                (c["controller"], c["path"])
+            assert 0 < c["motors"]["longest_hold_s"] < max(r["stick_s"] for r in reversals), \
+                (scenario, c["controller"], c["path"])
+            if c["metrics"]["max_error_m"] > bound * max(r["displacement_m"] for r in reversals):
+                over.append((c["controller"], c["path"]))
         else:
             assert c["motors"]["longest_hold_s"] == 0.0
+    assert not over if scenario == "dynamic" else over, (scenario, over)
+
+
+def _section(page, scenario):
+    return page.split(f"\n## {scenario}\n", 1)[1].split("\n## ", 1)[0]
+
+
+@pytest.mark.parametrize("scenario", ["dynamic", "dynamic-odometry"])
+def test_the_page_says_whether_the_holds_explain_the_largest_errors(committed, scenario):
+    """The holds' sentence names the error it quotes (the whole lap's, not the table's after T_s), and says the
+    largest error's multiple of the displacement whether or not it is within HOLD_ERROR_BOUND, and, when it is
+    not, that the holds alone do not explain it."""
+    h = benchmark_report.rover5_findings(committed, scenario)["holds"]
+    there = [c for c in committed["cases"] if c["scenario"] == scenario and c["path"] in h["paths"]]
+    most = max(there, key=lambda c: c["metrics"]["max_error_m"])
+    shift = max(r["displacement_m"] for p in h["paths"] for r in committed["rover5"]["paths"][p]["reversals"])
+    ratio = most["metrics"]["max_error_m"] / shift
+    assert h["most_over_displacement"] == pytest.approx(ratio, rel=1e-12), scenario
+    text = _section(benchmark.render_markdown(committed), scenario)
+    short = benchmark.short_name(most["controller"])
+    assert (f"Over the whole lap (the table's errors are after {committed['settings']['settle_time_s']:g} s) the "
+            f"largest errors on paths II and III are ") in text, scenario
+    assert f"{most['metrics']['max_error_m']:.2e} m ({short}, path {most['path']})" in text, scenario
+    if ratio <= benchmark_report.HOLD_ERROR_BOUND:
+        assert f"at most {ratio:.3g}× that displacement" in text, scenario
+        assert "do not explain" not in text, scenario
+    else:
+        assert (f"the largest is {ratio:.3g}× that displacement, more than the "
+                f"{benchmark_report.HOLD_ERROR_BOUND:.3g}×") in text, scenario
+        assert "so the holds alone do not explain it" in text, scenario
+    assert scenario == "dynamic" or ratio > benchmark_report.HOLD_ERROR_BOUND, "dynamic-odometry: over the bound"
 
 
 # -- the odometry's sample-and-hold ---------------------------------------------------------------------------
