@@ -99,6 +99,7 @@ def markdown_context(results):
         "has_offset_scenario": any(x["name"] == "offset" for x in results["scenarios"]),
         "motors_measured": any("motors" in c for c in results["cases"]),
         "battery_V": results.get("rover5", {}).get("motors", {}).get("V_bat_V"),
+        "effort_on_motors": effort_on_motors(results),
         "scenarios": [_scenario_context(results, s) for s in results["scenarios"]],
         "rover5": rover5_section_facts(results),
         "failed": [c for c in results["cases"] if c["status"] != "complete"],
@@ -199,6 +200,37 @@ def _effort_facts(done, paths):
     return {"least": lo, "least_m2_s3": full[lo], "most": hi, "most_m2_s3": full[hi],
             "about_same": full[lo] > 0 and full[hi] <= SAME * full[lo],
             "ratio": full[hi] / full[lo] if full[lo] > 0 else None}
+
+
+def _kinematic_twin(results, s):
+    """The scenario that is ``s`` (a dict, on RoverPlantDynamic) on the kinematic plant: the same sensor, sets, step
+    and offset, no plant of its own (dynamic: nominal; dynamic-odometry: odometry), or None."""
+    keys = ("sensor", "sensor_fmu", "sets", "step", "offset")
+    return next((k["name"] for k in results["scenarios"] if not k.get("plant")
+                 and all(k.get(x) == s.get(x) for x in keys)), None)
+
+
+def effort_on_motors(results):
+    """Effort on RoverPlantDynamic against the kinematic plant, for the Metrics' definition: the monitor differences
+    the plant's v_L, v_R, which on RoverPlantDynamic are the track speeds after the motors, not the held commands.
+    The controller with the most effort summed over the paths on the kinematic plant, among those with a run on
+    every path of a motor scenario and of its kinematic twin (:func:`_kinematic_twin`): both sums, and its largest
+    share of steps with a command at the limit on the motors.  None without such a pair."""
+    best = None
+    for s in results["scenarios"]:
+        twin = _kinematic_twin(results, s) if s.get("plant") else None
+        if twin is None:
+            continue
+        for c in results["controllers"]:
+            runs = {n: [x for x in cases_for(results, n, c) if x["status"] == "complete"] for n in (twin, s["name"])}
+            if any(len(v) != len(results["paths"]) for v in runs.values()):
+                continue
+            kinematic, motors = (sum(x["metrics"]["effort_m2_s3"] for x in runs[n]) for n in (twin, s["name"]))
+            if best is None or kinematic > best["kinematic_m2_s3"]:
+                best = {"controller": c, "kinematic": twin, "motors": s["name"], "kinematic_m2_s3": kinematic,
+                        "motors_m2_s3": motors, "ratio": kinematic / motors if motors > 0 else None,
+                        "saturated": max(x["metrics"]["saturated_fraction"] or 0.0 for x in runs[s["name"]])}
+    return best
 
 
 def _offset_kept_by(results, done):

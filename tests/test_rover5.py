@@ -23,7 +23,8 @@ import numpy as np
 import pytest
 
 from rover_cosim import benchmark, benchmark_report, rover5
-from rover_cosim.scenario import SCENARIOS, RunConfig, prepare, run_case
+from rover_cosim.monitors import BenchmarkMonitor
+from rover_cosim.scenario import SCENARIOS, RunConfig, apply_scenario, prepare, run_case
 from rover_models import dynamics, odometry
 from rover_models.control_law import wrap
 from rover_models.trajectories import make_trajectory, reference_start
@@ -318,6 +319,65 @@ def test_the_page_says_whether_the_holds_explain_the_largest_errors(committed, s
                 f"{benchmark_report.HOLD_ERROR_BOUND:.3g}×") in text, scenario
         assert "so the holds alone do not explain it" in text, scenario
     assert scenario == "dynamic" or ratio > benchmark_report.HOLD_ERROR_BOUND, "dynamic-odometry: over the bound"
+
+
+# -- effort on the motors ---------------------------------------------------------------------------------------
+
+
+def _effort_run(fmu_dir, scenario, label="PIDController (retuned)", stop=3.0):
+    """(the monitor's effort, the same sum on the plant's v_L, v_R rows, on the clamped commands' rows, v_max) of
+    ``label`` on path I in ``scenario`` over ``stop`` s, h = 1 ms."""
+    retuned = json.loads(COMMITTED.read_text())["retuned"][label]
+    config = apply_scenario(scenario, RunConfig(
+        path="I", plant=fmu_dir / "RoverPlant.fmu", controller=fmu_dir / f"{retuned['controller']}.fmu",
+        stop_time=stop, output_interval=0.001, sets={f"controller.{k}": v for k, v in retuned["parameters"].items()},
+        monitor=BenchmarkMonitor(1.0, 0.01, 10)),
+        fmus={name: fmu_dir / f"{name}.fmu" for name in ("RoverPlantDynamic", "OdometrySensor")})
+    r, m, _ = run_case(prepare(config))
+    d = m.as_dict()
+    lim = d["v_max_m_s"]
+
+    def effort(left, right):  # from the first step on: rows 1 .. n
+        return (np.sum(np.diff(left[1:]) ** 2) + np.sum(np.diff(right[1:]) ** 2)) / 0.001
+
+    return (d["effort_m2_s3"], effort(r["v_L"], r["v_R"]),
+            effort(np.clip(r["v_L_cmd"], -lim, lim), np.clip(r["v_R_cmd"], -lim, lim)), d["saturated_fraction"])
+
+
+def test_on_the_motors_effort_is_the_tracks_and_the_motors_filter_the_commands_jumps(fmu_dir):
+    """What the Metrics' definition of effort says for RoverPlantDynamic: the monitor differences the plant's
+    v_L, v_R, the track speeds after the motors; the same sum on the held (clamped) commands of the same run is more
+    than 100 times as large (PID (retuned) on path I with the odometry, 3 s: seen 17.7 against 8.1e+03 m^2/s^3), of
+    the order of the kinematic plant's, where effort is the commands' own."""
+    motors, tracks, commands, saturated = _effort_run(fmu_dir, "dynamic-odometry")
+    assert motors == pytest.approx(tracks, rel=1e-9), "dynamic-odometry: the effort is the track speeds'"
+    assert commands > 100 * motors, ("dynamic-odometry: the commands jump", commands, motors)
+    assert saturated > 0.3, ("dynamic-odometry: the commands at the limit", saturated)
+    kinematic, wheels, kinematic_commands, _ = _effort_run(fmu_dir, "odometry")
+    assert kinematic == pytest.approx(wheels, rel=1e-9) and wheels == pytest.approx(kinematic_commands, rel=1e-9), \
+        "odometry: the applied wheel speeds are the held commands"
+    assert kinematic > 100 * motors and 0.5 < commands / kinematic < 2, ("the commands alike", commands, kinematic)
+
+
+def test_the_effort_definition_says_what_it_is_on_the_motors(committed):
+    """The Metrics' list states that on RoverPlantDynamic effort is the tracks' (not comparable with the kinematic
+    plant's), with the committed example: the controller with the most effort on the kinematic plant with the
+    odometry, against its effort on the motors with the odometry, and its commands' share at the limit there."""
+    def total(scenario, c):
+        runs = [x for x in committed["cases"] if x["scenario"] == scenario and x["controller"] == c]
+        return sum(x["metrics"]["effort_m2_s3"] for x in runs), max(x["metrics"]["saturated_fraction"] for x in runs)
+
+    label = max((c for c in committed["controllers"]
+                 if any(x["scenario"] == "dynamic-odometry" and x["controller"] == c for x in committed["cases"])),
+                key=lambda c: total("odometry", c)[0])
+    assert label == "PIDController (retuned)"
+    (kinematic, _), (motors, saturated) = total("odometry", label), total("dynamic-odometry", label)
+    line = next(x for x in benchmark.render_markdown(committed).splitlines() if x.startswith("- **Effort**"))
+    assert "On RoverPlantDynamic the applied wheel speeds are the plant's track speeds" in line
+    assert "not comparable with the kinematic plant's" in line
+    assert (f"PID (retuned), summed over the paths, has {kinematic:.3g} m²/s³ in odometry and {motors:.3g} m²/s³ in "
+            f"dynamic-odometry ({kinematic / motors:.3g}× less), though its commands there are at the limit on up to "
+            f"{100 * saturated:.1f} %") in line, line
 
 
 # -- the odometry's sample-and-hold ---------------------------------------------------------------------------
