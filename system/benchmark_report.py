@@ -185,7 +185,25 @@ def _saturation_facts(done):
     top = max(done, key=lambda c: c["metrics"]["saturated_fraction"] or 0.0)
     fraction = top["metrics"]["saturated_fraction"] or 0.0
     return {"case": top, "fraction": fraction, "none": fraction == 0,
-            "too_small_to_show": fraction < SMALLEST_SHARE_SHOWN / 2}
+            "too_small_to_show": fraction < SMALLEST_SHARE_SHOWN / 2,
+            "at": _tied(done, lambda c: c["metrics"]["saturated_fraction"] or 0.0, share)}
+
+
+def _tied(done, value, printed):
+    """The runs of ``done`` whose ``value`` prints (``printed``, the page's format) as the largest does, grouped:
+    ``every_run`` when all do, else ``groups`` [{"controllers", "everyone": every controller that ran, "paths"}],
+    the paths where the same controllers are at the top said once, in the order of the runs."""
+    top = printed(max(value(c) for c in done))
+    at = [c for c in done if printed(value(c)) == top]
+    by_path = {}
+    for c in at:
+        by_path.setdefault(c["path"], []).append(c["controller"])
+    groups = {}
+    for path, controllers in by_path.items():
+        groups.setdefault(tuple(controllers), []).append(path)
+    ran = {c["controller"] for c in done}
+    return {"every_run": len(at) == len(done),
+            "groups": [{"controllers": list(k), "everyone": set(k) == ran, "paths": v} for k, v in groups.items()]}
 
 
 def _effort_facts(done, paths):
@@ -199,6 +217,8 @@ def _effort_facts(done, paths):
     lo, hi = min(full, key=full.get), max(full, key=full.get)
     return {"least": lo, "least_m2_s3": full[lo], "most": hi, "most_m2_s3": full[hi],
             "about_same": full[lo] > 0 and full[hi] <= SAME * full[lo],
+            # the two print the same (the template's num: 3 significant digits)
+            "printed_same": format(full[lo], ".3g") == format(full[hi], ".3g"),
             "ratio": full[hi] / full[lo] if full[lo] > 0 else None}
 
 
@@ -579,10 +599,15 @@ def _motor_facts(results, scenario, done, facts):
     if "motors" in peak and V:
         steady = facts.get("paths", {}).get(peak["path"], {})
         # the peak is a track's steady voltage at the path's top speed when the two agree to STEADY_V
-        steady = steady if steady and abs(peak["motors"]["max_voltage_V"] -
-                                          steady["steady_voltage_at_peak_V"]) <= STEADY_V else None
+        at = _tied([c for c in done if "motors" in c], lambda c: c["motors"]["max_voltage_V"],
+                   lambda v: format(v, ".2f"))
+        tied_paths = {p for g in at["groups"] for p in g["paths"]} if not at["every_run"] else set(paths)
+        # every path at the peak: each one's steady voltage within STEADY_V of it (the paths' top speeds alike)
+        steady = steady if steady and all(abs(peak["motors"]["max_voltage_V"] - facts.get("paths", {}).get(
+            p, {}).get("steady_voltage_at_peak_V", math.inf)) <= STEADY_V for p in tied_paths | {peak["path"]}) \
+            else None
         out["voltage"] = {"battery_V": V, "limited_fraction": limited, "never_limited": limited == 0, "peak": peak,
-                          "steady": steady}
+                          "at": at, "steady": steady}
     return out
 
 
@@ -712,8 +737,11 @@ def _slip(facts, paths, done, chi):
     if not pred:
         return None
     seen = {p: [c["metrics"]["settled_max_error_m"] for c in done if c["path"] == p] for p in pred}
-    return {"chi": chi, "predicted": [{"path": p, "off_m": v} for p, v in pred.items()],
-            "seen": [{"path": p, "least_m": min(v), "most_m": max(v)} for p, v in seen.items() if v]}
+    # least and most print the same (the template's length: .2e)
+    seen = [{"path": p, "least_m": min(v), "most_m": max(v), "same": format(min(v), ".2e") == format(max(v), ".2e")}
+            for p, v in seen.items() if v]
+    return {"chi": chi, "predicted": [{"path": p, "off_m": v} for p, v in pred.items()], "seen": seen,
+            "seen_same": bool(seen) and all(x["same"] for x in seen)}
 
 
 def rover5_section_facts(results):

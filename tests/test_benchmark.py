@@ -413,6 +413,54 @@ def test_committed_rankings_follow_from_the_committed_numbers(committed):
         assert values == sorted(values), f"{s.name}: best first"
 
 
+def _section(page, scenario):
+    return page.split(f"\n## {scenario}\n", 1)[1].split("\n## ", 1)[0]
+
+
+def test_no_range_on_the_page_has_equal_ends(committed):
+    """A range whose two ends print the same says one value (for every controller) instead."""
+    import re
+
+    page = benchmark.render_markdown(committed)
+    same = re.findall(r"(\d[\d.e+-]*( m| m²/s³| mm| V)?) to \1(?![\d.])", page)
+    assert not same, same
+
+
+def test_the_sentences_name_every_run_that_shares_the_top(committed):
+    """Where several runs print the value a sentence quotes as the largest, the sentence names them all, or says
+    every controller / every run (tight: every controller at the limit on all of path I; dynamic: every run's
+    peak voltage the same; nominal: the same effort for all; slip: the same errors)."""
+    from rover_cosim import benchmark_report
+    from rover_cosim.templating import share
+
+    page = benchmark.render_markdown(committed)
+    tight = [c for c in committed["cases"] if c["scenario"] == "tight"]
+    assert all(share(c["metrics"]["saturated_fraction"]) == "100.0 %" for c in tight if c["path"] == "I")
+    assert "at the limit on up to 100.0 % of the steps (every controller, path I)." in _section(page, "tight")
+    dynamic = [c for c in committed["cases"] if c["scenario"] == "dynamic"]
+    assert len({format(c["motors"]["max_voltage_V"], ".2f") for c in dynamic}) == 1
+    assert f"every run's highest is {dynamic[0]['motors']['max_voltage_V']:.2f} V, the steady voltage" in \
+        _section(page, "dynamic")
+    assert "Effort, summed over the paths, is 0.111 m²/s³ for every controller." in _section(page, "nominal")
+    slip = [c for c in committed["cases"] if c["scenario"] == "slip"]
+    errors = {p: {format(c["metrics"]["settled_max_error_m"], ".2e") for c in slip if c["path"] == p}
+              for p in committed["paths"]}
+    assert all(len(v) == 1 for v in errors.values()), errors
+    said = [f"{next(iter(errors[p]))} m on path {p}" for p in committed["paths"]]
+    assert (f"the runs' max errors after 20 s are the same for every controller, {', '.join(said[:-1])} and "
+            f"{said[-1]}.") in _section(page, "slip")
+    # the grouping itself: the runs at the top by path, the paths with the same controllers said once
+    runs = [{"controller": c, "path": p, "v": v} for c, p, v in
+            [("A", "I", 1.0), ("B", "I", 1.0), ("A", "II", 0.5), ("A", "III", 1.0), ("B", "III", 1.0),
+             ("B", "II", 0.999)]]
+    t = benchmark_report._tied(runs, lambda c: c["v"], lambda v: f"{v:.3f}")
+    assert t == {"every_run": False, "groups": [{"controllers": ["A", "B"], "everyone": True, "paths": ["I", "III"]}]}
+    t = benchmark_report._tied(runs, lambda c: c["v"], lambda v: f"{v:.2f}")
+    assert t["every_run"] is False and t["groups"] == [
+        {"controllers": ["A", "B"], "everyone": True, "paths": ["I", "III"]},
+        {"controllers": ["B"], "everyone": False, "paths": ["II"]}]
+
+
 @pytest.mark.parametrize("scenario, controller, path", [
     ("h20", "IntegralController", "I"), ("h20", "SlidingModeController", "II"), ("h5", "KanayamaController", "I"),
     # the Rover 5's: a full lap of path I, 53 746 steps, 10 s of CPU each
