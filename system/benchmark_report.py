@@ -137,14 +137,15 @@ def findings(results, scenario):
     ranked = [r for r in ranks if r["worst"] is not None and not r["failed"]]
     f = {"metric": metric, "first": ranked[0] if ranked else None, "rest": ranked[1:],
          "all_round_off": bool(ranked) and metric == "settled_rms_error_m" and ranked[-1]["worst"] < ROUND_OFF_M,
-         "last": None, "last_ratio": None, "close": [],
+         "last": None, "last_ratio": None, "close": [], "all_close": None,
          "unranked": [r for r in ranks if r["failed"] or r["worst"] is None]}
     if len(ranked) > 1:
         a, last = ranked[0]["worst"], ranked[-1]
         if a > 0 and last["worst"] > SAME * a:
             f.update(last=last["controller"], last_ratio=last["worst"] / a)
-        f["close"] = [(x["controller"], y["controller"]) for x, y in zip(ranked, ranked[1:])
-                      if x["worst"] > 0 and y["worst"] <= SAME * x["worst"]]
+        f["close"] = _close_groups(ranked)
+        if a > 0 and last["worst"] <= SAME * a:
+            f.update(close=[], all_close={"count": len(ranked), "spread": last["worst"] / a - 1})
     done = [c for c in cases_for(results, scenario) if c["status"] == "complete"]
     f["done"] = bool(done)
     f.update(_tube_facts(results, done))
@@ -160,6 +161,21 @@ def findings(results, scenario):
     f["demand_over_limit"] = over if any(o["fraction"] for o in over) else []
     f["step_ratios"] = _ratios(results, scenario, "nominal") if s["step"] is not None and nominal else []
     return f
+
+
+def _close_groups(ranked):
+    """The runs of the ranking (best first) "about the same", as groups of controllers: from the best on, each group
+    is the longest run of consecutive controllers whose last is within SAME of its first (so every two in it are,
+    which a chain of pairs within SAME would not say); groups of one are left out."""
+    groups, i = [], 0
+    while i < len(ranked):
+        j = i
+        while j + 1 < len(ranked) and ranked[i]["worst"] > 0 and ranked[j + 1]["worst"] <= SAME * ranked[i]["worst"]:
+            j += 1
+        if j > i:
+            groups.append([r["controller"] for r in ranked[i:j + 1]])
+        i = j + 1
+    return groups
 
 
 def _tube_facts(results, done):

@@ -461,6 +461,59 @@ def test_the_sentences_name_every_run_that_shares_the_top(committed):
         {"controllers": ["B"], "everyone": False, "paths": ["II"]}]
 
 
+def test_close_groups_are_runs_of_the_ranking_whose_ends_are_within_same():
+    from rover_cosim import benchmark_report
+
+    ranked = [{"controller": c, "worst": w} for c, w in zip("ABCDEFG", [1.0, 1.05, 1.09, 1.15, 2.0, 2.1, 3.0])]
+    # a chain of pairs within 10 % (A-B, B-C, C-D) is two groups: D is not within 10 % of A
+    assert benchmark_report._close_groups(ranked) == [["A", "B", "C"], ["E", "F"]]
+    assert benchmark_report._close_groups(ranked[3:4] + ranked[6:]) == []
+
+
+def _close_sentence(text):
+    """The controllers' groups "about the same" in a scenario's paragraph: [[short names]], or None."""
+    import re
+
+    one = re.search(r"(?:^|\. )([^.:]+) are within 10 % of each other, so about the same on this measure\.", text)
+    several = re.search(r"About the same on this measure, each group within 10 % of each other: ([^.]+)\.", text)
+    if one is None and several is None:
+        return None
+    groups = [one.group(1)] if one else several.group(1).split("; ")
+    return [re.split(r", | and ", g) for g in groups]
+
+
+def test_the_pages_close_controllers_are_groups_not_chains(committed):
+    """Each group of controllers the page calls about the same is consecutive in the ranking, its last within 10 %
+    of its first, and as long as it can be (the next is not); no controller in two groups; when every ranked one is
+    within 10 % of the first, one sentence says so with the spread (slip)."""
+    from rover_cosim import benchmark_report
+
+    page = benchmark.render_markdown(committed)
+    seen = 0
+    for s in SCENARIOS:
+        text = next(x for x in _section(page, s.name).split("\n\n") if x.startswith("Ranked by"))
+        short = {benchmark.short_name(c): c for c in committed["controllers"]}
+        ranked = [r for r in committed["rankings"][s.name] if r["worst"] is not None and not r["failed"]]
+        order = [r["controller"] for r in ranked]
+        worst = {r["controller"]: r["worst"] for r in ranked}
+        groups = _close_sentence(text)
+        if ranked and worst[order[-1]] <= benchmark_report.SAME * worst[order[0]]:
+            spread = worst[order[-1]] / worst[order[0]] - 1
+            assert f"are within {100 * spread:.2g} % of each other, so about the same on this measure." in text, s.name
+            assert groups is None, s.name
+            seen += 1
+            continue
+        named = [short[n] for g in groups or [] for n in g]
+        assert len(named) == len(set(named)), f"{s.name}: a controller in two groups: {groups}"
+        for g in groups or []:
+            i, j = order.index(short[g[0]]), order.index(short[g[-1]])
+            assert order[i:j + 1] == [short[n] for n in g], f"{s.name}: {g} consecutive in the ranking"
+            assert worst[order[j]] <= benchmark_report.SAME * worst[order[i]], f"{s.name}: {g} within 10 %"
+            assert j + 1 == len(order) or worst[order[j + 1]] > benchmark_report.SAME * worst[order[i]], s.name
+            seen += 1
+    assert seen >= 5, "the committed page has groups in offset, dynamic, odometry, dynamic-odometry and slip"
+
+
 @pytest.mark.parametrize("scenario, controller, path", [
     ("h20", "IntegralController", "I"), ("h20", "SlidingModeController", "II"), ("h5", "KanayamaController", "I"),
     # the Rover 5's: a full lap of path I, 53 746 steps, 10 s of CPU each
