@@ -22,7 +22,7 @@ The formats are the project's, as filters: ``{{ r.max_error_m | m }}``,
 (seconds shown in ms), ``{{ d | mm(".2f") }}``, ``{{ d | cm }}`` (metres shown in mm, cm),
 ``{{ f | share }}`` (a percentage that says "< 0.1 %" rather than round a non-zero share to 0),
 ``{{ d | points }}`` (a difference of shares in percentage points, the number only),
-``{{ ratio | times }}``, ``{{ names | and_list }}``, ``{{ items | plural }}``, ``{{ name | capital }}``
+``{{ ratio | times }}``, ``{{ ratios | times_all }}`` (a list of ratios in one format), ``{{ names | and_list }}``, ``{{ items | plural }}``, ``{{ name | capital }}``
 and ``{{ v | repr }}`` (a value as Python writes it, for code on the page).
 """
 import functools
@@ -97,6 +97,15 @@ def times(ratio):
     return f"{ratio:.3g}×" if ratio < 1000 else f"{ratio:.1e}×"
 
 
+def times_all(ratios):
+    """The ratios of one list in one format, each as :func:`times` writes one, but with 3 significant digits kept:
+    "5.00×", "4.99×", "143×", "0.0654×" when all are below 1000, else all in scientific notation, "5.00e+05×",
+    "1.99e+01×"; a list of text (one for each ratio)."""
+    if all(r < 1000 for r in ratios):
+        return [f"{r:#.3g}".rstrip(".") + "×" for r in ratios]
+    return [f"{r:.2e}×" for r in ratios]
+
+
 def capital(text):
     """``text`` with its first letter a capital (the rest as it is, unlike Jinja's ``capitalize``)."""
     text = str(text)
@@ -123,7 +132,7 @@ def plural(items, suffix="s"):
 
 
 FILTERS = {"m": m, "pct": pct, "yes": yes, "g": g, "fmt": fmt, "ms": ms, "mm": mm, "cm": cm, "share": share,
-           "points": points, "times": times, "capital": capital, "repr": python_repr, "and_list": and_list,
+           "points": points, "times": times, "times_all": times_all, "capital": capital, "repr": python_repr, "and_list": and_list,
            "plural": plural}
 
 

@@ -514,6 +514,24 @@ def test_the_pages_close_controllers_are_groups_not_chains(committed):
     assert seen >= 5, "the committed page has groups in offset, dynamic, odometry, dynamic-odometry and slip"
 
 
+def test_a_list_of_ratios_is_in_one_format(committed):
+    """Every list of ratios on the page ("... is multiplied by: Integral 4.99×, Kanayama 5.00×, ...") writes them
+    alike: all with 3 significant digits, or all in scientific notation (one over 1000 in the list)."""
+    import re
+
+    lists = re.findall(r"(?:multiplied by|against the published gains): ([^.]*(?:\.\d[^.]*)*)\.(?: |$)",
+                       benchmark.render_markdown(committed), flags=re.MULTILINE)
+    assert len(lists) >= 8, lists
+    for text in lists:
+        values = [x.rsplit(" ", 1)[1] for x in text.split(", ")]
+        assert all(v.endswith("×") for v in values), text
+        sci = [bool(re.fullmatch(r"\d\.\d\de[+-]\d\d×", v)) for v in values]
+        assert all(sci) or not any(sci), f"one format: {text}"
+        if not any(sci):
+            digits = [len(re.sub(r"^[0.]+", "", v[:-1]).replace(".", "")) for v in values]
+            assert all(d == 3 for d in digits), f"3 significant digits each: {text}"
+
+
 @pytest.mark.parametrize("scenario, controller, path", [
     ("h20", "IntegralController", "I"), ("h20", "SlidingModeController", "II"), ("h5", "KanayamaController", "I"),
     # the Rover 5's: a full lap of path I, 53 746 steps, 10 s of CPU each
