@@ -83,7 +83,9 @@ def markdown_context(results):
         "retuned": retuned,
         "short": {c: short_name(c) for c in results["controllers"]},
         "paths": results["paths"],
-        "laps": [{"path": p, **facts[p]} for p in results["paths"] if p in facts],
+        # each path's period in the paper's time (PATHS: 1 for a circle of path I, 2 for the Lissajous II, III)
+        "laps": [{"path": p, **facts[p], "paper_period": PATHS[p][2] if p in PATHS else facts[p]["period_s"] /
+                  facts[p]["time_scale"]} for p in results["paths"] if p in facts],
         "feasibility_margin": FEASIBILITY_MARGIN,
         "default_step_s": RunConfig.step,
         "wheel_base_m": WHEEL_BASE,

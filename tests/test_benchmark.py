@@ -532,6 +532,19 @@ def test_a_list_of_ratios_is_in_one_format(committed):
             assert all(d == 3 for d in digits), f"3 significant digits each: {text}"
 
 
+def test_the_page_says_what_the_time_scale_is(committed):
+    """The opening gives s its meaning (p_d(t) = P(t/s)) and each lap as s times the path's own period in the
+    paper's time (rover_models.trajectories.PATHS: 1 for path I, 2 for II and III), which the committed laps are."""
+    from rover_models.trajectories import PATHS
+
+    page = benchmark.render_markdown(committed)
+    assert "slowed down by s: p_d(t) = P(t/s), so a lap takes s times P's period" in page
+    for p in committed["paths"]:
+        f, period = committed["path_facts"][p], PATHS[p][2]
+        assert f["period_s"] == pytest.approx(period * f["time_scale"], rel=1e-12), p
+        assert f"path {p}: s = {f['time_scale']:g}, a lap of {period:g} × s = {f['period_s']:.6g} s" in page, p
+
+
 @pytest.mark.parametrize("scenario, controller, path", [
     ("h20", "IntegralController", "I"), ("h20", "SlidingModeController", "II"), ("h5", "KanayamaController", "I"),
     # the Rover 5's: a full lap of path I, 53 746 steps, 10 s of CPU each
