@@ -21,7 +21,8 @@ from .templating import SMALLEST_SHARE_SHOWN, share
 SAME = 1.1
 #: A run's peak motor voltage is "the steady voltage of a track at the path's top speed" within this, V.
 STEADY_V = 0.05
-#: The errors where a track is held are "within" the displacement (R2) when at most this many times it.
+#: The errors where a track is held are "within" the displacement (R2) when at most this many times it: the
+#: displacement and a quarter, which the tracks' lag behind their commands (up to 0.4 mm) can add.
 HOLD_ERROR_BOUND = 1.25
 #: A run's settled error is "within 5 %" of another's (its nominal run's, the position bias) within this.
 NEAR = 0.05
@@ -82,7 +83,9 @@ def markdown_context(results):
         "retuned": retuned,
         "short": {c: short_name(c) for c in results["controllers"]},
         "paths": results["paths"],
-        "laps": [{"path": p, **facts[p]} for p in results["paths"] if p in facts],
+        # each path's period in the paper's time (PATHS: 1 for a circle of path I, 2 for the Lissajous II, III)
+        "laps": [{"path": p, **facts[p], "paper_period": PATHS[p][2] if p in PATHS else facts[p]["period_s"] /
+                  facts[p]["time_scale"]} for p in results["paths"] if p in facts],
         "feasibility_margin": FEASIBILITY_MARGIN,
         "default_step_s": RunConfig.step,
         "wheel_base_m": WHEEL_BASE,
@@ -98,6 +101,7 @@ def markdown_context(results):
         "has_offset_scenario": any(x["name"] == "offset" for x in results["scenarios"]),
         "motors_measured": any("motors" in c for c in results["cases"]),
         "battery_V": results.get("rover5", {}).get("motors", {}).get("V_bat_V"),
+        "effort_on_motors": effort_on_motors(results),
         "scenarios": [_scenario_context(results, s) for s in results["scenarios"]],
         "rover5": rover5_section_facts(results),
         "failed": [c for c in results["cases"] if c["status"] != "complete"],
@@ -135,14 +139,15 @@ def findings(results, scenario):
     ranked = [r for r in ranks if r["worst"] is not None and not r["failed"]]
     f = {"metric": metric, "first": ranked[0] if ranked else None, "rest": ranked[1:],
          "all_round_off": bool(ranked) and metric == "settled_rms_error_m" and ranked[-1]["worst"] < ROUND_OFF_M,
-         "last": None, "last_ratio": None, "close": [],
+         "last": None, "last_ratio": None, "close": [], "all_close": None,
          "unranked": [r for r in ranks if r["failed"] or r["worst"] is None]}
     if len(ranked) > 1:
         a, last = ranked[0]["worst"], ranked[-1]
         if a > 0 and last["worst"] > SAME * a:
             f.update(last=last["controller"], last_ratio=last["worst"] / a)
-        f["close"] = [(x["controller"], y["controller"]) for x, y in zip(ranked, ranked[1:])
-                      if x["worst"] > 0 and y["worst"] <= SAME * x["worst"]]
+        f["close"] = _close_groups(ranked)
+        if a > 0 and last["worst"] <= SAME * a:
+            f.update(close=[], all_close={"count": len(ranked), "spread": last["worst"] / a - 1})
     done = [c for c in cases_for(results, scenario) if c["status"] == "complete"]
     f["done"] = bool(done)
     f.update(_tube_facts(results, done))
@@ -158,6 +163,21 @@ def findings(results, scenario):
     f["demand_over_limit"] = over if any(o["fraction"] for o in over) else []
     f["step_ratios"] = _ratios(results, scenario, "nominal") if s["step"] is not None and nominal else []
     return f
+
+
+def _close_groups(ranked):
+    """The runs of the ranking (best first) "about the same", as groups of controllers: from the best on, each group
+    is the longest run of consecutive controllers whose last is within SAME of its first (so every two in it are,
+    which a chain of pairs within SAME would not say); groups of one are left out."""
+    groups, i = [], 0
+    while i < len(ranked):
+        j = i
+        while j + 1 < len(ranked) and ranked[i]["worst"] > 0 and ranked[j + 1]["worst"] <= SAME * ranked[i]["worst"]:
+            j += 1
+        if j > i:
+            groups.append([r["controller"] for r in ranked[i:j + 1]])
+        i = j + 1
+    return groups
 
 
 def _tube_facts(results, done):
@@ -183,7 +203,25 @@ def _saturation_facts(done):
     top = max(done, key=lambda c: c["metrics"]["saturated_fraction"] or 0.0)
     fraction = top["metrics"]["saturated_fraction"] or 0.0
     return {"case": top, "fraction": fraction, "none": fraction == 0,
-            "too_small_to_show": fraction < SMALLEST_SHARE_SHOWN / 2}
+            "too_small_to_show": fraction < SMALLEST_SHARE_SHOWN / 2,
+            "at": _tied(done, lambda c: c["metrics"]["saturated_fraction"] or 0.0, share)}
+
+
+def _tied(done, value, printed):
+    """The runs of ``done`` whose ``value`` prints (``printed``, the page's format) as the largest does, grouped:
+    ``every_run`` when all do, else ``groups`` [{"controllers", "everyone": every controller that ran, "paths"}],
+    the paths where the same controllers are at the top said once, in the order of the runs."""
+    top = printed(max(value(c) for c in done))
+    at = [c for c in done if printed(value(c)) == top]
+    by_path = {}
+    for c in at:
+        by_path.setdefault(c["path"], []).append(c["controller"])
+    groups = {}
+    for path, controllers in by_path.items():
+        groups.setdefault(tuple(controllers), []).append(path)
+    ran = {c["controller"] for c in done}
+    return {"every_run": len(at) == len(done),
+            "groups": [{"controllers": list(k), "everyone": set(k) == ran, "paths": v} for k, v in groups.items()]}
 
 
 def _effort_facts(done, paths):
@@ -197,7 +235,40 @@ def _effort_facts(done, paths):
     lo, hi = min(full, key=full.get), max(full, key=full.get)
     return {"least": lo, "least_m2_s3": full[lo], "most": hi, "most_m2_s3": full[hi],
             "about_same": full[lo] > 0 and full[hi] <= SAME * full[lo],
+            # the two print the same (the template's num: 3 significant digits)
+            "printed_same": format(full[lo], ".3g") == format(full[hi], ".3g"),
             "ratio": full[hi] / full[lo] if full[lo] > 0 else None}
+
+
+def _kinematic_twin(results, s):
+    """The scenario that is ``s`` (a dict, on RoverPlantDynamic) on the kinematic plant: the same sensor, sets, step
+    and offset, no plant of its own (dynamic: nominal; dynamic-odometry: odometry), or None."""
+    keys = ("sensor", "sensor_fmu", "sets", "step", "offset")
+    return next((k["name"] for k in results["scenarios"] if not k.get("plant")
+                 and all(k.get(x) == s.get(x) for x in keys)), None)
+
+
+def effort_on_motors(results):
+    """Effort on RoverPlantDynamic against the kinematic plant, for the Metrics' definition: the monitor differences
+    the plant's v_L, v_R, which on RoverPlantDynamic are the track speeds after the motors, not the held commands.
+    The controller with the most effort summed over the paths on the kinematic plant, among those with a run on
+    every path of a motor scenario and of its kinematic twin (:func:`_kinematic_twin`): both sums, and its largest
+    share of steps with a command at the limit on the motors.  None without such a pair."""
+    best = None
+    for s in results["scenarios"]:
+        twin = _kinematic_twin(results, s) if s.get("plant") else None
+        if twin is None:
+            continue
+        for c in results["controllers"]:
+            runs = {n: [x for x in cases_for(results, n, c) if x["status"] == "complete"] for n in (twin, s["name"])}
+            if any(len(v) != len(results["paths"]) for v in runs.values()):
+                continue
+            kinematic, motors = (sum(x["metrics"]["effort_m2_s3"] for x in runs[n]) for n in (twin, s["name"]))
+            if best is None or kinematic > best["kinematic_m2_s3"]:
+                best = {"controller": c, "kinematic": twin, "motors": s["name"], "kinematic_m2_s3": kinematic,
+                        "motors_m2_s3": motors, "ratio": kinematic / motors if motors > 0 else None,
+                        "saturated": max(x["metrics"]["saturated_fraction"] or 0.0 for x in runs[s["name"]])}
+    return best
 
 
 def _offset_kept_by(results, done):
@@ -539,17 +610,22 @@ def _motor_facts(results, scenario, done, facts):
             "deficit_m": max(r["deficit_m"] for rs in busy.values() for r in rs), "displacement_m": shift,
             "least": min(there, key=lambda c: c["metrics"]["max_error_m"]), "most": high,
             "most_over_displacement": high["metrics"]["max_error_m"] / shift,
-            "within_displacement": high["metrics"]["max_error_m"] <= HOLD_ERROR_BOUND * shift}
+            "within_displacement": high["metrics"]["max_error_m"] <= HOLD_ERROR_BOUND * shift, "bound": HOLD_ERROR_BOUND}
     peak = max(done, key=lambda c: c["motors"]["max_voltage_V"] if "motors" in c else 0.0)
     V = facts.get("motors", {}).get("V_bat_V")
     limited = max((c["motors"]["voltage_limited_fraction"] or 0.0) for c in done if "motors" in c)
     if "motors" in peak and V:
         steady = facts.get("paths", {}).get(peak["path"], {})
         # the peak is a track's steady voltage at the path's top speed when the two agree to STEADY_V
-        steady = steady if steady and abs(peak["motors"]["max_voltage_V"] -
-                                          steady["steady_voltage_at_peak_V"]) <= STEADY_V else None
+        at = _tied([c for c in done if "motors" in c], lambda c: c["motors"]["max_voltage_V"],
+                   lambda v: format(v, ".2f"))
+        tied_paths = {p for g in at["groups"] for p in g["paths"]} if not at["every_run"] else set(paths)
+        # every path at the peak: each one's steady voltage within STEADY_V of it (the paths' top speeds alike)
+        steady = steady if steady and all(abs(peak["motors"]["max_voltage_V"] - facts.get("paths", {}).get(
+            p, {}).get("steady_voltage_at_peak_V", math.inf)) <= STEADY_V for p in tied_paths | {peak["path"]}) \
+            else None
         out["voltage"] = {"battery_V": V, "limited_fraction": limited, "never_limited": limited == 0, "peak": peak,
-                          "steady": steady}
+                          "at": at, "steady": steady}
     return out
 
 
@@ -679,8 +755,11 @@ def _slip(facts, paths, done, chi):
     if not pred:
         return None
     seen = {p: [c["metrics"]["settled_max_error_m"] for c in done if c["path"] == p] for p in pred}
-    return {"chi": chi, "predicted": [{"path": p, "off_m": v} for p, v in pred.items()],
-            "seen": [{"path": p, "least_m": min(v), "most_m": max(v)} for p, v in seen.items() if v]}
+    # least and most print the same (the template's length: .2e)
+    seen = [{"path": p, "least_m": min(v), "most_m": max(v), "same": format(min(v), ".2e") == format(max(v), ".2e")}
+            for p, v in seen.items() if v]
+    return {"chi": chi, "predicted": [{"path": p, "off_m": v} for p, v in pred.items()], "seen": seen,
+            "seen_same": bool(seen) and all(x["same"] for x in seen)}
 
 
 def rover5_section_facts(results):

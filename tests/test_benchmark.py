@@ -413,6 +413,138 @@ def test_committed_rankings_follow_from_the_committed_numbers(committed):
         assert values == sorted(values), f"{s.name}: best first"
 
 
+def _section(page, scenario):
+    return page.split(f"\n## {scenario}\n", 1)[1].split("\n## ", 1)[0]
+
+
+def test_no_range_on_the_page_has_equal_ends(committed):
+    """A range whose two ends print the same says one value (for every controller) instead."""
+    import re
+
+    page = benchmark.render_markdown(committed)
+    same = re.findall(r"(\d[\d.e+-]*( m| m²/s³| mm| V)?) to \1(?![\d.])", page)
+    assert not same, same
+
+
+def test_the_sentences_name_every_run_that_shares_the_top(committed):
+    """Where several runs print the value a sentence quotes as the largest, the sentence names them all, or says
+    every controller / every run (tight: every controller at the limit on all of path I; dynamic: every run's
+    peak voltage the same; nominal: the same effort for all; slip: the same errors)."""
+    from rover_cosim import benchmark_report
+    from rover_cosim.templating import share
+
+    page = benchmark.render_markdown(committed)
+    tight = [c for c in committed["cases"] if c["scenario"] == "tight"]
+    assert all(share(c["metrics"]["saturated_fraction"]) == "100.0 %" for c in tight if c["path"] == "I")
+    assert "at the limit on up to 100.0 % of the steps (every controller, path I)." in _section(page, "tight")
+    dynamic = [c for c in committed["cases"] if c["scenario"] == "dynamic"]
+    assert len({format(c["motors"]["max_voltage_V"], ".2f") for c in dynamic}) == 1
+    assert f"every run's highest is {dynamic[0]['motors']['max_voltage_V']:.2f} V, the steady voltage" in \
+        _section(page, "dynamic")
+    assert "Effort, summed over the paths, is 0.111 m²/s³ for every controller." in _section(page, "nominal")
+    slip = [c for c in committed["cases"] if c["scenario"] == "slip"]
+    errors = {p: {format(c["metrics"]["settled_max_error_m"], ".2e") for c in slip if c["path"] == p}
+              for p in committed["paths"]}
+    assert all(len(v) == 1 for v in errors.values()), errors
+    said = [f"{next(iter(errors[p]))} m on path {p}" for p in committed["paths"]]
+    assert (f"the runs' max errors after 20 s are the same for every controller, {', '.join(said[:-1])} and "
+            f"{said[-1]}.") in _section(page, "slip")
+    # the grouping itself: the runs at the top by path, the paths with the same controllers said once
+    runs = [{"controller": c, "path": p, "v": v} for c, p, v in
+            [("A", "I", 1.0), ("B", "I", 1.0), ("A", "II", 0.5), ("A", "III", 1.0), ("B", "III", 1.0),
+             ("B", "II", 0.999)]]
+    t = benchmark_report._tied(runs, lambda c: c["v"], lambda v: f"{v:.3f}")
+    assert t == {"every_run": False, "groups": [{"controllers": ["A", "B"], "everyone": True, "paths": ["I", "III"]}]}
+    t = benchmark_report._tied(runs, lambda c: c["v"], lambda v: f"{v:.2f}")
+    assert t["every_run"] is False and t["groups"] == [
+        {"controllers": ["A", "B"], "everyone": True, "paths": ["I", "III"]},
+        {"controllers": ["B"], "everyone": False, "paths": ["II"]}]
+
+
+def test_close_groups_are_runs_of_the_ranking_whose_ends_are_within_same():
+    from rover_cosim import benchmark_report
+
+    ranked = [{"controller": c, "worst": w} for c, w in zip("ABCDEFG", [1.0, 1.05, 1.09, 1.15, 2.0, 2.1, 3.0])]
+    # a chain of pairs within 10 % (A-B, B-C, C-D) is two groups: D is not within 10 % of A
+    assert benchmark_report._close_groups(ranked) == [["A", "B", "C"], ["E", "F"]]
+    assert benchmark_report._close_groups(ranked[3:4] + ranked[6:]) == []
+
+
+def _close_sentence(text):
+    """The controllers' groups "about the same" in a scenario's paragraph: [[short names]], or None."""
+    import re
+
+    one = re.search(r"(?:^|\. )([^.:]+) are within 10 % of each other, so about the same on this measure\.", text)
+    several = re.search(r"About the same on this measure, each group within 10 % of each other: ([^.]+)\.", text)
+    if one is None and several is None:
+        return None
+    groups = [one.group(1)] if one else several.group(1).split("; ")
+    return [re.split(r", | and ", g) for g in groups]
+
+
+def test_the_pages_close_controllers_are_groups_not_chains(committed):
+    """Each group of controllers the page calls about the same is consecutive in the ranking, its last within 10 %
+    of its first, and as long as it can be (the next is not); no controller in two groups; when every ranked one is
+    within 10 % of the first, one sentence says so with the spread (slip)."""
+    from rover_cosim import benchmark_report
+
+    page = benchmark.render_markdown(committed)
+    seen = 0
+    for s in SCENARIOS:
+        text = next(x for x in _section(page, s.name).split("\n\n") if x.startswith("Ranked by"))
+        short = {benchmark.short_name(c): c for c in committed["controllers"]}
+        ranked = [r for r in committed["rankings"][s.name] if r["worst"] is not None and not r["failed"]]
+        order = [r["controller"] for r in ranked]
+        worst = {r["controller"]: r["worst"] for r in ranked}
+        groups = _close_sentence(text)
+        if ranked and worst[order[-1]] <= benchmark_report.SAME * worst[order[0]]:
+            spread = worst[order[-1]] / worst[order[0]] - 1
+            assert f"are within {100 * spread:.2g} % of each other, so about the same on this measure." in text, s.name
+            assert groups is None, s.name
+            seen += 1
+            continue
+        named = [short[n] for g in groups or [] for n in g]
+        assert len(named) == len(set(named)), f"{s.name}: a controller in two groups: {groups}"
+        for g in groups or []:
+            i, j = order.index(short[g[0]]), order.index(short[g[-1]])
+            assert order[i:j + 1] == [short[n] for n in g], f"{s.name}: {g} consecutive in the ranking"
+            assert worst[order[j]] <= benchmark_report.SAME * worst[order[i]], f"{s.name}: {g} within 10 %"
+            assert j + 1 == len(order) or worst[order[j + 1]] > benchmark_report.SAME * worst[order[i]], s.name
+            seen += 1
+    assert seen >= 5, "the committed page has groups in offset, dynamic, odometry, dynamic-odometry and slip"
+
+
+def test_a_list_of_ratios_is_in_one_format(committed):
+    """Every list of ratios on the page ("... is multiplied by: Integral 4.99×, Kanayama 5.00×, ...") writes them
+    alike: all with 3 significant digits, or all in scientific notation (one over 1000 in the list)."""
+    import re
+
+    lists = re.findall(r"(?:multiplied by|against the published gains): ([^.]*(?:\.\d[^.]*)*)\.(?: |$)",
+                       benchmark.render_markdown(committed), flags=re.MULTILINE)
+    assert len(lists) >= 8, lists
+    for text in lists:
+        values = [x.rsplit(" ", 1)[1] for x in text.split(", ")]
+        assert all(v.endswith("×") for v in values), text
+        sci = [bool(re.fullmatch(r"\d\.\d\de[+-]\d\d×", v)) for v in values]
+        assert all(sci) or not any(sci), f"one format: {text}"
+        if not any(sci):
+            digits = [len(re.sub(r"^[0.]+", "", v[:-1]).replace(".", "")) for v in values]
+            assert all(d == 3 for d in digits), f"3 significant digits each: {text}"
+
+
+def test_the_page_says_what_the_time_scale_is(committed):
+    """The opening gives s its meaning (p_d(t) = P(t/s)) and each lap as s times the path's own period in the
+    paper's time (rover_models.trajectories.PATHS: 1 for path I, 2 for II and III), which the committed laps are."""
+    from rover_models.trajectories import PATHS
+
+    page = benchmark.render_markdown(committed)
+    assert "slowed down by s: p_d(t) = P(t/s), so a lap takes s times P's period" in page
+    for p in committed["paths"]:
+        f, period = committed["path_facts"][p], PATHS[p][2]
+        assert f["period_s"] == pytest.approx(period * f["time_scale"], rel=1e-12), p
+        assert f"path {p}: s = {f['time_scale']:g}, a lap of {period:g} × s = {f['period_s']:.6g} s" in page, p
+
+
 @pytest.mark.parametrize("scenario, controller, path", [
     ("h20", "IntegralController", "I"), ("h20", "SlidingModeController", "II"), ("h5", "KanayamaController", "I"),
     # the Rover 5's: a full lap of path I, 53 746 steps, 10 s of CPU each
