@@ -195,7 +195,11 @@ def test_a_million_case_grid_starts_at_once_shows_progress_and_stops(tmp_path, p
     started = time.monotonic()
     proc = start("sweep", "--plant", plant_fmu, "--controller", controller_fmu, *_million_grid(), "--max-cases",
                  "1000000", "--stop-time", "0.05", "--workers", "2", "--no-plots", "--out", out, env=env)
-    wait_until(lambda: (out / "cache").is_dir() and any((out / "cache").iterdir()), "the first case finished", proc)
+    def entry_written():   # a cache entry in place (not the temporary .NAME.part it is written as)
+        return (out / "cache").is_dir() and any(p.suffix == ".json" and not p.name.startswith(".")
+                                                for p in (out / "cache").iterdir())
+
+    wait_until(entry_written, "the first case finished", proc)
     first = time.monotonic() - started
     took, _, _ = _stop(proc, signal.SIGTERM, "process")
     assert proc.returncode == 143

@@ -168,7 +168,10 @@ def _run_sweep(plan_, out_dir, cache_dir, results_dir, workers, dask, keep_resul
                     interrupted = True
                     running.pop(index, None)
                     continue
-                finish(index, outcome)
+                # a case that finished is kept: a stop while its results and cache entry are written is
+                # recorded, and acted on when the backend next waits
+                with stop_signals.deferred() if stop_signals is not None else contextlib.nullcontext():
+                    finish(index, outcome)
         interrupted = interrupted or (stop_signals is not None and stop_signals.requested)
     except Interrupted as exc:    # raised where the sweep was (the command line's StopSignals)
         interrupted, signum = True, exc.signum
