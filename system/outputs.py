@@ -242,22 +242,39 @@ def make_folders(path):
         if exc.errno in (errno.ENOTDIR, errno.ELOOP, errno.ENOENT) and os.path.lexists(base):
             raise _link_refusal(base) from None
         raise _folder_error(exc, base) from None
+    # on another failure, the folder asked for is named; the reason says where it failed
+    return _open_down(fd, base, missing, lambda exc, here: _folder_error(exc, Path(path)))
+
+
+def _open_down(fd, base, parts, error):
+    """The descriptor of ``base/parts...``, from ``fd`` (``base``'s, consumed): each part opened relative to its
+    parent with O_NOFOLLOW, and made first if it is missing.
+
+    A link, or anything not a folder, is :func:`_link_refusal` of it; any other
+    failure raises ``error(exc, folder)``, ``folder`` the part that failed.
+    """
     here = base
     try:
-        for part in missing:
+        for part in parts:
             here = here / part
-            try:
-                os.mkdir(part, 0o777, dir_fd=fd)
-            except FileExistsError:
-                pass   # made meanwhile: a folder of its own is used, anything else refused by the open below
-            child = os.open(part, _FOLDER_FLAGS | os.O_NOFOLLOW, dir_fd=fd)
+            for attempt in range(2):
+                try:
+                    child = os.open(part, _FOLDER_FLAGS | os.O_NOFOLLOW, dir_fd=fd)
+                    break
+                except FileNotFoundError:
+                    if attempt:
+                        raise
+                    try:
+                        os.mkdir(part, 0o777, dir_fd=fd)
+                    except FileExistsError:
+                        pass   # made meanwhile: a folder of its own is used, anything else refused by the open
             os.close(fd)
             fd = child
     except OSError as exc:
         os.close(fd)
         if exc.errno in (errno.ELOOP, errno.ENOTDIR):
             raise _link_refusal(here) from None
-        raise _folder_error(exc, Path(path)) from None   # the folder asked for; the reason says where it failed
+        raise error(exc, here) from None
     return fd
 
 
@@ -292,29 +309,7 @@ def open_folder(folder, root=None):
         raise OutputPathError(f"{root} exists and is a {_kind(root)}, not a folder") from None
     except OSError as exc:
         raise write_error(exc, root, folder=True) from None
-    here = root
-    try:
-        for part in parts:
-            here = here / part
-            for attempt in range(2):
-                try:
-                    child = os.open(part, _FOLDER_FLAGS | os.O_NOFOLLOW, dir_fd=fd)
-                    break
-                except FileNotFoundError:
-                    if attempt:
-                        raise
-                    try:
-                        os.mkdir(part, 0o777, dir_fd=fd)
-                    except FileExistsError:
-                        pass
-            os.close(fd)
-            fd = child
-    except OSError as exc:
-        os.close(fd)
-        if exc.errno in (errno.ELOOP, errno.ENOTDIR):
-            raise _link_refusal(here) from None
-        raise write_error(exc, here, folder=True) from None
-    return fd
+    return _open_down(fd, root, parts, lambda exc, here: write_error(exc, here, folder=True))
 
 
 class NewFile:
