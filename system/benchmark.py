@@ -349,7 +349,8 @@ def cached_mechanism_facts(plan_, monitor, cache_dir):
     here = Path(__file__).resolve().parent
     key = hashlib.sha256(json.dumps({
         "cases": sorted(p.case_id for p in plan_.points if p.case is not None), "monitor": repr(monitor),
-        "code": [hashlib.sha256((here / name).read_bytes()).hexdigest() for name in ("benchmark.py", "mechanisms.py")],
+        "code": [hashlib.sha256(path.read_bytes()).hexdigest()
+                 for path in (here / "benchmark.py", *sorted((here / "mechanisms").glob("*.py")))],
     }, sort_keys=True).encode()).hexdigest()[:32]
     path = Path(cache_dir) / "mechanisms" / f"{key}.json"
     if path.is_file():

@@ -546,8 +546,8 @@ def rover5_findings(results, scenario):
 
     The mechanisms are checked by tests/test_rover5.py: the holds where a track
     reverses (R2), the odometry's sample-and-hold lag, the slip's geometry; the
-    held pose's share of steps at the limit (``held_pose``, mechanism 9 of
-    :mod:`rover_cosim.mechanisms`) by tests/test_mechanisms.py.
+    held pose's share of steps at the limit (``held_pose``, :mod:`rover_cosim.mechanisms.held_pose`) by
+    tests/test_mechanisms.py.
     """
     s = scenario_entry(results, scenario)
     if not _is_rover5(s):
@@ -650,10 +650,10 @@ def _odometry_lag(results, scenario, facts, published):
 
 # -- 9. a pose held while the reference moves on (the odometry: rover_cosim.mechanisms) -----------------
 
-#: A controller's wheel commands are at the limit "so often" (mechanism 9) on this share of the steps or more,
+#: A controller's wheel commands are at the limit "so often" (rover_cosim.mechanisms.held_pose) on this share of the steps or more,
 #: on some path.
 HELD_POSE_BUSY = 0.01
-#: Predicted and measured shares of steps at the limit "agree" (mechanism 9) within this, absolute.
+#: Predicted and measured shares of steps at the limit "agree" (rover_cosim.mechanisms.held_pose) within this, absolute.
 HELD_POSE_AGREE = 0.02
 #: tests/test_mechanisms.py's runs without the counts' dither have counts this many times finer than the Rover 5's.
 FINE_COUNTS = 100
@@ -666,7 +666,7 @@ MOTORS_HELD_POSE_WITHIN = 0.015
 
 
 def held_pose_facts(results, scenario):
-    """What mechanism 9 of :mod:`rover_cosim.mechanisms` (a pose held while the reference moves on) predicts for
+    """What :mod:`rover_cosim.mechanisms.held_pose` (a pose held while the reference moves on) predicts for
     the runs of an odometry ``scenario``, from ``results`` alone (no run): per controller whose law it models,
     the share of steps with a wheel command at the limit on each of paths I-III, and on the circle (path I) the
     outer wheel's ramp S and the headroom H = v_max - its need.  The gains are the published ones

@@ -82,7 +82,7 @@ def note_coarse_step(case):
 
     Only for a controller with the parameters omega_n and zeta (the integral
     controller's reference model, eq. 17): its loop sampled at h is stable while
-    omega_n h < 2 (sqrt(1 + zeta^2) - zeta) (rover_cosim.mechanisms, mechanism 1).
+    omega_n h < 2 (sqrt(1 + zeta^2) - zeta) (rover_cosim.mechanisms.steering).
     """
     from .mechanisms import max_stable_step, stable_omega_n_h
 

@@ -1,7 +1,7 @@
 """`rover-cosim run` says when its step is too coarse for the controller's bandwidth (issue 19, section 3).
 
 The integral controller's sampled steering loop is stable while
-omega_n h < 2 (sqrt(1 + zeta^2) - zeta) (rover_cosim.mechanisms, mechanism 1).
+omega_n h < 2 (sqrt(1 + zeta^2) - zeta) (rover_cosim.mechanisms.steering).
 A run at or above it gets one ``note:`` line before it starts; each case here is
 a real run, and either side of the bound the measured error shows why.
 """

@@ -1,0 +1,47 @@
+"""Why the benchmark's numbers are what they are: each mechanism as a prediction from the parameters.
+
+The benchmark (:mod:`rover_cosim.benchmark`) measures; this package
+predicts, from the laws' equations and the scenario's parameters, the numbers
+a mechanism implies, so that BENCHMARK.md can set one beside the other and
+tests/test_mechanisms.py can check that they agree.  Nothing here runs an
+FMU: the predictions are closed forms, a discrete Lyapunov equation, or the
+continuous-time error equations solved by an ODE solver.
+
+Notation as in ``rover_models``: robot-frame errors e_x (along-track), e_y
+(cross-track), e_theta = wrap(theta_r - theta); the path's speed v_r and turn
+rate omega_r; h the communication step; b the wheel base.
+
+One module per mechanism, each deriving it in its docstring:
+
+==================  ===========================================================  ==========
+module              mechanism                                                    scenario
+==================  ===========================================================  ==========
+:mod:`.steering`    the integral controller's discrete steering loop             h5, h20
+:mod:`.noise`       pose noise through that loop: the wheel-speed jitter          noise
+:mod:`.anti_windup` the sliding mode's earlier anti-windup, stuck off its layer   noise
+:mod:`.hold_delay`  the sample-and-hold: the command h/2 late                     nominal
+:mod:`.bias`        a pose bias: where each law keeps the measured pose           bias
+:mod:`.mismatch`    a wheel the integral controller does not know is slow         mismatch
+:mod:`.tight`       a wheel limit below the path's need                           tight
+:mod:`.offset`      a start off the path: exp(-k_p t)                             offset
+:mod:`.held_pose`   a pose held while the reference moves on                      odometry
+==================  ===========================================================  ==========
+
+:mod:`.laws` holds what they share: the path's reference and the laws'
+continuous-time commands.  The names below are re-exported here.
+"""
+from .anti_windup import sliding_mode_stuck_error
+from .bias import bias_error, bias_offset
+from .held_pose import held_pose_limit_levels, held_pose_limit_share, held_pose_ramp, held_pose_saturation
+from .hold_delay import hold_delay_error
+from .laws import LAWS, circle_rates
+from .mismatch import mismatch_error
+from .noise import heading_noise, wheel_jitter, wheel_jitter_continuous
+from .offset import decay_time
+from .steering import max_stable_step, stable_omega_n_h, steering_matrix, steering_roots
+from .tight import turn_limited_speed
+
+__all__ = ["LAWS", "bias_error", "bias_offset", "circle_rates", "decay_time", "heading_noise", "held_pose_limit_levels",
+           "held_pose_limit_share", "held_pose_ramp", "held_pose_saturation", "hold_delay_error", "max_stable_step",
+           "mismatch_error", "sliding_mode_stuck_error", "stable_omega_n_h", "steering_matrix", "steering_roots",
+           "turn_limited_speed", "wheel_jitter", "wheel_jitter_continuous"]

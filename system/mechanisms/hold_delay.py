@@ -1,0 +1,59 @@
+"""The sample-and-hold: a held command is the continuous law's, h/2 late (scenario nominal).
+
+A command computed at t_k and held over [t_k, t_k + h) differs from the one
+the continuous law would give at t by about -(t - t_k) du/dt, on average
+-(h/2) du/dt: to first order in h, holding delays the command by h/2. On the
+path (all errors 0) the command is the feed-forward (v_r, omega_r), so the
+held loop is the continuous one with the disturbance -(h/2) (v_r', omega_r')
+added to (v, omega). That disturbance is zero on a circle run at constant
+speed (path I) and the errors are round-off; on II and III each law's error is
+its response to it, which solving the continuous error equations with it
+predicts.
+"""
+import math
+
+import numpy as np
+
+from .laws import law_command, reference, reference_rates, trajectory_of
+
+
+def hold_delay_error(path, time_scale, law, gains, h, settle_time, stop_time=None):
+    """The settled RMS error the sample-and-hold causes, m: the continuous loop with the feed-forward h/2 late.
+
+    Integrates the exact error kinematics in the robot frame (for the robot's
+    v, omega)::
+
+        e_x' = omega e_y - v + v_r cos e_theta
+        e_y' = -omega e_x + v_r sin e_theta
+        e_theta' = omega_r - omega
+
+    from e = 0, with the law's (v, omega) plus -(h/2) (v_r', omega_r') (the
+    module docstring), and returns the RMS of |(e_x, e_y)| over
+    the samples t_j = j h >= ``settle_time`` up to ``stop_time`` (default: a
+    lap; None when the run ends before ``settle_time``).  ``gains`` are the FMU
+    parameters of the law (names as in the FMUs).
+    """
+    from scipy.integrate import solve_ivp
+
+    trajectory = trajectory_of(path, time_scale)
+    stop = trajectory.period if stop_time is None else stop_time
+
+    def rhs(t, state):
+        e_x, e_y, e_theta, i_1, i_2 = state
+        v_r, omega_r = reference(trajectory, t)
+        dv, dw = reference_rates(trajectory, t)
+        v, omega, d_1, d_2 = law_command(law, gains, e_x, e_y, e_theta, i_1, i_2, v_r, omega_r)
+        v -= 0.5 * h * dv
+        omega -= 0.5 * h * dw
+        return [omega * e_y - v + v_r * math.cos(e_theta), -omega * e_x + v_r * math.sin(e_theta), omega_r - omega,
+                d_1, d_2]
+
+    first = math.ceil(settle_time / h - 1e-9)
+    samples = np.arange(first, round(stop / h) + 1) * h
+    if not samples.size:
+        return None
+    sol = solve_ivp(rhs, (0.0, samples[-1]), [0.0] * 5, method="LSODA", max_step=0.01, rtol=1e-9, atol=1e-15,
+                    t_eval=samples)
+    if not sol.success:
+        raise RuntimeError(f"path {path}, {law}: the error equations did not solve: {sol.message}")
+    return float(np.sqrt(np.mean(sol.y[0] ** 2 + sol.y[1] ** 2)))
