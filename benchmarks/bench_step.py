@@ -55,6 +55,8 @@ from pathlib import Path
 
 from rover_cosim.scenario import RunConfig, ensure_fmus, prepare, run_case
 
+from ending import end   # benchmarks/ending.py, beside this script
+
 H = 1e-3
 
 
@@ -486,9 +488,4 @@ def main(argv=None):
 
 if __name__ == "__main__":
     main()
-    # End without the interpreter's teardown, as `rover-cosim` does (rover_cosim.cli.entry): with pythonfmu
-    # FMUs loaded in this process it has been seen to abort there ("corrupted double-linked list"), after
-    # the table was printed, turning a finished benchmark into a failure.
-    sys.stdout.flush()
-    sys.stderr.flush()
-    os._exit(0)
+    end()   # without the teardown (benchmarks/ending.py)

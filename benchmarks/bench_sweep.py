@@ -40,6 +40,8 @@ from rover_cosim.scenario import RunConfig, ensure_fmus, prepare, run_case
 from rover_cosim.results import write_csv
 from rover_cosim.sweep import plan, run_point, run_sweep
 
+from ending import end   # benchmarks/ending.py, beside this script
+
 
 _FIRST_LOAD = """
 import sys, time
@@ -215,4 +217,4 @@ def main(argv=None):
 
 
 if __name__ == "__main__":
-    sys.exit(main())
+    end(main())   # without the teardown (benchmarks/ending.py)

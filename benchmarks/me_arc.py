@@ -24,6 +24,8 @@ import numpy as np
 from rover_cosim.scenario import RunConfig, prepare, run_case
 from rover_models import kinematics
 
+from ending import end   # benchmarks/ending.py, beside this script
+
 TOLERANCES = (1e-4, 1e-6, 1e-8, 1e-10)
 
 
@@ -91,3 +93,4 @@ def main(argv=None):
 
 if __name__ == "__main__":
     main()
+    end()   # without the teardown (benchmarks/ending.py)
