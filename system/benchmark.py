@@ -474,7 +474,109 @@ def mechanism_facts(plan_, monitor=MONITOR):
         out["sliding_mode_hold"] = {"along_track_floor_m": sliding["k_x"] / sliding["lambda_x"],
                                     "heading_floor_rad": sliding["k_theta"] / sliding["lambda_theta"],
                                     "time_constant_s": sliding["phi_x"] / sliding["k_x"] if sliding["k_x"] else None}
+    out.update(_clip_bias_start_facts(plan_, gains, monitor))
     return out
+
+
+#: The along-track terms of each clipping law's speed (set to 0 to show they take the turn: scenario tight).
+SPEED_TERMS = {"KanayamaController": ("K_x",), "PIDController": ("Kp_x", "Ki_x")}
+
+
+def _clip_bias_start_facts(plan_, gains, monitor):
+    """The wheel limit and the start: scenario tight's clipping laws with the wheels clipped (``tight_laws``); the
+    bias's step at t0 in the integral controller's steering loop and each law's quasi-static tube time
+    (``bias_start``); the clipping laws unclipped from the offset start (``offset_start``); each where planned."""
+    out = {}
+    for name, fn in (("tight_laws", _tight_laws_facts), ("bias_start", _bias_start_facts),
+                     ("offset_start", _offset_start_facts)):
+        found = fn(plan_, gains, monitor)
+        if found:
+            out[name] = found
+    return out
+
+
+def _tight_laws_facts(plan_, gains, monitor):
+    """Per circle path of scenario tight and clipping law: its continuous command with the wheels clipped
+    (rover_cosim.mechanisms.tight_laws.clipped_lap), with its speed terms and without, and the effort of one
+    reversal of both wheels."""
+    from .mechanisms.tight_laws import clipped_lap, reversal_effort
+
+    found = {}
+    for point in _cases_of(plan_, "tight"):
+        controller, case = point.coords["controller"], point.case
+        if controller not in gains or MECHANISM_LAWS[controller][0] == "integral" or not _is_circle(case.trajectory):
+            continue
+        law, params = MECHANISM_LAWS[controller][0], case.parameters["controller"]
+        b, v_max = params.get("b", case.parameters["plant"]["b"]), min(params["v_max"], case.parameters["plant"]["v_max"])
+        entry = {"model": clipped_lap(case.trajectory, case.time_scale, law, gains[controller], b, v_max,
+                                      monitor.settle_time, dt=0.01, stop_time=case.stop_time),
+                 "reversal_effort_m2_s3": reversal_effort(v_max, case.config.step), "v_max_m_s": v_max}
+        if controller in SPEED_TERMS:
+            entry["without_speed_terms"] = {
+                "zeroed": list(SPEED_TERMS[controller]),
+                "model": clipped_lap(case.trajectory, case.time_scale, law,
+                                     {**gains[controller], **dict.fromkeys(SPEED_TERMS[controller], 0.0)}, b, v_max,
+                                     monitor.settle_time, dt=0.01, stop_time=case.stop_time)}
+        found.setdefault(point.coords["path"], {})[controller] = entry
+    return found
+
+
+def _bias_start_facts(plan_, gains, monitor):
+    """Scenario bias, per path: the step the bias makes at t0 in the integral controller's steering loop and the
+    linear loop's answer (effort, swing; rover_cosim.mechanisms.bias_start), the path's wheel margin; per law, the
+    last time its quasi-static true error is outside the tube (None: never)."""
+    from .mechanisms.bias import bias_offset
+    from .mechanisms.bias_start import bias_step, outside_angle, step_effort, step_swing, tube_exit_time
+
+    found = {}
+    for point in _cases_of(plan_, "bias"):
+        controller, case = point.coords["controller"], point.case
+        if controller not in gains:
+            continue
+        sensor = case.parameters.get("sensor", {})
+        b_x, b_y, b_theta = (sensor.get(k, 0.0) for k in ("bias_x", "bias_y", "bias_theta"))
+        f = found.setdefault(point.coords["path"], {"tube_exit_s": {}})
+        law = MECHANISM_LAWS[controller][0]
+        f["tube_exit_s"][controller] = tube_exit_time(
+            case.trajectory, case.time_scale,
+            lambda v_r, omega_r, theta_r, law=law, g=gains[controller]: bias_offset(law, g, v_r, omega_r, theta_r,
+                                                                                    b_theta),
+            b_x, b_y, monitor.tube, case.config.step, case.stop_time)
+        if law == "sliding_mode":
+            f["sliding_mode_offset_m"] = math.tan(b_theta) / gains[controller]["k_y"]
+            f["sliding_mode_outside_rad"] = outside_angle(f["sliding_mode_offset_m"], math.hypot(b_x, b_y),
+                                                          monitor.tube)
+        if law == "integral":
+            g, params = gains[controller], case.parameters["controller"]
+            v_max = min(params["v_max"], case.parameters["plant"]["v_max"])
+            delta_0, turn_step = bias_step(case.trajectory, case.time_scale, b_x, b_y, b_theta, g["k_p"], v_max)
+            v_r, omega_r = case.trajectory.body_velocity(0.0)
+            f.update(delta_0_rad=delta_0, turn_step_rad_s=turn_step, bias_theta_rad=b_theta,
+                     heading_rad=math.atan2(case.trajectory.evaluate(0.0)[3], case.trajectory.evaluate(0.0)[2]),
+                     effort_m2_s3=step_effort(g["omega_n"], g["zeta"], case.config.step, g["b"], delta_0, turn_step),
+                     swing_m_s=step_swing(g["omega_n"], g["zeta"], case.config.step, g["b"], delta_0, turn_step),
+                     margin_m_s=v_max - (v_r + 0.5 * g["b"] * abs(omega_r)), v_max_m_s=v_max,
+                     omega_n=g["omega_n"])
+    return found
+
+
+def _offset_start_facts(plan_, gains, monitor):
+    """Scenario offset, per path and clipping law: the unclipped law's time to come within the wide tube from the
+    offset start, and the largest wheel command it asks for (rover_cosim.mechanisms.offset_start)."""
+    from .mechanisms.offset_start import wide_tube_time
+
+    found = {}
+    for point in _cases_of(plan_, "offset"):
+        controller, case = point.coords["controller"], point.case
+        if controller not in gains or MECHANISM_LAWS[controller][0] == "integral" or case.config.offset is None:
+            continue
+        offset_y, offset_theta = case.config.offset
+        params = case.parameters["controller"]
+        wide, peak = wide_tube_time(case.trajectory, case.time_scale, MECHANISM_LAWS[controller][0], gains[controller],
+                                    params.get("b", case.parameters["plant"]["b"]), offset_y, offset_theta,
+                                    monitor.wide * monitor.tube, stop_time=min(monitor.settle_time, case.stop_time))
+        found.setdefault(point.coords["path"], {})[controller] = {"wide_tube_s": wide, "peak_command_m_s": peak}
+    return found
 
 
 def _is_circle(trajectory, samples=64):

@@ -515,8 +515,47 @@ def _tight(results, scenario, facts):
             continue
         out.append({"path": path, "speed_m_s": m["settled_mean_speed_m_s"], "predicted_m_s": t["speed_m_s"],
                     "deviation": dev, "integral_turned": turned["IntegralController"],
-                    "others_turned": [{"controller": c, "fraction": turned[c]} for c in others]})
+                    "others_turned": [{"controller": c, "fraction": turned[c]} for c in others],
+                    "clipping": _tight_clipping(results, scenario, (facts.get("tight_laws") or {}).get(path), path)})
     return {"paths": out} if out else None
+
+
+def _tight_clipping(results, scenario, laws, path):
+    """The clipping laws' continuous model with the wheels clipped (``mechanisms["tight_laws"]``) against the runs on
+    ``path``: turned share and settled mean speed (``agree`` within AGREE); the model without the speed terms; the
+    sliding mode's straight run, reversal, and its effort against one reversal of both wheels.  None without facts."""
+    if not laws:
+        return None
+    rows, pairs = [], []
+    for c in results["controllers"]:
+        f, m = laws.get(c), _metrics_of(results, scenario, c, path)
+        if f is None or m is None or not m["path_turned_rad"] or m["settled_mean_speed_m_s"] is None:
+            continue
+        model = f["model"]
+        row = {"controller": c, "predicted_turned": model["turned_fraction"],
+               "measured_turned": m["turned_rad"] / m["path_turned_rad"],
+               "predicted_speed_m_s": model["settled_mean_speed_m_s"], "measured_speed_m_s": m["settled_mean_speed_m_s"],
+               "predicted_rms_m": model["settled_rms_error_m"], "measured_rms_m": m["settled_rms_error_m"]}
+        rows.append(row)
+        pairs += [(abs(row["predicted_turned"]), abs(row["measured_turned"])),
+                  (abs(row["predicted_speed_m_s"]), abs(row["measured_speed_m_s"])),
+                  (row["predicted_rms_m"], row["measured_rms_m"])]
+    dev = _agreement(pairs)
+    if dev is None:
+        return None
+    without = [{"controller": c, "zeroed": laws[c]["without_speed_terms"]["zeroed"],
+                "turned": laws[c]["without_speed_terms"]["model"]["turned_fraction"]}
+               for c in results["controllers"] if c in laws and "without_speed_terms" in laws[c]]
+    sliding = None
+    f, m = laws.get("SlidingModeController"), _metrics_of(results, scenario, "SlidingModeController", path)
+    if f and m and f["model"]["both_clipped_s"] is not None and f["model"]["reversal_s"] is not None:
+        effort_dev = abs(m["effort_m2_s3"] / f["reversal_effort_m2_s3"] - 1.0)
+        sliding = {"both_clipped_s": f["model"]["both_clipped_s"], "reversal_s": f["model"]["reversal_s"],
+                   "v_max_m_s": f["v_max_m_s"], "reversal_effort_m2_s3": f["reversal_effort_m2_s3"],
+                   "effort_m2_s3": m["effort_m2_s3"], "rest_m2_s3": m["effort_m2_s3"] - f["reversal_effort_m2_s3"],
+                   "one_step": effort_dev <= AGREE,
+                   "step_s": next(iter(cases_for(results, scenario, "SlidingModeController", path)))["step"]}
+    return {"rows": rows, "deviation": dev, "agree": dev <= AGREE, "without": without, "sliding": sliding}
 
 
 def _step_stability(results, scenario, facts):
