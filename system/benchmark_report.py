@@ -418,8 +418,21 @@ def _offset_decay(results, scenario, facts):
             out["start"] = {"path": start, "integral_s": times["IntegralController", start][0],
                             "integral_saturated": saturated["IntegralController"],
                             "late": [{"controller": c, "wide_tube_s": times[c, start][0], "saturated": saturated[c]}
-                                     for c in late]}
+                                     for c in late],
+                            "unclipped": _offset_unclipped(late, (facts.get("offset_start") or {}).get(start),
+                                                           times, start)}
     return out
+
+
+def _offset_unclipped(late, facts, times, path):
+    """The late controllers' unclipped continuous laws from the offset start (``mechanisms["offset_start"]``): the
+    time each comes within the wide tube and the wheel command it asks for; None unless every late one has it and
+    each is sooner than its run (the limit costs the time)."""
+    if not facts or any(c not in facts or facts[c]["wide_tube_s"] is None for c in late):
+        return None
+    rows = [{"controller": c, "wide_tube_s": facts[c]["wide_tube_s"], "peak_m_s": facts[c]["peak_command_m_s"],
+             "run_s": times[c, path][0]} for c in late]
+    return rows if all(r["wide_tube_s"] < r["run_s"] for r in rows) else None
 
 
 def _noise(results, scenario, facts):
@@ -480,7 +493,76 @@ def _bias_balance(results, scenario, facts):
     balanced = [{"controller": c, **offsets.get(c, {})} for c in results["controllers"]
                 if c in MECHANISM_LAWS and c in bias and (c == "PIDController" or c in offsets)]
     return {"last": last if last in bias else None, "bias_theta_rad": s["bias_theta"], "deviation": dev,
-            "agree": dev <= AGREE, "balanced": balanced}
+            "agree": dev <= AGREE, "balanced": balanced, "bias_x_m": s.get("bias_x"),
+            "start": _bias_start(results, scenario, facts.get("bias_start")),
+            "tube": _bias_tube(results, scenario, facts.get("bias_start")) if dev <= AGREE else None}
+
+
+def _bias_start(results, scenario, facts):
+    """The integral controller's effort under the bias against its steering loop's answer to the step at t0
+    (``mechanisms["bias_start"]``), per path: ``agree`` where no command reached the limit and the two are within
+    AGREE; the paths where the swing met the limit, with how far below the prediction they are."""
+    if not facts or "IntegralController" not in results["controllers"]:
+        return None
+    rows = []
+    for path in results["paths"]:
+        f, m = facts.get(path), _metrics_of(results, scenario, "IntegralController", path)
+        if not f or "effort_m2_s3" not in f or m is None:
+            return None
+        rows.append({"path": path, "predicted_m2_s3": f["effort_m2_s3"], "measured_m2_s3": m["effort_m2_s3"],
+                     "delta_0_rad": f["delta_0_rad"], "field_turn_rad": f["bias_theta_rad"] - f["delta_0_rad"],
+                     "heading_deg": math.degrees(f["heading_rad"]), "swing_m_s": f["swing_m_s"],
+                     "margin_m_s": f["margin_m_s"], "swing_ratio": f["swing_m_s"] / f["margin_m_s"],
+                     "saturated": m["saturated_fraction"], "max_command_m_s": m["max_command_m_s"],
+                     "v_max_m_s": f["v_max_m_s"], "below": 1.0 - m["effort_m2_s3"] / f["effort_m2_s3"]})
+    free = [r for r in rows if not r["saturated"]]
+    dev = _agreement([(r["predicted_m2_s3"], r["measured_m2_s3"]) for r in free])
+    clamped = [r for r in rows if r["saturated"]]
+    turned = [r for r in rows if r["field_turn_rad"] > ROUND_OFF_M]
+    summed = {c: sum((_metrics_of(results, scenario, c, p) or {}).get("effort_m2_s3") or 0.0 for p in results["paths"])
+              for c in results["controllers"]}
+    return {"rows": rows, "free": free, "clamped": clamped, "deviation": dev,
+            "agree": dev is not None and dev <= AGREE and all(r["below"] > 0 for r in clamped),
+            "omega_n": facts[results["paths"][0]]["omega_n"], "turned": turned,
+            "along": [r for r in rows if r not in turned], "most": max(summed, key=summed.get) == "IntegralController",
+            "clamped_saturated": max((r["saturated"] for r in clamped), default=None)}
+
+
+def _bias_tube(results, scenario, facts):
+    """Each law's time into the tube under the bias against the last time its quasi-static true error is outside
+    it (``mechanisms["bias_start"][path]["tube_exit_s"]``; a lap that ends outside is *never*), and the sliding
+    mode's outside sector; None unless every one agrees (both never, or within AGREE)."""
+    if not facts:
+        return None
+    rows, pairs = [], []
+    for c in results["controllers"]:
+        for path in results["paths"]:
+            f, m = (facts.get(path) or {}).get("tube_exit_s", {}), _metrics_of(results, scenario, c, path)
+            if c not in f or m is None:
+                continue
+            case = next(iter(cases_for(results, scenario, c, path)))
+            predicted = f[c]
+            if predicted is not None and predicted >= case["stop_time"] - 10 * case["step"] - 1e-9:
+                predicted = "never"
+            measured = "never" if m["tube_time_s"] is None else m["tube_time_s"]
+            if (predicted == "never") != (measured == "never"):
+                return None
+            if predicted not in ("never", None) and measured:
+                pairs.append((predicted, measured))
+            elif (predicted is None) != (not measured):
+                return None
+            rows.append({"controller": c, "path": path, "predicted_s": predicted, "measured_s": measured})
+    dev = _agreement(pairs)
+    if dev is None or dev > AGREE:
+        return None
+    f = facts[results["paths"][0]]
+    sliding = [r for r in rows if r["controller"] == "SlidingModeController"]
+    others = [{"controller": c, "rows": [r for r in rows if r["controller"] == c]} for c in results["controllers"]
+              if c != "SlidingModeController" and any(r["controller"] == c and r["measured_s"] for r in rows)]
+    return {"deviation": dev, "sliding": sliding if sliding else None,
+            "sliding_offset_m": f.get("sliding_mode_offset_m"),
+            "outside_deg": math.degrees(f["sliding_mode_outside_rad"]) if "sliding_mode_outside_rad" in f else None,
+            "others": others}
 
 
 def _mismatch(results, scenario, facts):
