@@ -1,0 +1,98 @@
+"""Scenario offset, the start (rover_cosim.mechanisms.offset_start): the wheel limit is what keeps the clipping laws
+outside the wide tube for seconds.
+
+Runs of the built FMUs from the offset start on path I with the wheel limit
+out of reach (v_max above every command the unclipped laws ask for, the
+benchmark's time scale kept) come within 5 cm when the laws' continuous error
+equations, unclipped, say; with the limit they take several times as long.
+Then the committed report's sentence against the committed numbers.
+"""
+import json
+from pathlib import Path
+
+import pytest
+
+from rover_cosim import benchmark
+from rover_cosim.mechanisms.offset_start import offset_errors, wide_tube_time
+from rover_cosim.monitors import BenchmarkMonitor
+from rover_cosim.scenario import RunConfig, apply_scenario, prepare, run_case
+from rover_models import kanayama, pid, sliding_mode as sm
+from rover_models.kinematics import V_MAX, WHEEL_BASE
+from rover_models.trajectories import auto_time_scale
+
+COMMITTED = Path(__file__).resolve().parents[1] / "docs" / "benchmark"
+SCALE = auto_time_scale("I", WHEEL_BASE, V_MAX)
+WIDE = 0.05
+LAWS = {
+    "KanayamaController": ("kanayama", {"K_x": kanayama.K_X, "K_y": kanayama.K_Y, "K_theta": kanayama.K_THETA}),
+    "PIDController": ("pid", {"Kp_x": pid.KP_X, "Ki_x": pid.KI_X, "Kp_y": pid.KP_Y, "Ki_y": pid.KI_Y, "Kd_y": pid.KD_Y}),
+    "SlidingModeController": ("sliding_mode", {"lambda_x": sm.LAMBDA_X, "k_x": sm.K_X, "phi_x": sm.PHI_X, "k_y": sm.K_Y,
+                                               "lambda_theta": sm.LAMBDA_THETA, "k_theta": sm.K_THETA,
+                                               "phi_theta": sm.PHI_THETA}),
+}
+#: The wheel limit out of reach: above the largest command any unclipped law asks for from the start (1.30 m/s).
+OUT_OF_REACH = 2.0
+
+
+@pytest.fixture
+def fmus(fmu_dir):
+    return {name: fmu_dir / f"{name}.fmu" for name in ("RoverPlant",) + benchmark.CONTROLLERS}
+
+
+@pytest.fixture(scope="module")
+def committed():
+    return json.loads((COMMITTED / benchmark.RESULTS_NAME).read_text())
+
+
+def _run(fmus, controller, **kw):
+    config = apply_scenario("offset", RunConfig(path="I", plant=fmus["RoverPlant"], controller=fmus[controller],
+                                                time_scale=SCALE, output_interval=1.0,
+                                                monitor=BenchmarkMonitor(settle_time=20.0, tube=0.01, bins=300), **kw))
+    _, metrics, _ = run_case(prepare(config))
+    return metrics.as_dict()
+
+
+def _section(scenario):
+    text = (COMMITTED / benchmark.REPORT_NAME).read_text()
+    return text.split(f"\n## {scenario}\n", 1)[1].split("\n## ", 1)[0]
+
+
+def test_the_offset_start_errors_are_the_runs(fmus):
+    """The start 0.1 m to the left, heading 0.3 rad further left, in the robot frame: as the FMU sees it at t0."""
+    config = apply_scenario("offset", RunConfig(path="I", plant=fmus["RoverPlant"],
+                                                controller=fmus["KanayamaController"], stop_time=0.002,
+                                                output_interval=0.001))
+    result, _, _ = run_case(prepare(config))
+    first = [result[k][0] for k in ("e_x", "e_y", "e_theta")]
+    assert first == pytest.approx(offset_errors(0.1, 0.3), abs=1e-12)
+
+
+@pytest.mark.parametrize("controller", sorted(LAWS))
+def test_with_the_limit_out_of_reach_the_clipping_laws_come_within_5_cm_when_their_laws_say(fmus, controller):
+    """Path I, the first 5 s: v_max = 2 m/s in plant and controller, nothing at the limit, and the time into 5 cm is
+    the unclipped law's within 2 % (seen 0.0 / 0.0 / 0.1 %); with the limit (the offset scenario as benchmarked)
+    the run takes at least twice as long (seen 4.0x, 4.9x, 5.9x)."""
+    law, gains = LAWS[controller]
+    predicted, peak = wide_tube_time("I", SCALE, law, gains, WHEEL_BASE, 0.1, 0.3, WIDE, stop_time=5.0)
+    assert peak < OUT_OF_REACH, (controller, peak)
+    free = _run(fmus, controller, stop_time=5.0, sets={"plant.v_max": OUT_OF_REACH, "controller.v_max": OUT_OF_REACH})
+    assert free["saturated_fraction"] == 0.0, controller
+    assert free["wide_tube_time_s"] == pytest.approx(predicted, rel=0.02), (controller, free["wide_tube_time_s"])
+    limited = _run(fmus, controller, stop_time=8.0)
+    assert limited["saturated_fraction"] > 0 and limited["wide_tube_time_s"] > 2 * predicted, (
+        controller, limited["wide_tube_time_s"], predicted)
+
+
+def test_the_committed_offset_sentence_states_the_unclipped_times(committed):
+    facts = committed["mechanisms"]["offset_start"]["I"]
+    for controller, f in facts.items():
+        (case,) = benchmark.cases_for(committed, "offset", controller, "I")
+        m = case["metrics"]
+        assert m["wide_tube_time_s"] > 2 * f["wide_tube_s"] and m["saturated_fraction"] > 0.05, controller
+        assert f["peak_command_m_s"] > m["v_max_m_s"] and f["peak_command_m_s"] < OUT_OF_REACH, controller
+    text = _section("offset")
+    assert "On path I the start costs them more: they are within 5 cm for good at 4.09 s (Kanayama" in text
+    assert ("The limit is what costs them the time: unclipped, their continuous laws "
+            "(`rover_cosim.mechanisms.offset_start.wide_tube_time`) come within 5 cm of the path at 1.03 s (Kanayama), "
+            "0.45 s (PID) and 0.77 s (Sliding mode)") in text
+    assert "tests/test_mechanisms_offset.py" in text
