@@ -70,7 +70,7 @@ ALLOWED = {
         # the mechanisms of rover_cosim.mechanisms.tight_laws and .bias_start (scenarios tight, bias)
         (r"\(v_max [+−] v_R\)/2|\(v_max − v_R\)/b|1/b|b\|ω\|/2|2\(2 v_max\)²/h|1/h|1/\(ζω_n\)|\(b²ω_n²/\(2h\)\)",
          "formulas: the robot's motion with the outer wheel clipped, one reversal's effort, the steering loop's"),
-        (r"= 0 for|ω = 0|re-initialised to 0", "a gain set to zero; no turn; the sliding surface reset to zero"),
+        (r"= 0 for|re-initialised to 0", "a gain set to zero; the sliding surface reset to zero"),
     ],
 }
 #: A format spec passed to a filter (fmt(".5f"), pct(".2f"), ms(".0f")).
