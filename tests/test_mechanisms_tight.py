@@ -77,9 +77,14 @@ def test_with_the_outer_wheel_clipped_the_inner_command_alone_sets_speed_and_tur
 @pytest.mark.parametrize("controller", sorted(LAWS))
 def test_the_clipped_continuous_law_makes_the_runs_lap(fmus, controller):
     """Path I, v_max = 0.24 m/s: the law's continuous command with the wheels clipped (no hold, dt = 10 ms) against
-    the FMU run: the share of the path's turning, the mean speed after 20 s and the RMS error after 20 s."""
-    _, m = _run(fmus, controller, output_interval=1.0)
+    the FMU run: the share of the path's turning, the mean speed after 20 s and the RMS error after 20 s; the PID's
+    integrators and the sliding mode's surfaces stay at 0 (sampled every second)."""
+    result, m = _run(fmus, controller, output_interval=1.0)
     model = _model(controller)
+    if controller == "PIDController":   # its anti-windup holds both integrators: each pushes the clipped wheel out
+        assert not np.any(result["xi_x"]) and not np.any(result["xi_y"]), "the PID's integrators stay at 0"
+    if controller == "SlidingModeController":   # re-initialised while a wheel is clipped: the switching terms off
+        assert not np.any(np.array(result["s_x"])[1:]) and not np.any(np.array(result["s_theta"])[1:])
     turned = m["turned_rad"] / m["path_turned_rad"]
     assert model["turned_fraction"] == pytest.approx(turned, rel=0.005), controller     # seen 0.02 %
     assert model["settled_mean_speed_m_s"] == pytest.approx(m["settled_mean_speed_m_s"], rel=0.005), controller

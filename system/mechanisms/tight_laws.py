@@ -15,9 +15,11 @@ there, :mod:`.tight`).  The laws' own inner wheel is::
     v_R = v - b |omega| / 2,  v = v_r cos e_theta + (along-track terms)    (T2)
 
 and the along-track terms grow as the robot falls behind (Kanayama's K_x e_x,
-the PID's Kp_x e_x + Ki_x xi_x, the sliding mode's lambda_x e_x + omega e_y +
-k_x sat(s_x/phi_x)): each raises v_R, and by (T1) every m/s of it costs
-1/b rad/s of turn.  Turning less, the robot falls further behind, e_x grows,
+the PID's Kp_x e_x, the sliding mode's lambda_x e_x + omega e_y): each raises
+v_R, and by (T1) every m/s of it costs 1/b rad/s of turn.  (The PID's
+integrators stay where they start, at 0: its conditional integration stops
+each, since both would push the clipped outer wheel further out; the sliding
+mode's s is re-initialised to 0, so its switching terms are off.)  Turning less, the robot falls further behind, e_x grows,
 and the loop runs away: the robot leaves on a wider curve.  With the
 along-track terms removed (Kanayama's K_x = 0, the PID's Kp_x = Ki_x = 0),
 v_R stays where the steering terms put it and the laws keep the turn as the
