@@ -507,7 +507,8 @@ def _tight_laws_facts(plan_, gains, monitor):
         if controller not in gains or MECHANISM_LAWS[controller][0] == "integral" or not _is_circle(case.trajectory):
             continue
         law, params = MECHANISM_LAWS[controller][0], case.parameters["controller"]
-        b, v_max = params.get("b", case.parameters["plant"]["b"]), min(params["v_max"], case.parameters["plant"]["v_max"])
+        b = params.get("b", case.parameters["plant"]["b"])
+        v_max = min(params["v_max"], case.parameters["plant"]["v_max"])
         entry = {"model": clipped_lap(case.trajectory, case.time_scale, law, gains[controller], b, v_max,
                                       monitor.settle_time, dt=0.01, stop_time=case.stop_time),
                  "reversal_effort_m2_s3": reversal_effort(v_max, case.config.step), "v_max_m_s": v_max}

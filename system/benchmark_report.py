@@ -616,7 +616,8 @@ def _tight_clipping(results, scenario, laws, path):
         model = f["model"]
         row = {"controller": c, "predicted_turned": model["turned_fraction"],
                "measured_turned": m["turned_rad"] / m["path_turned_rad"],
-               "predicted_speed_m_s": model["settled_mean_speed_m_s"], "measured_speed_m_s": m["settled_mean_speed_m_s"],
+               "predicted_speed_m_s": model["settled_mean_speed_m_s"],
+               "measured_speed_m_s": m["settled_mean_speed_m_s"],
                "predicted_rms_m": model["settled_rms_error_m"], "measured_rms_m": m["settled_rms_error_m"]}
         rows.append(row)
         pairs += [(abs(row["predicted_turned"]), abs(row["measured_turned"])),

@@ -25,7 +25,8 @@ SCALE = auto_time_scale("I", WHEEL_BASE, V_MAX)
 WIDE = 0.05
 LAWS = {
     "KanayamaController": ("kanayama", {"K_x": kanayama.K_X, "K_y": kanayama.K_Y, "K_theta": kanayama.K_THETA}),
-    "PIDController": ("pid", {"Kp_x": pid.KP_X, "Ki_x": pid.KI_X, "Kp_y": pid.KP_Y, "Ki_y": pid.KI_Y, "Kd_y": pid.KD_Y}),
+    "PIDController": ("pid", {"Kp_x": pid.KP_X, "Ki_x": pid.KI_X, "Kp_y": pid.KP_Y, "Ki_y": pid.KI_Y,
+                              "Kd_y": pid.KD_Y}),
     "SlidingModeController": ("sliding_mode", {"lambda_x": sm.LAMBDA_X, "k_x": sm.K_X, "phi_x": sm.PHI_X, "k_y": sm.K_Y,
                                                "lambda_theta": sm.LAMBDA_THETA, "k_theta": sm.K_THETA,
                                                "phi_theta": sm.PHI_THETA}),

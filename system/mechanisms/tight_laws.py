@@ -19,21 +19,23 @@ the PID's Kp_x e_x, the sliding mode's lambda_x e_x + omega e_y): each raises
 v_R, and by (T1) every m/s of it costs 1/b rad/s of turn.  (The PID's
 integrators stay where they start, at 0: its conditional integration stops
 each, since both would push the clipped outer wheel further out; the sliding
-mode's s is re-initialised to 0, so its switching terms are off.)  Turning less, the robot falls further behind, e_x grows,
-and the loop runs away: the robot leaves on a wider curve.  With the
-along-track terms removed (Kanayama's K_x = 0, the PID's Kp_x = Ki_x = 0),
-v_R stays where the steering terms put it and the laws keep the turn as the
-integral controller does (tests/test_mechanisms_tight.py).
+mode's s is re-initialised to 0, so its switching terms are off.)  Turning
+less, the robot falls further behind, e_x grows, and the loop runs away: the
+robot leaves on a wider curve.  With the along-track terms removed
+(Kanayama's K_x = 0, the PID's Kp_x = Ki_x = 0), v_R stays where the
+steering terms put it and the laws keep the turn as the integral controller
+does (tests/test_mechanisms_tight.py).
 
 Sliding mode's speed carries omega e_y: once e_y has grown, |v| is far above
 v_max + b |omega| / 2, both wheels clip at the same limit and omega_a = 0 by
-(T1): it drives straight.  When the reference heading falls behind by pi,
-e_theta wraps from -pi to +pi, sigma_theta = e_theta + atan(k_y e_y) jumps by
-2 pi, omega by 2 pi lambda_theta, omega e_y changes sign and both commands
-jump from +v_max to -v_max in one step: it reverses.  That one step is its
-effort: 2 (2 v_max)^2 / h, against which the rest of the lap is negligible;
-it grows as 1/h, as any jump does (no chattering: its boundary layers are
-never reached, s being re-initialised to 0 while a wheel is saturated).
+(T1): it drives straight.  When the path's heading has turned pi past the
+robot's, e_theta wraps from -pi to +pi, sigma_theta = e_theta + atan(k_y e_y)
+jumps by 2 pi, omega by 2 pi lambda_theta, omega e_y changes sign and both
+commands jump from +v_max to -v_max in one step: it reverses.  That one step
+is its effort, 2 (2 v_max)^2 / h, against which the rest of the lap is
+negligible; it grows as 1/h, as any jump does.  It is not chattering: s
+is re-initialised to 0 while a wheel is saturated, so sat(s/phi) = 0 and the
+switching terms are off.
 
 :func:`clipped_lap` integrates each law's continuous command (``laws.py``)
 with both wheels clipped, the robot's pose in the world frame, the PID's
