@@ -474,6 +474,72 @@ def mechanism_facts(plan_, monitor=MONITOR):
         out["sliding_mode_hold"] = {"along_track_floor_m": sliding["k_x"] / sliding["lambda_x"],
                                     "heading_floor_rad": sliding["k_theta"] / sliding["lambda_theta"],
                                     "time_constant_s": sliding["phi_x"] / sliding["k_x"] if sliding["k_x"] else None}
+    out.update(_nominal_mismatch_facts(plan_, gains, settle))
+    return out
+
+
+def _nominal_mismatch_facts(plan_, gains, settle):
+    """The nominal and mismatch scenarios' mechanisms: the integral controller's sampling
+    (:mod:`rover_cosim.mechanisms.integral_sampling`, nominal and h5), the sample-and-hold errors' parts with and
+    without each law's integral action (nominal), and the other laws on the mismatched plant
+    (:mod:`rover_cosim.mechanisms.mismatch_laws`)."""
+    from .mechanisms.hold_delay import hold_delay_parts
+    from .mechanisms.integral_sampling import integral_sampling_error
+    from .mechanisms.mismatch_laws import mismatch_coefficients, mismatch_law_error
+
+    out = {}
+    integral = gains.get("IntegralController")
+    sampling = {}
+    for scenario in ("nominal", "h5"):
+        for point in _cases_of(plan_, scenario):
+            if point.coords["controller"] != "IntegralController" or integral is None:
+                continue
+            case, path = point.case, point.coords["path"]
+            args = (case.trajectory, case.time_scale, integral, case.config.step, settle, case.stop_time)
+            entry = {"predicted_m": integral_sampling_error(*args)}
+            if scenario == "nominal":
+                entry.update(speed_only_m=integral_sampling_error(*args, steering=False),
+                             continuous_m=integral_sampling_error(case.trajectory, case.time_scale, integral, 0.0,
+                                                                  settle, case.stop_time))
+            sampling.setdefault(scenario, {})[path] = entry
+    if sampling:
+        out["integral_sampling"] = {"tau": integral["tau"], "k_p": integral["k_p"], "zeta": integral["zeta"],
+                                    "omega_n": integral["omega_n"], **sampling}
+    action = {}
+    for point in _cases_of(plan_, "nominal"):
+        controller = point.coords["controller"]
+        if controller in gains and MECHANISM_LAWS[controller][0] != "integral":
+            case = point.case
+            args = (case.trajectory, case.time_scale, MECHANISM_LAWS[controller][0], gains[controller],
+                    case.config.step, settle, case.stop_time)
+            action.setdefault(controller, {})[point.coords["path"]] = {
+                "with": hold_delay_parts(*args), "without": hold_delay_parts(*args, integral=False)}
+    if action:
+        out["hold_delay_integral"] = action
+    laws = {}
+    for point in _cases_of(plan_, "mismatch"):
+        controller = point.coords["controller"]
+        if controller not in gains or MECHANISM_LAWS[controller][0] == "integral":
+            continue
+        case = point.case
+        plant, params = case.parameters["plant"], case.parameters["controller"]
+        k = (plant.get("k_L", 1.0), plant.get("k_R", 1.0), params["b"], plant["b"])
+        law = MECHANISM_LAWS[controller][0]
+        args = (case.trajectory, case.time_scale, law, gains[controller], *k, settle, case.config.step, case.stop_time)
+        entry = {"full": mismatch_law_error(*args)}
+        if law != "kanayama":
+            entry.update(without_integral=mismatch_law_error(*args, integral=False),
+                         turn_only=mismatch_law_error(*args, speed=False),
+                         speed_only=mismatch_law_error(*args, turn=False))
+        laws.setdefault(controller, {})[point.coords["path"]] = entry
+        coefficients = mismatch_coefficients(*k)
+    if laws:
+        out["mismatch_laws"] = {"coefficients": coefficients, "by_controller": laws}
+        sliding = gains.get("SlidingModeController")
+        if sliding is not None:
+            layer = sliding["k_theta"] / sliding["phi_theta"]
+            out["mismatch_laws"]["sliding_heading"] = {"proportional_1_s": sliding["lambda_theta"] + layer,
+                                                       "integral_1_s2": layer * sliding["lambda_theta"]}
     return out
 
 

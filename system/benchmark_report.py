@@ -375,7 +375,67 @@ def _hold_delay(results, scenario, facts):
             "worst": [{"controller": c, "path": path, "predicted_m": p, "measured_m": m}
                       for c, (path, p, m) in sorted(worst.items(), key=lambda kv: kv[1][2])],
             "sliding_mode_least": "SlidingModeController" in worst and len(worst) > 1
-            and min(worst, key=lambda c: worst[c][1]) == "SlidingModeController"}
+            and min(worst, key=lambda c: worst[c][1]) == "SlidingModeController",
+            "integral_action": _integral_action(facts, worst) if dev is not None and dev <= AGREE else None,
+            "integral": _integral_sampling(results, facts)}
+
+
+def _integral_action(facts, worst):
+    """What each law's integral action does to its sample-and-hold error, on its worst path: the error's parts
+    (along, across the track) with and without its integrators (``hold_delay_integral``), the ratio, which part
+    they leave (within SAME of each other), and the order of the laws without integral action against with."""
+    f = facts.get("hold_delay_integral") or {}
+    laws = []
+    for controller, (path, _, _) in sorted(worst.items(), key=lambda kv: kv[1][2]):
+        entry = (f.get(controller) or {}).get(path)
+        if entry is None:
+            return None
+        w, wo = entry["with"], entry["without"]
+        laws.append({"controller": controller, "path": path, "with_m": w["rms_m"], "without_m": wo["rms_m"],
+                     "ratio": wo["rms_m"] / w["rms_m"], "along_with_m": w["along_m"], "along_without_m": wo["along_m"],
+                     "cross_with_m": w["cross_m"], "cross_without_m": wo["cross_m"],
+                     "integrates": wo["rms_m"] != w["rms_m"],
+                     "leaves_cross": wo["cross_m"] <= SAME * w["cross_m"] and w["cross_m"] > w["along_m"]})
+    with_order = [x["controller"] for x in sorted(laws, key=lambda x: x["with_m"])]
+    without = sorted(laws, key=lambda x: x["without_m"])
+    same = [x["controller"] for x in without] == with_order
+    lead = None
+    if same and len(laws) > 1:
+        first, second = without[0], without[1]
+        lead = {"first": first["controller"], "second": second["controller"],
+                "without": second["without_m"] / first["without_m"], "with": second["with_m"] / first["with_m"]}
+    return {"laws": laws, "without": [{"controller": x["controller"], "m": x["without_m"]} for x in without],
+            "same_order": same, "lead": lead}
+
+
+def _integral_sampling(results, facts):
+    """The integral controller's sampling (``integral_sampling``) against its settled errors in nominal and h5:
+    the paths modelled (those not round-off), how close, and its worst nominal path's parts."""
+    f = facts.get("integral_sampling")
+    if not f or "nominal" not in f:
+        return None
+    rows = []
+    for scenario in ("nominal", "h5"):
+        for path, entry in (f.get(scenario) or {}).items():
+            m = _metrics_of(results, scenario, "IntegralController", path)
+            rows.append((scenario, path, entry["predicted_m"], m["settled_rms_error_m"] if m else None))
+    modelled = [r for r in rows if r[2] >= ROUND_OFF_M or (r[3] is not None and r[3] >= ROUND_OFF_M)]
+    dev = _agreement([(pred, meas) for _, _, pred, meas in modelled])
+    if dev is None:
+        return None
+    shown = {}
+    for scenario, path, pred, meas in modelled:
+        if scenario not in shown or meas > shown[scenario]["measured_m"]:
+            shown[scenario] = {"scenario": scenario, "path": path, "predicted_m": pred, "measured_m": meas}
+    nominal = shown.get("nominal")
+    if nominal is None:
+        return None
+    parts = f["nominal"][nominal["path"]]
+    h5 = next((x for x in results["scenarios"] if x["name"] == "h5"), None) and scenario_entry(results, "h5")
+    return {"h5_step_s": h5["step"] if h5 and shown.get("h5") else None, "deviation": dev, "agree": dev <= AGREE, "paths": sorted({p for s, p, _, _ in modelled if s == "nominal"}),
+            "nominal": nominal, "h5": shown.get("h5"), "tau": f["tau"], "k_p": f["k_p"],
+            "speed_model_1_s": 1 / f["tau"],
+            "speed_only_m": parts["speed_only_m"], "continuous_m": parts["continuous_m"]}
 
 
 def _offset_decay(results, scenario, facts):
@@ -484,7 +544,8 @@ def _bias_balance(results, scenario, facts):
 
 
 def _mismatch(results, scenario, facts):
-    """Under the actuator mismatch: the integral controller's steady error predicted and measured, per path."""
+    """Under the actuator mismatch: the integral controller's steady error predicted and measured, per path; the
+    other laws' (:func:`_mismatch_laws`)."""
     f = facts.get("integral_mismatch")
     if not f:
         return None
@@ -495,7 +556,53 @@ def _mismatch(results, scenario, facts):
         return None
     return {"integral_last": results["rankings"][scenario][-1]["controller"] == "IntegralController",
             "deviation": dev, "agree": dev <= AGREE,
-            "paths": [{"path": p, "predicted_m": pred, "measured_m": meas} for p, (pred, meas) in zip(f, pairs)]}
+            "paths": [{"path": p, "predicted_m": pred, "measured_m": meas} for p, (pred, meas) in zip(f, pairs)],
+            "laws": _mismatch_laws(results, scenario, facts)}
+
+
+def _mismatch_laws(results, scenario, facts):
+    """Kanayama, the PID and sliding mode on the mismatched plant (``mismatch_laws``): each one's settled RMS error
+    predicted and measured on its worst path, how close on every path (round-off runs aside); where the
+    disturbance is constant (the paths on which every integrating law leaves round-off) what Kanayama keeps and
+    what the integrating laws would keep without their integrators; and, on each integrating law's worst path,
+    the part the turn rate leaves and the largest heading error."""
+    f = facts.get("mismatch_laws")
+    if not f:
+        return None
+    by = f["by_controller"]
+    rows = []
+    for controller, paths in by.items():
+        for path, entry in paths.items():
+            m = _metrics_of(results, scenario, controller, path)
+            rows.append((controller, path, entry["full"]["rms_m"], m["settled_rms_error_m"] if m else None))
+    if any(meas is None for *_, meas in rows):
+        return None
+    modelled = [r for r in rows if not (r[2] < ROUND_OFF_M and r[3] < ROUND_OFF_M)]
+    dev = _agreement([(pred, meas) for *_, pred, meas in modelled])
+    worst = {}
+    for controller, path, pred, meas in rows:
+        if controller not in worst or meas > worst[controller]["measured_m"]:
+            worst[controller] = {"controller": controller, "path": path, "predicted_m": pred, "measured_m": meas}
+    integrating = [c for c, paths in by.items() if any("without_integral" in e for e in paths.values())]
+    constant = [p for p in results["paths"] if integrating and all(
+        p in by[c] and _settled(results, scenario, c, p) < ROUND_OFF_M for c in integrating)]
+    out = {"deviation": dev, "agree": dev is not None and dev <= AGREE, "coefficients": f["coefficients"],
+           "worst": sorted(worst.values(), key=lambda w: -w["measured_m"]), "constant": None, "integrating": [],
+           "sliding_heading": f.get("sliding_heading"), "ratio": None}
+    if constant and "KanayamaController" in by:
+        p = constant[0]
+        out["constant"] = {"path": p, "kanayama_m": _settled(results, scenario, "KanayamaController", p),
+                           "without": [{"controller": c, "m": by[c][p]["without_integral"]["rms_m"]}
+                                       for c in integrating]}
+    for c in integrating:
+        path = worst[c]["path"]
+        e = by[c][path]
+        out["integrating"].append({"controller": c, "path": path, "measured_m": worst[c]["measured_m"],
+                                   "turn_only_m": e["turn_only"]["rms_m"], "speed_only_m": e["speed_only"]["rms_m"],
+                                   "max_heading_rad": e["full"]["max_heading_rad"]})
+    if "PIDController" in worst and "SlidingModeController" in worst:
+        out["ratio"] = worst["PIDController"]["measured_m"] / worst["SlidingModeController"]["measured_m"]
+    return out
 
 
 def _tight(results, scenario, facts):

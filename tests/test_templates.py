@@ -60,6 +60,8 @@ ALLOWED = {
         # the mathematics of the mechanisms (rover_cosim.mechanisms, rover_cosim.rover5)
         (r"\(h/2\)|h/2|\(v_R − v_L\)/2|b\|ω_r\|/2|\(T_s − h\)/2|T_s/2|2\(√\(1 \+ ζ²\) − ζ\)|\(1 \+ τ k_p\)|2ζω_n",
          "formulas: the hold's delay, the wheel speeds, the stability bound, the steady error, the loop"),
+        (r"\(1/τ \+ k_p\)|\(1/τ|\(h → 0\)", "formulas of rover_cosim.mechanisms.integral_sampling: the speed loop's gain on "
+         "its own speed, the law without sampling"),
         (r"1 − √\(H/A\)", "the formula of rover_cosim.mechanisms.held_pose: the share of a held pose's steps at the limit"),
         (r"only 1/|1/s", "1/χ of each turn; the unit 1/s"),
         (r"atan\(k_y e_y\) = 0|T_m = 1", "the sliding surface held at 0; the kinematic plant's unit motor"),

@@ -33,6 +33,18 @@ def hold_delay_error(path, time_scale, law, gains, h, settle_time, stop_time=Non
     lap; None when the run ends before ``settle_time``).  ``gains`` are the FMU
     parameters of the law (names as in the FMUs).
     """
+    parts = hold_delay_parts(path, time_scale, law, gains, h, settle_time, stop_time)
+    return None if parts is None else parts["rms_m"]
+
+
+def hold_delay_parts(path, time_scale, law, gains, h, settle_time, stop_time=None, integral=True):
+    """:func:`hold_delay_error` with its parts: {"rms_m", "along_m", "cross_m"}, the RMS of |(e_x, e_y)|, of e_x
+    and of e_y over the same samples (None when the run ends before ``settle_time``).
+
+    ``integral=False`` holds the law's integrators at zero (the PID's xi_x,
+    xi_y; the sliding mode's I_x, I_theta, so that s_x = e_x and s_theta =
+    sigma_theta): the same law without its integral action.
+    """
     from scipy.integrate import solve_ivp
 
     trajectory = trajectory_of(path, time_scale)
@@ -40,6 +52,8 @@ def hold_delay_error(path, time_scale, law, gains, h, settle_time, stop_time=Non
 
     def rhs(t, state):
         e_x, e_y, e_theta, i_1, i_2 = state
+        if not integral:
+            i_1 = i_2 = 0.0
         v_r, omega_r = reference(trajectory, t)
         dv, dw = reference_rates(trajectory, t)
         v, omega, d_1, d_2 = law_command(law, gains, e_x, e_y, e_theta, i_1, i_2, v_r, omega_r)
@@ -56,4 +70,5 @@ def hold_delay_error(path, time_scale, law, gains, h, settle_time, stop_time=Non
                     t_eval=samples)
     if not sol.success:
         raise RuntimeError(f"path {path}, {law}: the error equations did not solve: {sol.message}")
-    return float(np.sqrt(np.mean(sol.y[0] ** 2 + sol.y[1] ** 2)))
+    return {"rms_m": float(np.sqrt(np.mean(sol.y[0] ** 2 + sol.y[1] ** 2))),
+            "along_m": float(np.sqrt(np.mean(sol.y[0] ** 2))), "cross_m": float(np.sqrt(np.mean(sol.y[1] ** 2)))}
