@@ -9,6 +9,16 @@ added to (v, omega). That disturbance is zero on a circle run at constant
 speed (path I) and the errors are round-off; on II and III each law's error is
 its response to it, which solving the continuous error equations with it
 predicts.
+
+What each law's integral action does to that response is seen by holding its
+integrators at zero in the same equations (:func:`hold_delay_parts` with
+``integral=False``: the PID's xi_x, xi_y, i.e. Ki_x = Ki_y = 0; the sliding
+mode's I_x, I_theta, so that its switching terms act on e_x and sigma_theta
+alone): against a disturbance slow next to the loop, an integrator turns the
+steady error d/K_p of the proportional loop into one of order d'/K_i, but one
+that acts through a slow loop (the PID's cross-track integrator, per metre
+travelled) leaves the error that loop has anyway.  The parts along (e_x) and
+across (e_y) the track say where it acts.
 """
 import math
 

@@ -38,12 +38,12 @@ speed (path I) and changing along paths II and III.
 
       sigma' = -(lambda_theta + k_theta/phi_theta) sigma - (k_theta lambda_theta/phi_theta) I_theta - d
 
-  before the robot turns: its heading error stays at about d'/(k_theta lambda_theta / phi_theta).
+  before the robot turns: sigma stays of the order of d'/(k_theta lambda_theta / phi_theta).
 
 :func:`mismatch_law_error` solves the error equations (with either part of
 the disturbance alone, or the integrators held at zero, to show which does
-what); the sample-and-hold (:mod:`.hold_delay`) adds at most 1e-6 m on top
-and is left out.
+what).  The sample-and-hold (:mod:`.hold_delay`) adds what it adds in the
+nominal scenario, well inside the agreement, and is left out.
 """
 import math
 
