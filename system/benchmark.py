@@ -469,12 +469,68 @@ def mechanism_facts(plan_, monitor=MONITOR):
             out["integral_mismatch"][point.coords["path"]] = mm.mismatch_error(
                 case.trajectory, case.time_scale, integral["k_p"], integral["tau"], plant.get("k_L", 1.0),
                 plant.get("k_R", 1.0), plant["b"], settle, case.config.step, case.stop_time)
+    out.update(_odometry_motors_facts(plan_, gains, settle))
     sliding = gains.get("SlidingModeController")
     if sliding is not None and _cases_of(plan_, "noise"):
         out["sliding_mode_hold"] = {"along_track_floor_m": sliding["k_x"] / sliding["lambda_x"],
                                     "heading_floor_rad": sliding["k_theta"] / sliding["lambda_theta"],
                                     "time_constant_s": sliding["phi_x"] / sliding["k_x"] if sliding["k_x"] else None}
     return out
+
+
+#: The scenario whose runs :func:`_odometry_motors_facts` predicts (motors and odometry together).
+ODOMETRY_MOTORS = "dynamic-odometry"
+
+
+def _odometry_motors_facts(plan_, gains, settle):
+    """What :mod:`rover_cosim.mechanisms.odometry_motors` predicts for the runs of :data:`ODOMETRY_MOTORS`:
+    ``{"odometry_motors": {"paths": {path: {"reversals": [{t_s, side, accel_m_s2, speed_m_s, lag_m}], ...}},
+    "controllers": {label: {"voltage_limited": {path: share}, "holds": {path: {"mean", "least", "most"}}}}}}``,
+    each from the case's own parameters (the plant's, the odometry's, the controller's as it ran, retuned or
+    not); {} when the scenario is not planned.  ``gains`` and ``settle`` are :func:`mechanism_facts`'s (unused:
+    the cases carry their gains)."""
+    from .mechanisms import odometry_motors as om
+    from .mechanisms.held_pose import held_pose_ramp
+    from .rover5 import track_reversals
+
+    points = _cases_of(plan_, ODOMETRY_MOTORS)
+    if not points:
+        return {}
+    paths, controllers = {}, {}
+    for point in points:
+        case, path, label = point.case, point.coords["path"], point.coords["controller"]
+        plant, sensor = case.parameters["plant"], case.parameters.get("sensor", {})
+        T_s, h = sensor["T_s"], case.config.step
+        count_m = sensor["r"] * 2.0 * math.pi / sensor["counts_per_rev"]
+        reversals = track_reversals(case.trajectory, plant["b"])
+        if path not in paths:
+            rows = []
+            for t, side, a in reversals:
+                v = case.trajectory.body_velocity(t)[0]
+                rows.append({"t_s": t, "side": side, "accel_m_s2": a, "speed_m_s": v,
+                             "lag_m": om.odometry_lag(v, T_s, h, count_m)})
+            paths[path] = {"reversals": rows, "T_s": T_s, "step_s": h, "count_m": count_m,
+                           "tolerance_m": count_m / 4.0}
+        base = next((c for c, (law, names) in MECHANISM_LAWS.items()
+                     if Path(case.config.controller).stem == c), None)
+        law = MECHANISM_LAWS[base][0] if base else None
+        if law in (None, "integral"):
+            continue
+        g = {n: case.parameters["controller"][n] for n in MECHANISM_LAWS[base][1]}
+        b = case.parameters["controller"].get("b", plant["b"])
+        entry = controllers.setdefault(label, {"voltage_limited": {}, "holds": {}})
+        entry["voltage_limited"][path] = om.voltage_limit_saturation(case.trajectory, case.time_scale, law, g, b,
+                                                                     plant, T_s)
+        counts = []
+        for t, side, a in reversals:
+            v, omega = case.trajectory.body_velocity(t)
+            slope = held_pose_ramp(law, g, v, omega, b)[0 if side == "L" else 1]
+            # the reversing track as the model's left one: its command's rate a, its ramp, the other at 2 v
+            counts.append(om.reversal_holds(plant, a, slope, T_s, h, other=2.0 * v))
+        if counts:
+            entry["holds"][path] = {"mean": sum(sum(c) / len(c) for c in counts),
+                                    "least": sum(min(c) for c in counts), "most": sum(max(c) for c in counts)}
+    return {"odometry_motors": {"paths": paths, "controllers": controllers}}
 
 
 def _is_circle(trajectory, samples=64):
