@@ -480,6 +480,8 @@ def mechanism_facts(plan_, monitor=MONITOR):
 
 #: The scenario whose runs :func:`_odometry_motors_facts` predicts (motors and odometry together).
 ODOMETRY_MOTORS = "dynamic-odometry"
+#: Phases of the held pose's sawtooth against a reversal at which the holds are counted (odometry_motors.reversal_holds).
+HOLD_PHASES = 10
 
 
 def _odometry_motors_facts(plan_, gains, settle):
@@ -518,17 +520,27 @@ def _odometry_motors_facts(plan_, gains, settle):
             continue
         g = {n: case.parameters["controller"][n] for n in MECHANISM_LAWS[base][1]}
         b = case.parameters["controller"].get("b", plant["b"])
-        entry = controllers.setdefault(label, {"voltage_limited": {}, "holds": {}})
+        entry = controllers.setdefault(label, {"voltage_limited": {}, "holds": {}, "start": {}})
         entry["voltage_limited"][path] = om.voltage_limit_saturation(case.trajectory, case.time_scale, law, g, b,
                                                                      plant, T_s)
+        # at the lap's start (on path I, all lap): the outer wheel's ramp, its voltage band and headroom
+        v0, omega0 = case.trajectory.body_velocity(0.0)
+        outer = 0 if omega0 < 0 else 1
+        need = v0 + 0.5 * b * abs(omega0)
+        slope0 = held_pose_ramp(law, g, v0, omega0, b)[outer]
+        entry["start"][path] = {"need_m_s": need, "slope_m_s2": slope0, "K_p": plant["K_p"],
+                                "ripple_V": om.voltage_ripple(slope0, T_s, plant["K_p"]),
+                                "steady_V": om.steady_voltage(plant, need),
+                                "headroom_V": plant["V_bat"] - om.steady_voltage(plant, need),
+                                "share": om.voltage_limit_share(slope0, T_s, plant, need)}
         counts = []
         for t, side, a in reversals:
             v, omega = case.trajectory.body_velocity(t)
             slope = held_pose_ramp(law, g, v, omega, b)[0 if side == "L" else 1]
             # the reversing track as the model's left one: its command's rate a, its ramp, the other at 2 v
-            counts.append(om.reversal_holds(plant, a, slope, T_s, h, other=2.0 * v))
+            counts.append(om.reversal_holds(plant, a, slope, T_s, h, other=2.0 * v, phases=HOLD_PHASES))
         if counts:
-            entry["holds"][path] = {"mean": sum(sum(c) / len(c) for c in counts),
+            entry["holds"][path] = {"phases": HOLD_PHASES, "mean": sum(sum(c) / len(c) for c in counts),
                                     "least": sum(min(c) for c in counts), "most": sum(max(c) for c in counts)}
     return {"odometry_motors": {"paths": paths, "controllers": controllers}}
 

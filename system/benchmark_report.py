@@ -571,6 +571,8 @@ def rover5_findings(results, scenario):
         f["odometry_lag"] = _odometry_lag(results, scenario, facts, published)
     if odometry and done and chi == 1.0:
         f["held_pose"] = _held_pose(results, scenario)
+    f["odometry_motors"] = _odometry_motors(results, scenario, done) if motors and odometry and done and \
+        chi == 1.0 else None
     if chi != 1.0 and done:
         f["slip"] = _slip(facts, paths, done, chi)
     retuned = [c for c in results.get("retuned", {}) if cases_for(results, scenario, c)]
@@ -746,6 +748,113 @@ def _held_pose(results, scenario):
             "integral_never_at_limit": bool(integral) and all(
                 not (x["metrics"]["saturated_fraction"] or 0.0) for k in integral
                 for x in cases_for(results, scenario, k) if x["status"] == "complete")}
+
+
+# -- 10. the odometry on the motors (dynamic-odometry: rover_cosim.mechanisms.odometry_motors) ---------------
+
+#: Predicted and measured shares of steps with a motor voltage at the battery's limit "agree" within this, absolute
+#: (eq. M2; the largest difference seen is 2.1 percentage points, the retuned sliding mode on path II).
+ODOMETRY_VOLTAGE_AGREE = 0.025
+#: tests/test_mechanisms_dynodo.py's runs with the odometry exact: counts this many times finer, sampled every step.
+EXACT_COUNTS = 100
+#: The share of steps a published law's voltage is at the battery's limit that counts as reaching it.
+REACHES = 0.0
+#: The controllers tests/test_mechanisms_dynodo.py runs with only the held pose, and with only the counts, on path II.
+HOLDS_TESTED = ("PIDController (retuned)", "KanayamaController (retuned)")
+
+
+def _odometry_motors(results, scenario, done):
+    """What the dynamic-odometry paragraph states from :mod:`rover_cosim.mechanisms.odometry_motors` (via
+    ``results["mechanisms"]["odometry_motors"]``, computed by :func:`rover_cosim.benchmark._odometry_motors_facts`),
+    against the runs; None without those facts.
+
+    * ``lag``: eq. (M1) where a track reverses: the robot's speed there, the sample's age and the count's shares
+      of L, and L; ``over``: per controller whose largest error on paths II/III is beyond HOLD_ERROR_BOUND times the
+      displacement (R2), its largest error over the lap and after T_s, each against the dynamic scenario's plus L,
+      and ``over_agree`` (all within the tolerance, r dphi/4); ``within_bound``: every run's largest error is at
+      most HOLD_ERROR_BOUND times the displacement plus L and the tolerance;
+    * ``voltage``: eq. (M2): on path I the published laws' voltage bands against the headroom, and per modelled
+      controller the predicted and measured shares at the battery's limit on every path, ``voltage_agree``;
+    * ``holds``: eq. (M3): per modelled controller the predicted holds a lap (mean over the sawtooth's phases,
+      least, most) against the measured, and which of them the measured count lies within.
+    """
+    m = (results.get("mechanisms") or {}).get("odometry_motors")
+    if not m:
+        return None
+    paths = [p for p in results["paths"] if m["paths"].get(p, {}).get("reversals")]
+    analysis = results.get("rover5", {}).get("paths", {})
+    out = {"lag": None, "over": [], "over_agree": False, "within_bound": False, "voltage": None, "holds": None,
+           "exact_counts": EXACT_COUNTS, "holds_tested": [k for k in HOLDS_TESTED if k in results["controllers"]]}
+    if paths and all(analysis.get(p, {}).get("reversals") for p in paths):
+        facts = m["paths"][paths[0]]
+        rev = max((r for p in paths for r in m["paths"][p]["reversals"]), key=lambda r: r["lag_m"])
+        T_s, h, count = facts["T_s"], facts["step_s"], facts["count_m"]
+        shift = max(r["displacement_m"] for p in paths for r in analysis[p]["reversals"])
+        lag, tol = rev["lag_m"], facts["tolerance_m"]
+        out["lag"] = {"speed_m_s": rev["speed_m_s"], "age_m": rev["speed_m_s"] * (T_s - h) / 2.0,
+                      "count_part_m": count / 2.0, "lag_m": lag, "tolerance_m": tol, "T_s": T_s, "step_s": h,
+                      "count_m": count, "bound": HOLD_ERROR_BOUND, "displacement_m": shift,
+                      "bound_m": HOLD_ERROR_BOUND * shift + lag + tol, "paths": paths}
+        there = [c for c in done if c["path"] in paths]
+        out["within_bound"] = bool(there) and all(c["metrics"]["max_error_m"] <= out["lag"]["bound_m"] for c in there)
+        for label in results["controllers"]:
+            runs = [c for c in there if c["controller"] == label]
+            if not runs:
+                continue
+            worst = max(runs, key=lambda c: c["metrics"]["max_error_m"])
+            if worst["metrics"]["max_error_m"] <= HOLD_ERROR_BOUND * shift:
+                continue
+            dyn = _metrics_of(results, "dynamic", label, worst["path"])
+            if dyn is None:
+                continue
+            settled = max(runs, key=lambda c: c["metrics"]["settled_max_error_m"] or 0.0)
+            row = {"controller": label, "path": worst["path"], "measured_m": worst["metrics"]["max_error_m"],
+                   "dynamic_m": dyn["max_error_m"], "predicted_m": dyn["max_error_m"] + lag,
+                   "settled_measured_m": settled["metrics"]["settled_max_error_m"],
+                   "settled_predicted_m": (dyn["settled_max_error_m"] or 0.0) + lag}
+            row["deviation_m"] = max(abs(row["measured_m"] - row["predicted_m"]),
+                                     abs(row["settled_measured_m"] - row["settled_predicted_m"]))
+            out["over"].append(row)
+        out["over_agree"] = bool(out["over"]) and all(r["deviation_m"] <= tol for r in out["over"])
+    controllers = m.get("controllers", {})
+    modelled = [k for k in results["controllers"] if k in controllers]
+    if modelled:
+        measured = {k: {c["path"]: c["motors"]["voltage_limited_fraction"] or 0.0 for c in done
+                        if c["controller"] == k and "motors" in c} for k in modelled}
+        rows = [{"controller": k, "predicted": controllers[k]["voltage_limited"], "measured": measured[k],
+                 "start": controllers[k]["start"].get("I")} for k in modelled]
+        deviation = max(abs(r["measured"][p] - r["predicted"][p]) for r in rows for p in r["predicted"]
+                        if p in r["measured"])
+        published = [r for r in rows if r["controller"] not in results.get("retuned", {})]
+        dynamic_peak = max((c["motors"]["max_voltage_V"] for c in cases_for(results, "dynamic")
+                            if c["status"] == "complete" and "motors" in c), default=None)
+        reach = [r for r in published if r["measured"].get("I", 0.0) > REACHES]
+        integral = [{"controller": c["controller"], "share": c["motors"]["voltage_limited_fraction"]} for c in done
+                    if c["path"] == "I" and "motors" in c and c["controller"] not in controllers and
+                    c["controller"] not in results.get("retuned", {}) and
+                    (c["motors"]["voltage_limited_fraction"] or 0.0) > REACHES]
+        start = next((r["start"] for r in published if r["start"]), None)
+        T_s = next(iter(m["paths"].values()))["T_s"] if m["paths"] else None
+        out["voltage"] = {"rows": rows, "published": [r for r in published if r["start"]], "deviation": deviation,
+                          "T_s": T_s,
+                          "agree": deviation <= ODOMETRY_VOLTAGE_AGREE, "within": ODOMETRY_VOLTAGE_AGREE,
+                          "dynamic_peak_V": dynamic_peak, "reach": reach, "unmodelled": integral, "start": start,
+                          "battery_V": results.get("rover5", {}).get("motors", {}).get("V_bat_V"),
+                          "retuned": [r for r in rows if r["controller"] in results.get("retuned", {})]}
+        held = [k for k in modelled if any(p in controllers[k]["holds"] for p in paths)]
+        hrows = []
+        for k in held:
+            p = next(p for p in paths if p in controllers[k]["holds"])
+            pred = controllers[k]["holds"][p]
+            got = _motor(results, scenario, k, p, "holds")
+            hrows.append({"controller": k, "path": p, **pred, "measured": got,
+                          "within": got is not None and pred["least"] <= got <= pred["most"]})
+        if hrows:
+            dynamic_holds = sorted({_motor(results, "dynamic", c, p, "holds") for c in results["controllers"]
+                                    for p in paths} - {None})
+            out["holds"] = {"rows": hrows, "agree": [r for r in hrows if r["within"]],
+                            "disagree": [r for r in hrows if not r["within"]], "dynamic_holds": dynamic_holds}
+    return out
 
 
 def _slip(facts, paths, done, chi):

@@ -267,7 +267,7 @@ def test_the_committed_motor_runs_hold_a_track_at_every_reversal(committed, scen
     one each with the published gains) and none on path I, each shorter than (R2) for the path's own rate; on the
     true pose no error larger than the uncorrected displacement (R2's |a| tau^2 / 4) and a quarter (the lag of the
     tracks behind their commands adds up to 0.4 mm): HOLD_ERROR_BOUND. With the odometry the bound is not met (the
-    page says so: the next test)."""
+    page says so, and why: the next test, and tests/test_mechanisms_dynodo.py)."""
     analysis = committed["rover5"]["paths"]
     bound = benchmark_report.HOLD_ERROR_BOUND
     over = []
@@ -299,7 +299,7 @@ def _section(page, scenario):
 def test_the_page_says_whether_the_holds_explain_the_largest_errors(committed, scenario):
     """The holds' sentence names the error it quotes (the whole lap's, not the table's after T_s), and says the
     largest error's multiple of the displacement whether or not it is within HOLD_ERROR_BOUND, and, when it is
-    not, that the holds alone do not explain it."""
+    not, what adds the rest (with the odometry: its lag) or that the holds alone do not explain it."""
     h = benchmark_report.rover5_findings(committed, scenario)["holds"]
     there = [c for c in committed["cases"] if c["scenario"] == scenario and c["path"] in h["paths"]]
     most = max(there, key=lambda c: c["metrics"]["max_error_m"])
@@ -317,7 +317,10 @@ def test_the_page_says_whether_the_holds_explain_the_largest_errors(committed, s
     else:
         assert (f"the largest is {ratio:.3g}× that displacement, more than the "
                 f"{benchmark_report.HOLD_ERROR_BOUND:.3g}×") in text, scenario
-        assert "so the holds alone do not explain it" in text, scenario
+        # what explains the rest: the odometry's lag (rover_cosim.mechanisms.odometry_motors,
+        # tests/test_mechanisms_dynodo.py), else the admission that the holds alone do not
+        assert ("The rest is the odometry's" in text) != ("so the holds alone do not explain it" in text), scenario
+        assert scenario != "dynamic-odometry" or "The rest is the odometry's" in text
     assert scenario == "dynamic" or ratio > benchmark_report.HOLD_ERROR_BOUND, "dynamic-odometry: over the bound"
 
 

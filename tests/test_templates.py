@@ -61,6 +61,8 @@ ALLOWED = {
         (r"\(h/2\)|h/2|\(v_R − v_L\)/2|b\|ω_r\|/2|\(T_s − h\)/2|T_s/2|2\(√\(1 \+ ζ²\) − ζ\)|\(1 \+ τ k_p\)|2ζω_n",
          "formulas: the hold's delay, the wheel speeds, the stability bound, the steady error, the loop"),
         (r"1 − √\(H/A\)", "the formula of rover_cosim.mechanisms.held_pose: the share of a held pose's steps at the limit"),
+        (r"r dφ/[24]|1 − √\(H_V/A_V\)", "the formulas of rover_cosim.mechanisms.odometry_motors: half and a quarter of a "
+         "count, the share of steps at the battery's limit"),
         (r"only 1/|1/s", "1/χ of each turn; the unit 1/s"),
         (r"atan\(k_y e_y\) = 0|T_m = 1", "the sliding surface held at 0; the kinematic plant's unit motor"),
         (r"; 0 when e never|gain k < 1", "the definitions: the tube time is 0 for a run that never leaves it; k < 1"),
