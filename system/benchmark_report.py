@@ -852,7 +852,7 @@ def _odometry_motors(results, scenario, done):
         if hrows:
             dynamic_holds = sorted({_motor(results, "dynamic", c, p, "holds") for c in results["controllers"]
                                     for p in paths} - {None})
-            out["holds"] = {"rows": hrows, "agree": [r for r in hrows if r["within"]],
+            out["holds"] = {"rows": hrows, "agree": [r for r in hrows if r["within"]], "phases": hrows[0]["phases"],
                             "disagree": [r for r in hrows if not r["within"]], "dynamic_holds": dynamic_holds}
     return out
 
