@@ -152,8 +152,7 @@ def test_the_largest_error_is_the_true_poses_plus_the_odometrys_lag(fmu_dir):
     seen = _max_error(run)
     assert seen == pytest.approx(true + lag, abs=COUNT / 4), (seen, true, lag)
     # both along the track: the error at its largest (seen 3.76 of its 3.81 mm), and the odometry's offset from the
-    # robot over the 50 ms about it, on average L within r dphi/4 (seen 0.39 mm against 0.52 mm: the stopped track's
-    # count frozen at a fifth of a count, not half)
+    # robot over the 50 ms about it, on average L within r dphi/4 (seen 0.39 mm against 0.52 mm)
     k = int(np.argmax(np.hypot(run["x"] - run["x_d"], run["y"] - run["y_d"])))
     c, s = math.cos(run["theta"][k]), math.sin(run["theta"][k])
     assert c * (run["x"][k] - run["x_d"][k]) + s * (run["y"][k] - run["y_d"][k]) > 0.95 * seen, "along the track"
