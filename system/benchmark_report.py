@@ -547,7 +547,9 @@ def rover5_findings(results, scenario):
     The mechanisms are checked by tests/test_rover5.py: the holds where a track
     reverses (R2), the odometry's sample-and-hold lag, the slip's geometry; the
     held pose's share of steps at the limit (``held_pose``, :mod:`rover_cosim.mechanisms.held_pose`) by
-    tests/test_mechanisms.py.
+    tests/test_mechanisms.py; with motors and odometry together, the odometry's lag added to the held track's
+    error, its sawtooth on the motors' voltage and the holds it makes (``odometry_motors``,
+    :mod:`rover_cosim.mechanisms.odometry_motors`) by tests/test_mechanisms_dynodo.py.
     """
     s = scenario_entry(results, scenario)
     if not _is_rover5(s):
