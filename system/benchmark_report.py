@@ -763,6 +763,10 @@ EXACT_COUNTS = 100
 REACHES = 0.0
 #: The controllers tests/test_mechanisms_dynodo.py runs with only the held pose, and with only the counts, on path II.
 HOLDS_TESTED = ("PIDController (retuned)", "KanayamaController (retuned)")
+#: The controllers whose holds in runs with only the held pose (counts EXACT_COUNTS times finer) on path II
+#: tests/test_mechanisms_dynodo.py sets against reversal_holds' (the sawtooth alone), and the factor it allows.
+HOLDS_MODELLED = ("PIDController (retuned)", "KanayamaController (retuned)", "PIDController", "KanayamaController")
+HOLDS_MODEL_FACTOR = 2
 
 
 def _odometry_motors(results, scenario, done):
@@ -786,7 +790,9 @@ def _odometry_motors(results, scenario, done):
     paths = [p for p in results["paths"] if m["paths"].get(p, {}).get("reversals")]
     analysis = results.get("rover5", {}).get("paths", {})
     out = {"lag": None, "over": [], "over_agree": False, "within_bound": False, "voltage": None, "holds": None,
-           "exact_counts": EXACT_COUNTS, "holds_tested": [k for k in HOLDS_TESTED if k in results["controllers"]]}
+           "exact_counts": EXACT_COUNTS, "holds_tested": [k for k in HOLDS_TESTED if k in results["controllers"]],
+           "holds_modelled": [k for k in HOLDS_MODELLED if k in results["controllers"]],
+           "holds_model_factor": HOLDS_MODEL_FACTOR}
     if paths and all(analysis.get(p, {}).get("reversals") for p in paths):
         facts = m["paths"][paths[0]]
         rev = max((r for p in paths for r in m["paths"][p]["reversals"]), key=lambda r: r["lag_m"])

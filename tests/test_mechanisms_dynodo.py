@@ -221,6 +221,28 @@ def test_the_odometry_makes_the_extra_holds(fmu_dir, label):
             assert _holds(_run(fmu_dir, label, sensor=sensor)) > true, (label, sensor)
 
 
+@pytest.mark.parametrize("label", list(benchmark_report.HOLDS_MODELLED))
+def test_the_sawtooth_alone_holds_the_tracks_as_runs_with_only_the_held_pose(fmu_dir, label):
+    """Path II, 10 s (the left track's two reversals): reversal_holds (the sawtooth alone, open loop) against a run
+    with only the held pose (counts 100 times finer), within HOLDS_MODEL_FACTOR either way (seen: PID (retuned)
+    29.2 against 17, Kanayama (retuned) 17.7 against 14, PID 5.0 against 4, Kanayama 5.3 against 6): the
+    controller's reaction to the hold, which the model leaves out, takes some of them away or adds some."""
+    base, params = _retuned(label)
+    law = benchmark.MECHANISM_LAWS[base][0]
+    gains = {**rover5.PUBLISHED[base], **params}
+    trajectory = _trajectory("II")
+    predicted = 0.0
+    for t, side, a in rover5.track_reversals(trajectory)[:2]:
+        assert side == "L" and t < 10.0
+        v, omega = trajectory.body_velocity(t)
+        counts = om.reversal_holds(P, a, held_pose_ramp(law, gains, v, omega, WHEEL_BASE)[0], T_S, H, other=2 * v,
+                                   phases=benchmark.HOLD_PHASES)
+        predicted += sum(counts) / len(counts)
+    seen = _holds(_run(fmu_dir, label, sensor=ONLY_HOLD))
+    factor = benchmark_report.HOLDS_MODEL_FACTOR
+    assert predicted / factor <= seen <= predicted * factor, (label, predicted, seen)
+
+
 # -- the committed report ------------------------------------------------------------------------------------
 
 
@@ -271,6 +293,9 @@ def test_the_committed_holds_sentence_says_what_the_model_predicts(committed):
     text = _section(_text(), "dynamic-odometry")
     assert "gives 10 (PID, measured 11) and 4 (Sliding mode, measured 4) a lap" in text
     assert "it does not predict" in text
+    names = " and ".join([", ".join(benchmark.short_name(k) for k in benchmark_report.HOLDS_MODELLED[:-1]),
+                          benchmark.short_name(benchmark_report.HOLDS_MODELLED[-1])])
+    assert f"within a factor of {benchmark_report.HOLDS_MODEL_FACTOR} either way for {names}" in text, names
 
 
 def test_the_sentences_follow_the_numbers(committed):
