@@ -469,6 +469,7 @@ def mechanism_facts(plan_, monitor=MONITOR):
             out["integral_mismatch"][point.coords["path"]] = mm.mismatch_error(
                 case.trajectory, case.time_scale, integral["k_p"], integral["tau"], plant.get("k_L", 1.0),
                 plant.get("k_R", 1.0), plant["b"], settle, case.config.step, case.stop_time)
+    out.update(_odometry_motors_facts(plan_, gains, settle))
     sliding = gains.get("SlidingModeController")
     if sliding is not None and _cases_of(plan_, "noise"):
         out["sliding_mode_hold"] = {"along_track_floor_m": sliding["k_x"] / sliding["lambda_x"],
@@ -644,6 +645,73 @@ def _offset_start_facts(plan_, gains, monitor):
                                     monitor.wide * monitor.tube, stop_time=min(monitor.settle_time, case.stop_time))
         found.setdefault(point.coords["path"], {})[controller] = {"wide_tube_s": wide, "peak_command_m_s": peak}
     return found
+
+
+#: The scenario whose runs :func:`_odometry_motors_facts` predicts (motors and odometry together).
+ODOMETRY_MOTORS = "dynamic-odometry"
+#: Phases of the held pose's sawtooth against a reversal at which the holds are counted (odometry_motors.reversal_holds).
+HOLD_PHASES = 10
+
+
+def _odometry_motors_facts(plan_, gains, settle):
+    """What :mod:`rover_cosim.mechanisms.odometry_motors` predicts for the runs of :data:`ODOMETRY_MOTORS`:
+    ``{"odometry_motors": {"paths": {path: {"reversals": [{t_s, side, accel_m_s2, speed_m_s, lag_m}], ...}},
+    "controllers": {label: {"voltage_limited": {path: share}, "holds": {path: {"mean", "least", "most"}}}}}}``,
+    each from the case's own parameters (the plant's, the odometry's, the controller's as it ran, retuned or
+    not); {} when the scenario is not planned.  ``gains`` and ``settle`` are :func:`mechanism_facts`'s (unused:
+    the cases carry their gains)."""
+    from .mechanisms import odometry_motors as om
+    from .mechanisms.held_pose import held_pose_ramp
+    from .rover5 import track_reversals
+
+    points = _cases_of(plan_, ODOMETRY_MOTORS)
+    if not points:
+        return {}
+    paths, controllers = {}, {}
+    for point in points:
+        case, path, label = point.case, point.coords["path"], point.coords["controller"]
+        plant, sensor = case.parameters["plant"], case.parameters.get("sensor", {})
+        T_s, h = sensor["T_s"], case.config.step
+        count_m = sensor["r"] * 2.0 * math.pi / sensor["counts_per_rev"]
+        reversals = track_reversals(case.trajectory, plant["b"])
+        if path not in paths:
+            rows = []
+            for t, side, a in reversals:
+                v = case.trajectory.body_velocity(t)[0]
+                rows.append({"t_s": t, "side": side, "accel_m_s2": a, "speed_m_s": v,
+                             "lag_m": om.odometry_lag(v, T_s, h, count_m)})
+            paths[path] = {"reversals": rows, "T_s": T_s, "step_s": h, "count_m": count_m,
+                           "tolerance_m": count_m / 4.0}
+        base = next((c for c, (law, names) in MECHANISM_LAWS.items()
+                     if Path(case.config.controller).stem == c), None)
+        law = MECHANISM_LAWS[base][0] if base else None
+        if law in (None, "integral"):
+            continue
+        g = {n: case.parameters["controller"][n] for n in MECHANISM_LAWS[base][1]}
+        b = case.parameters["controller"].get("b", plant["b"])
+        entry = controllers.setdefault(label, {"voltage_limited": {}, "holds": {}, "start": {}})
+        entry["voltage_limited"][path] = om.voltage_limit_saturation(case.trajectory, case.time_scale, law, g, b,
+                                                                     plant, T_s)
+        # at the lap's start (on path I, all lap): the outer wheel's ramp, its voltage band and headroom
+        v0, omega0 = case.trajectory.body_velocity(0.0)
+        outer = 0 if omega0 < 0 else 1
+        need = v0 + 0.5 * b * abs(omega0)
+        slope0 = held_pose_ramp(law, g, v0, omega0, b)[outer]
+        entry["start"][path] = {"need_m_s": need, "slope_m_s2": slope0, "K_p": plant["K_p"],
+                                "ripple_V": om.voltage_ripple(slope0, T_s, plant["K_p"]),
+                                "steady_V": om.steady_voltage(plant, need),
+                                "headroom_V": plant["V_bat"] - om.steady_voltage(plant, need),
+                                "share": om.voltage_limit_share(slope0, T_s, plant, need)}
+        counts = []
+        for t, side, a in reversals:
+            v, omega = case.trajectory.body_velocity(t)
+            slope = held_pose_ramp(law, g, v, omega, b)[0 if side == "L" else 1]
+            # the reversing track as the model's left one: its command's rate a, its ramp, the other at 2 v
+            counts.append(om.reversal_holds(plant, a, slope, T_s, h, other=2.0 * v, phases=HOLD_PHASES))
+        if counts:
+            entry["holds"][path] = {"phases": HOLD_PHASES, "mean": sum(sum(c) / len(c) for c in counts),
+                                    "least": sum(min(c) for c in counts), "most": sum(max(c) for c in counts)}
+    return {"odometry_motors": {"paths": paths, "controllers": controllers}}
 
 
 def _is_circle(trajectory, samples=64):
