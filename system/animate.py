@@ -322,3 +322,28 @@ def animate(results, out, frames=DEFAULTS["frames"], fps=DEFAULTS["fps"], dpi=DE
                              f"an animation needs {', '.join(REQUIRED)}")
     writer = _write_mp4 if Path(out).suffix.lower() == ".mp4" else _write_gif
     return writer(render_frames(run, frames, dpi), out, fps)
+
+
+def animate_file(results, out, frames=DEFAULTS["frames"], fps=DEFAULTS["fps"], dpi=DEFAULTS["dpi"]):
+    """Write the animation of the results file ``results`` to ``out``, as ``rover-cosim animate`` does.
+
+    The options and ``out`` (and the folder it goes in) are checked before
+    anything is read; then :func:`animate` writes it.
+
+    Returns
+    -------
+    (pathlib.Path, int)
+        The file written, and the number of frames in it.
+
+    Raises
+    ------
+    AnimationError
+        An option out of range, a name that is neither .gif nor .mp4, results without the columns needed.
+    rover_cosim.errors.OutputPathError
+        ``out`` cannot be written.
+    """
+    from .outputs import results_file
+
+    check_options(out, frames, fps, dpi)
+    out = results_file(out, create=False)
+    return out, animate(results, out, frames=frames, fps=fps, dpi=dpi)

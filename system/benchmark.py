@@ -275,6 +275,82 @@ def run_benchmark(out_dir=DEFAULT_OUT, cache_dir=DEFAULT_CACHE, paths=tuple(PATH
     return results
 
 
+def make_benchmark(out_dir=DEFAULT_OUT, cache_dir=DEFAULT_CACHE, paths=None, scenarios=None, controllers=None,
+                   stop_time=None, workers=None, dask=None, timeout=None, fmt="png", dpi=None, stop_signals=None,
+                   log=None):
+    """Run the benchmark as ``rover-cosim benchmark`` does: the options checked, then :func:`run_benchmark`.
+
+    In this order: the scenario names are looked up; the controllers must be
+    names of :data:`CONTROLLERS` or existing FMU files, with different names;
+    ``out_dir`` and ``cache_dir`` must differ; the FMU files given are checked
+    against the controller's contract
+    (:func:`rover_cosim.run_command.guard_parts`); both folders are made (with
+    their parents); then the runs go and the report is written, quoting the
+    command line that writes the same (:func:`command_line`).
+
+    Parameters
+    ----------
+    out_dir, cache_dir : path
+        BENCHMARK.md, results.json and figures/; the runs' sweep folder.
+    paths : list of str, optional
+        Default: I, II, III.
+    scenarios : list of str, optional
+        Scenario names (default: all).
+    controllers : list of str, optional
+        Controller names or FMU files (default: :data:`CONTROLLERS`).
+    stop_time, workers, dask, timeout, fmt, stop_signals, log
+        As for :func:`run_benchmark`.
+    dpi : int, optional
+        Figure resolution (default :data:`rover_cosim.options.DEFAULT_DPI`).
+
+    Returns
+    -------
+    (pathlib.Path, dict)
+        The BENCHMARK.md written, and the results (as results.json holds them).
+
+    Raises
+    ------
+    rover_cosim.errors.ConfigError
+        An unknown scenario or controller, a missing FMU file, two controllers
+        of one name, or ``out_dir`` the same folder as ``cache_dir``.
+    rover_cosim.errors.FMUError
+        An FMU the controller's contract refuses.
+    rover_cosim.sweep.SweepInterrupted
+        On a stop request (nothing is written into ``out_dir`` then).
+    """
+    from .options import DEFAULT_DPI
+    from .outputs import output_folder
+    from .run_command import guard_parts
+
+    dpi = DEFAULT_DPI if dpi is None else dpi
+    resolved = [scenario_named(name) for name in scenarios] if scenarios else None
+    for name in controllers or ():
+        if name.endswith(".fmu"):
+            if not Path(name).is_file():
+                raise ConfigError(f"rover-cosim benchmark: --controller {name}: no such FMU file")
+        elif name not in CONTROLLERS:
+            raise ConfigError(f"rover-cosim benchmark: --controller {name!r} is unknown: must be one of "
+                              f"{', '.join(CONTROLLERS)}, or an FMU file (*.fmu)")
+    if controllers and len({Path(c).stem for c in controllers}) != len(controllers):
+        raise ConfigError(f"rover-cosim benchmark: --controller {','.join(controllers)}: two controllers with the "
+                          f"same name")
+    if Path(out_dir).resolve() == Path(cache_dir).resolve():
+        raise ConfigError(f"rover-cosim benchmark: --out and --cache are both {out_dir}; give them different "
+                          f"folders")
+    for name in controllers or ():
+        if name.endswith(".fmu"):
+            guard_parts({"controller": Path(name)}, parameters={}, log=log)
+    out = output_folder(out_dir, parents=Path(out_dir) == DEFAULT_OUT)
+    cache = output_folder(cache_dir, option="--cache", parents=Path(cache_dir) == DEFAULT_CACHE)
+    kwargs = {"controllers": controllers} if controllers else {}
+    results = run_benchmark(out, cache, paths=paths or tuple(PATHS), scenarios=resolved,
+                            command=command_line(out=out_dir, scenarios=scenarios, controllers=controllers,
+                                                 paths=paths, stop_time=stop_time, fmt=fmt, dpi=dpi),
+                            workers=workers, dask=dask, stop_time=stop_time, fmt=fmt, dpi=dpi, timeout=timeout,
+                            stop_signals=stop_signals, log=log, **kwargs)
+    return out / REPORT_NAME, results
+
+
 def _key(case):
     return f"{case['scenario']}/{case['controller']}/{case['path']}"
 

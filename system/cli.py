@@ -404,29 +404,10 @@ def _add_benchmark_parser(sub):
 
 
 def _cmd_build(args):
-    from rover_cosim_build import build_fmus, fmi3
+    from .build_command import build
 
-    from .outputs import output_folder
-
-    log = lambda msg: print(msg, file=sys.stderr)  # noqa: E731
-    fmi = int(args.fmi)
-    if fmi == 3:
-        fmi3.require_pythonfmu3()   # one line saying how to install it, before anything is written
-    default = args.out is None
-    if default:
-        args.out = fmi3.DEFAULT_OUT if fmi == 3 else Path("build/fmus")
-    if args.script is None:
-        output_folder(args.out, parents=default)
-        for path in (fmi3 if fmi == 3 else build_fmus).build(args.out, log=log):
-            print(path)
-        return EXIT_OK
-    from rover_cosim_build import user_fmu
-
-    output_folder(args.out, parents=default, create=False)   # a refused script leaves no folder behind
-    try:
-        print(user_fmu.build(args.script, args.out, log=log, fmi=fmi))
-    except user_fmu.ScriptError as exc:
-        raise UsageError(f"cannot build {exc}") from None
+    for path in build(args.script, args.out, fmi=args.fmi, log=_say):
+        print(path)
     return EXIT_OK
 
 
@@ -443,18 +424,15 @@ def _config_from(args):
                      start=args.start, sets=sets, plant=args.plant, controller=args.controller)
 
 
+def _say(text):
+    """A note or a log line on stderr."""
+    print(text, file=sys.stderr)
+
+
 def _note(text):
     """A note of rover_cosim.run_notes on stderr (None: nothing to say)."""
     if text is not None:
-        print(text, file=sys.stderr)
-
-
-def _check_results_out(args):
-    """--out of run: checked before anything runs (its folder is made when the run starts)."""
-    from .outputs import results_file
-
-    if args.out is not None:
-        args.out = results_file(args.out, create=False)
+        _say(text)
 
 
 def _exit_status(outcome):
@@ -469,15 +447,11 @@ def _exit_status(outcome):
         EXIT_INTERRUPTED if failure.result.status == "interrupted" else EXIT_FAILED
 
 
-def _run(job, args, stop_time):
-    """Run ``job`` supervised (rover_cosim.run_command), its progress on a terminal; its outcome and exit status."""
-    from .progress import RunProgress
-    from .run_command import run_keeping_results
-
-    outcome = run_keeping_results(job, out=args.out, timeout=args.timeout, progress=RunProgress(stop_time),
-                                  stop_signals=_STOP.get("signals"), system=args.system)
-    args.results_written = True
-    return outcome, _exit_status(outcome)
+def _written(args):
+    """on_outcome of rover_cosim.run_command: the run's files are in place (see _kept_note)."""
+    def written(outcome):
+        args.results_written = True
+    return written
 
 
 def _report_outcome(args, outcome, code):
@@ -502,23 +476,14 @@ def _report_outcome(args, outcome, code):
 
 
 def _cmd_run(args):
-    from .scenario import prepare
-    from .supervise import CaseJob
-
     if args.system is not None:
         return _cmd_run_system(args)
-    from .outputs import check_out_is_not_the_path
-    from .run_notes import note_coarse_step, note_infeasible_time_scale, note_saturation, note_unused_guidance, summary
+    from .run_command import run_case
+    from .run_notes import note_saturation, summary
 
-    _check_results_out(args)
-    check_out_is_not_the_path(args.out, args.path)
-    _guard({"controller": args.controller, "plant": args.plant}, args)
-    config = _config_from(args)
-    case = prepare(config, log=lambda msg: print(msg, file=sys.stderr))
-    _note(note_unused_guidance(case))
-    _note(note_infeasible_time_scale(case))
-    _note(note_coarse_step(case))
-    outcome, code = _run(CaseJob(case), args, case.stop_time)
+    case, outcome = run_case(_config_from(args), out=args.out, timeout=args.timeout, progress=True,
+                             stop_signals=_STOP.get("signals"), log=_say, on_outcome=_written(args))
+    code = _exit_status(outcome)
     print(summary(case, outcome.metrics, outcome.result))
     _note(note_saturation(case, outcome.metrics))
     _report_outcome(args, outcome, code)
@@ -531,58 +496,30 @@ _SYSTEM_REPLACES = {"path": "I", "time_scale": "auto", "guidance": "tracking", "
 
 
 def _cmd_run_system(args):
+    from .run_command import run_ssp
     from .run_notes import system_summary
     from .scenario import parse_sets
-    from .ssp import load_ssp, resolve_system
-    from .supervise import SystemJob
 
     given = [f"--{k.replace('_', '-')}" for k, d in _SYSTEM_REPLACES.items() if getattr(args, k) != d]
     if given:
         raise UsageError(f"rover-cosim run: {', '.join(given)} cannot be combined with --system "
                          f"(the SSP file defines the FMUs and their parameters)")
-    _check_results_out(args)
-    sets = parse_sets(args.set)
-    with load_ssp(args.system) as system:
-        from .contract import ROLES
-        parts = {i.name: i.fmu for i in system.diagram.instances if i.name in ROLES and i.fmu is not None}
-        _guard(parts, args, names={inst: f"(component {inst} of {args.system})" for inst in parts})
-        run = resolve_system(system, step=args.step, stop_time=args.stop_time, output_interval=args.output_interval,
-                             algorithm=args.algorithm, sets=sets)
-        outcome, code = _run(SystemJob(run), args, run.stop_time)
+    outcome = run_ssp(args.system, out=args.out, step=args.step, stop_time=args.stop_time,
+                      output_interval=args.output_interval, algorithm=args.algorithm, sets=parse_sets(args.set),
+                      timeout=args.timeout, progress=True, stop_signals=_STOP.get("signals"), log=_say,
+                      on_outcome=_written(args))
+    code = _exit_status(outcome)
     print(system_summary(args.system, args.algorithm, outcome.metadata, outcome.result, outcome.metrics))
     _report_outcome(args, outcome, code)
     return code
 
 
 def _cmd_export(args):
-    from .export import export
-    from .run_notes import note_unused_guidance
-    from .scenario import prepare
+    from .export import export_case
 
-    if args.algorithm == "gauss-seidel":
-        raise UsageError("rover-cosim export: --algorithm gauss-seidel cannot be written: OSP and SSP describe a "
-                         "fixed-step Jacobi co-simulation (libcosim's fixedStep, OMSimulator's oms-ma); omit "
-                         "--algorithm, or give jacobi")
-    if args.output_interval is not None:
-        raise UsageError("rover-cosim export: --output-interval cannot be written: neither OSP nor SSP has a place "
-                         "for it (the tool that runs the file chooses what it records); omit it")
-    args.algorithm = "jacobi"
-    from .outputs import output_folder, results_file
-    if args.format == "osp" and args.out.suffix != ".ssp":
-        output_folder(args.out, create=False)
-    elif args.format == "ssp" and args.out.suffix == ".ssp":
-        results_file(args.out, sidecar=False, create=False)
-    if args.format == "osp" and args.out.suffix == ".ssp":
-        raise UsageError(f"rover-cosim export: --out {args.out}: --format osp writes a folder, and this name ends in "
-                         f".ssp; give a folder name, or --format ssp for an SSP archive")
-    if args.format == "ssp" and args.out.suffix != ".ssp":
-        raise UsageError(f"rover-cosim export: --out {args.out} must be a FILE.ssp for --format ssp")
-    if args.format == "osp" and args.out.exists() and not args.out.is_dir():
-        raise UsageError(f"rover-cosim export: --out {args.out} must be a folder for --format osp")
-    _guard({"controller": args.controller, "plant": args.plant, "trajectory": args.trajectory}, args, export=True)
-    case = prepare(_config_from(args), log=lambda msg: print(msg, file=sys.stderr))
-    _note(note_unused_guidance(case))
-    path = export(case, args.format, args.out, trajectory_fmu=args.trajectory)
+    if args.algorithm is None:
+        args.algorithm = "jacobi"
+    path, case = export_case(_config_from(args), args.format, args.out, trajectory_fmu=args.trajectory, log=_say)
     print(f"wrote {path}")
     print(f"path {case.config.path}, time scale {case.time_scale:g}, start {case.config.start}, "
           f"h = {case.config.step:g} s, stop time {case.stop_time:.9g} s; instances trajectory, controller, plant")
@@ -599,28 +536,11 @@ def _cmd_check(args):
     return EXIT_OK if result.conforms else EXIT_FAILED
 
 
-def _guard(parts, args, export=False, names=None):
-    """The contract check of the FMUs a command was given (rover_cosim.contract.guard): notes to stderr, or refusal."""
-    from .contract import guard
-    from .scenario import parse_sets
-
-    sets = parse_sets(getattr(args, "set", ()))
-    for note in guard(parts, algorithm=getattr(args, "algorithm", None) or "gauss-seidel", export=export,
-                      parameters=sets, names=names, log=lambda msg: print(msg, file=sys.stderr)):
-        print(note, file=sys.stderr)
-
-
 def _cmd_plot(args):
-    from .outputs import output_folder
-    from .plots import PlotError, Run, plot_run
+    from .plots import PlotError, plot_file
 
-    output_folder(args.out, create=False)
     try:
-        run = Run.from_csv(args.results)
-        if not run.metadata and args.path is None:
-            print("note: no sidecar and no --path: figures are named without figure numbers, and the wheel limit "
-                  "drawn is the paper's 0.27778 m/s", file=sys.stderr)
-        for path in plot_run(run, args.out, fmt=args.format, path=args.path, dpi=args.dpi):
+        for path in plot_file(args.results, args.out, fmt=args.format, path=args.path, dpi=args.dpi, log=_say):
             print(path)
     except PlotError as exc:
         raise UsageError(str(exc)) from None
@@ -628,14 +548,11 @@ def _cmd_plot(args):
 
 
 def _cmd_animate(args):
-    from .animate import animate, check_options
-    from .outputs import results_file
+    from .animate import animate_file
     from .plots import PlotError
 
     try:
-        check_options(args.out, args.frames, args.fps, args.dpi)
-        out = results_file(args.out, create=False)
-        frames = animate(args.results, out, frames=args.frames, fps=args.fps, dpi=args.dpi)
+        out, frames = animate_file(args.results, args.out, frames=args.frames, fps=args.fps, dpi=args.dpi)
     except PlotError as exc:   # an AnimationError too
         raise UsageError(str(exc)) from None
     print(f"{out} ({frames} frames, {frames / args.fps:.1f} s at {args.fps} frames per second)")
@@ -643,69 +560,30 @@ def _cmd_animate(args):
 
 
 def _cmd_report(args):
-    from rover_models.trajectories import PATHS
-
-    from .report import REPORT_NAME, load_benchmark, run_report
-
-    from .outputs import output_folder
-    from .options import REPORT_OUT
+    from .report import make_report
 
     if args.workers is not None and args.workers < 1:
         raise UsageError(f"rover-cosim report: --workers {args.workers} is out of range: must be an integer >= 1")
-    if args.benchmark is not None:
-        load_benchmark(args.benchmark)   # a bad file is refused before the output folder is made
-    output_folder(args.out, parents=args.out == REPORT_OUT)
-    paths = [p for p in PATHS if p in (args.paths or PATHS)]
-    # run_report watches its own signals (it stops its workers, then raises the signal again here)
-    run_report(args.out, paths=paths, fmt=args.format, dpi=args.dpi, workers=args.workers,
-               log=lambda msg: print(msg, file=sys.stderr), benchmark=args.benchmark)
-    print(Path(args.out) / REPORT_NAME)
+    print(make_report(args.out, paths=args.paths, fmt=args.format, dpi=args.dpi, workers=args.workers,
+                      benchmark=args.benchmark, log=_say))
     return EXIT_OK
 
 
 def _cmd_benchmark(args):
-    from rover_models.trajectories import PATHS
-
-    from .benchmark import CONTROLLERS, DEFAULT_CACHE, DEFAULT_OUT, REPORT_NAME, command_line, run_benchmark
-    from .outputs import output_folder
-    from .scenario import scenario_named
+    from .benchmark import REPORT_NAME, make_benchmark
     from .sweep import SweepInterrupted
 
     if args.workers is not None and args.workers < 1:
         raise UsageError(f"rover-cosim benchmark: --workers {args.workers} is out of range: must be an integer >= 1")
-    scenarios = [scenario_named(name) for name in args.scenario] if args.scenario else None
-    controllers = args.controller or None
-    for name in controllers or ():
-        if name.endswith(".fmu"):
-            if not Path(name).is_file():
-                raise UsageError(f"rover-cosim benchmark: --controller {name}: no such FMU file")
-        elif name not in CONTROLLERS:
-            raise UsageError(f"rover-cosim benchmark: --controller {name!r} is unknown: must be one of "
-                             f"{', '.join(CONTROLLERS)}, or an FMU file (*.fmu)")
-    if controllers and len({Path(c).stem for c in controllers}) != len(controllers):
-        raise UsageError(f"rover-cosim benchmark: --controller {','.join(controllers)}: two controllers with the "
-                         f"same name")
-    if args.out.resolve() == args.cache.resolve():
-        raise UsageError(f"rover-cosim benchmark: --out and --cache are both {args.out}; give them different folders")
-    for name in controllers or ():
-        if name.endswith(".fmu"):
-            _guard({"controller": Path(name)}, args)
-    out = output_folder(args.out, parents=args.out == DEFAULT_OUT)
-    cache = output_folder(args.cache, option="--cache", parents=args.cache == DEFAULT_CACHE)
-    say = (lambda msg: print(msg, file=sys.stderr))
-    kwargs = {"controllers": controllers} if controllers else {}
     try:
-        results = run_benchmark(out, cache, paths=args.path or tuple(PATHS), scenarios=scenarios,
-                                command=command_line(out=args.out, scenarios=args.scenario,
-                                                     controllers=args.controller, paths=args.path,
-                                                     stop_time=args.stop_time, fmt=args.format, dpi=args.dpi),
-                                workers=args.workers, dask=args.dask, stop_time=args.stop_time, fmt=args.format,
-                                dpi=args.dpi, timeout=args.timeout, stop_signals=_STOP.get("signals"), log=say,
-                                **kwargs)
+        report, results = make_benchmark(args.out, args.cache, paths=args.path, scenarios=args.scenario,
+                                         controllers=args.controller, stop_time=args.stop_time, workers=args.workers,
+                                         dask=args.dask, timeout=args.timeout, fmt=args.format, dpi=args.dpi,
+                                         stop_signals=_STOP.get("signals"), log=_say)
     except SweepInterrupted as exc:
         from .signals import exit_status
 
-        print(f"rover-cosim: {exc}; {out}/ was not written", file=sys.stderr)
+        print(f"rover-cosim: {exc}; {args.out}/ was not written", file=sys.stderr)
         return exit_status(exc.signum)
     for name, ranks in results["rankings"].items():
         order = ", ".join(r["controller"] for r in ranks)
@@ -714,12 +592,12 @@ def _cmd_benchmark(args):
     if failed:
         print(f"note: {len(failed)} of {len(results['cases'])} runs failed; {REPORT_NAME} lists them with the "
               f"reasons", file=sys.stderr)
-    print(out / REPORT_NAME)
+    print(report)
     return EXIT_OK
 
 
 def _cmd_sweep(args):
-    from .sweep import SweepInterrupted, best_lines, parse_grid, plan, run_sweep
+    from .sweep import SweepInterrupted, best_lines, parse_grid, sweep_grid
 
     if args.workers is not None and args.workers < 1:
         raise UsageError(f"rover-cosim sweep: --workers {args.workers} is out of range: must be an integer >= 1")
@@ -729,34 +607,18 @@ def _cmd_sweep(args):
         if key in grid:
             raise UsageError(f"rover-cosim sweep: --grid {key} is given twice; give all its values in one --grid")
         grid[key] = values
-    from .outputs import output_folder
-
-    output_folder(args.out, create=False)   # made by run_sweep, once the plan holds
-    _guard({"controller": args.controller, "plant": args.plant}, args)
-    base = _config_from(args)
-    kwargs = {"max_cases": args.max_cases} if args.max_cases is not None else {}
-    sweep_plan = plan(base, args.path, grid, log=lambda msg: print(msg, file=sys.stderr), **kwargs)
-    where = f"Dask {args.dask}" if args.dask else f"{args.workers or len(os.sched_getaffinity(0))} local workers"
-    if sys.stderr.isatty():   # chatter for people; a script sees only the outcome
-        n = len(sweep_plan.points)
-        print(f"{n} case{'s' if n != 1 else ''} ({' x '.join(str(len(v)) for v in [args.path, *grid.values()])}) "
-              f"on {where}, into {args.out}/", file=sys.stderr)
     try:
-        result = run_sweep(sweep_plan, args.out, workers=args.workers, dask=args.dask,
-                           keep_results=args.keep_results, timeout=args.timeout, stop_signals=_STOP.get("signals"),
-                           log=lambda msg: print(msg, file=sys.stderr))
-        code = EXIT_OK
+        outcome = sweep_grid(_config_from(args), args.path, grid, args.out, workers=args.workers, dask=args.dask,
+                             keep_results=args.keep_results, timeout=args.timeout, max_cases=args.max_cases,
+                             plots=not args.no_plots, stop_signals=_STOP.get("signals"), log=_say,
+                             announce=sys.stderr.isatty())   # chatter for people; a script sees only the outcome
+        result, pngs, code = outcome.summary, outcome.plots, EXIT_OK
     except SweepInterrupted as exc:
         from .signals import exit_status
 
-        result = exc.summary
+        result, pngs = exc.summary, []
         print(f"rover-cosim: {exc}", file=sys.stderr)
         code = exit_status(exc.signum)
-    if not args.no_plots and code == EXIT_OK:
-        from .sweep_plots import plot_summary
-        pngs = plot_summary(result.rows, sweep_plan, args.out)
-    else:
-        pngs = []
     print(f"{len(result.rows)} case{'s' if len(result.rows) != 1 else ''}: {result.computed} run, {result.cached} from the cache, "
           f"{len(result.failed)} failed")
     for line in best_lines(result.rows, grid):

@@ -382,3 +382,74 @@ def export(case, fmt, out, trajectory_fmu=None):
     with tempfile.TemporaryDirectory(prefix="rover_cosim_export_") as build_dir:
         spec = system_for(case, trajectory_fmu, build_dir=build_dir)
         return write_osp(spec, out) if fmt == "osp" else write_ssp(spec, out)
+
+
+def export_case(config, fmt, out, trajectory_fmu=None, log=None):
+    """Write the Figure 3 run ``config`` describes as ``rover-cosim export`` does: checked, then written.
+
+    In this order: the configuration must be one the files can describe (Jacobi,
+    no output interval); ``out`` must suit ``fmt`` (a folder for 'osp', a
+    FILE.ssp for 'ssp'), and is checked without being made; the FMUs given are
+    checked against their roles and stepped 1 s in the Figure 3 loop
+    (:func:`rover_cosim.run_command.guard_parts`); the case is prepared; a note
+    on a ``--guidance`` that reaches no parameter goes to ``log``; then the
+    system is written (:func:`export`).
+
+    Parameters
+    ----------
+    config : rover_cosim.scenario.RunConfig
+        Its ``algorithm`` must be "jacobi" and its ``output_interval`` None.
+    fmt : {"osp", "ssp"}
+    out : path
+        The folder (osp) or the .ssp file (ssp) to write.
+    trajectory_fmu : path, optional
+        The trajectory source FMU (default: build/fmus/TrajectorySource.fmu, built if missing).
+    log : callable, optional
+        ``log(line)`` for the notes, one line each.
+
+    Returns
+    -------
+    (pathlib.Path, rover_cosim.scenario.Case)
+        The path written, and the case it describes.
+
+    Raises
+    ------
+    rover_cosim.errors.ConfigError
+        A configuration neither format can describe, or that cannot be prepared.
+    rover_cosim.errors.OutputPathError
+        ``out`` does not suit ``fmt``, or cannot be written.
+    rover_cosim.errors.FMUError
+        An FMU the contract policy refuses for an export.
+    """
+    from .errors import OutputPathError
+    from .outputs import output_folder, results_file
+    from .run_command import guard_parts, instance_sets
+    from .run_notes import note_unused_guidance
+    from .scenario import prepare
+
+    if config.algorithm != "jacobi":
+        raise ConfigError(f"rover-cosim export: --algorithm {config.algorithm} cannot be written: OSP and SSP "
+                          f"describe a fixed-step Jacobi co-simulation (libcosim's fixedStep, OMSimulator's oms-ma); "
+                          f"omit --algorithm, or give jacobi")
+    if config.output_interval is not None:
+        raise ConfigError("rover-cosim export: --output-interval cannot be written: neither OSP nor SSP has a place "
+                          "for it (the tool that runs the file chooses what it records); omit it")
+    out = Path(out)
+    if fmt == "osp" and out.suffix != ".ssp":
+        output_folder(out, create=False)
+    elif fmt == "ssp" and out.suffix == ".ssp":
+        results_file(out, sidecar=False, create=False)
+    if fmt == "osp" and out.suffix == ".ssp":
+        raise OutputPathError(f"rover-cosim export: --out {out}: --format osp writes a folder, and this name ends in "
+                              f".ssp; give a folder name, or --format ssp for an SSP archive")
+    if fmt == "ssp" and out.suffix != ".ssp":
+        raise OutputPathError(f"rover-cosim export: --out {out} must be a FILE.ssp for --format ssp")
+    if fmt == "osp" and out.exists() and not out.is_dir():
+        raise OutputPathError(f"rover-cosim export: --out {out} must be a folder for --format osp")
+    guard_parts({"controller": config.controller, "plant": config.plant, "trajectory": trajectory_fmu},
+                algorithm=config.algorithm, export=True, parameters=instance_sets(config.sets), log=log)
+    case = prepare(config, log=log)
+    note = note_unused_guidance(case)
+    if note is not None and log is not None:
+        log(note)
+    return export(case, fmt, out, trajectory_fmu=trajectory_fmu), case

@@ -801,3 +801,46 @@ def plot_reference(run, reference, out, fmt="png", dpi=DEFAULT_DPI, floor=1e-17)
         _save(fig, out, fmt, dpi)
         plt.close(fig)
     return Path(out)
+
+
+#: Said when a run has no sidecar and no path is given (the figures cannot be numbered).
+NO_SIDECAR = ("note: no sidecar and no --path: figures are named without figure numbers, and the wheel limit drawn is "
+              "the paper's 0.27778 m/s")
+
+
+def plot_file(results, out_dir, fmt="png", path=None, dpi=DEFAULT_DPI, log=None):
+    """Draw the figures of the results file ``results`` into ``out_dir``, as ``rover-cosim plot`` does.
+
+    In this order: ``out_dir`` is checked (made only when the figures are
+    written); the results are read (:meth:`Run.from_csv`, with the sidecar
+    beside them); without a sidecar and a ``path``, :data:`NO_SIDECAR` goes to
+    ``log``; then the figures are drawn (:func:`plot_run`).
+
+    Parameters
+    ----------
+    results : path
+        A CSV written by ``rover-cosim run --out``.
+    out_dir : path
+    fmt, path, dpi
+        As for :func:`plot_run`.
+    log : callable, optional
+        ``log(line)`` for the note.
+
+    Returns
+    -------
+    list of Path : the files written, as :func:`plot_run` returns them.
+
+    Raises
+    ------
+    PlotError
+        Results that cannot be drawn, or an option out of range.
+    rover_cosim.errors.OutputPathError
+        ``out_dir`` cannot be made or written.
+    """
+    from .outputs import output_folder
+
+    output_folder(out_dir, create=False)
+    run = Run.from_csv(results)
+    if not run.metadata and path is None and log is not None:
+        log(NO_SIDECAR)
+    return plot_run(run, out_dir, fmt=fmt, path=path, dpi=dpi)

@@ -424,6 +424,46 @@ def run_report(out_dir=DEFAULT_OUT, paths=tuple(PATHS), fmt="png", dpi=plots.DEF
     return _run_parallel(tasks, workers, take, finish)
 
 
+def make_report(out_dir=DEFAULT_OUT, paths=None, fmt="png", dpi=plots.DEFAULT_DPI, workers=None, benchmark=None,
+                log=None):
+    """Write the reproduction report as ``rover-cosim report`` does: the inputs checked, then :func:`run_report`.
+
+    In this order: a ``benchmark`` file given is read (a bad one is refused
+    before anything is made); ``out_dir`` is made, with its parents; then every
+    case of ``paths`` runs, in the order I, II, III whatever the order given.
+    :func:`run_report` watches its own signals: it stops its workers, then
+    raises the signal again here.
+
+    Parameters
+    ----------
+    out_dir : path
+    paths : list of str, optional
+        Some of I, II, III (default: all).
+    fmt, dpi, workers, benchmark, log
+        As for :func:`run_report`.
+
+    Returns
+    -------
+    pathlib.Path
+        The REPRODUCTION.md written.
+
+    Raises
+    ------
+    rover_cosim.errors.ConfigError
+        A ``benchmark`` file that is missing or cannot be quoted.
+    rover_cosim.errors.OutputPathError
+        ``out_dir`` cannot be made or written.
+    """
+    from .outputs import output_folder
+
+    if benchmark is not None:
+        load_benchmark(benchmark)   # a bad file is refused before the output folder is made
+    output_folder(out_dir, parents=Path(out_dir) == REPORT_OUT)
+    paths = [p for p in PATHS if p in (paths or PATHS)]
+    run_report(out_dir, paths=paths, fmt=fmt, dpi=dpi, workers=workers, log=log, benchmark=benchmark)
+    return Path(out_dir) / REPORT_NAME
+
+
 def _case_task(case, key, fmt, dpi):
     """Run, measure and draw one case (in whatever process); return its row, parameters and figure files.
 

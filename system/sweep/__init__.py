@@ -35,7 +35,8 @@ The package is split by concern; every name below is importable from
 * :mod:`~rover_cosim.sweep.summary`: rows, summary.csv, the best case;
 * :mod:`~rover_cosim.sweep.progress`: the progress line;
 * :mod:`~rover_cosim.sweep.lock`: the folder lock;
-* :mod:`~rover_cosim.sweep.run`: :func:`run_sweep`, which puts them together.
+* :mod:`~rover_cosim.sweep.run`: :func:`run_sweep`, which puts them together, and :func:`sweep_grid`, the
+  work of ``rover-cosim sweep`` (checks, plan, run, figures).
 """
 from .cache import (COUNT, FINITE, MAX_CACHE_ENTRY, NONNEGATIVE, POSITIVE, PROFILE, SWEEP_CACHE, CacheSchema, Check,
                     check_cache_entry, load_outcome, read_cache_entry)
@@ -46,7 +47,7 @@ from .plan import (CASE_COSTS, MAX_CASES, METRICS, STATUSES, TAIL, GridPoints, P
                    parse_grid, parse_paths, plan, plan_each)
 from .pool import run_tasks, task_error
 from .progress import Progress
-from .run import SweepInterrupted, run_sweep
+from .run import SweepInterrupted, SweepOutcome, run_sweep, sweep_grid
 from .summary import Summary, best, best_lines, read_summary, round_off_rows, write_summary
 
 __all__ = [
@@ -60,7 +61,8 @@ __all__ = [
     "MAX_CACHE_ENTRY", "Check", "NONNEGATIVE", "POSITIVE", "FINITE", "COUNT", "PROFILE", "CacheSchema",
     "SWEEP_CACHE", "check_cache_entry", "read_cache_entry", "load_outcome",
     # the sweep and what it writes
-    "run_sweep", "SweepInterrupted", "SweepLocked", "LOCK_NAME", "Summary", "write_summary", "read_summary",
+    "run_sweep", "sweep_grid", "SweepOutcome", "SweepInterrupted", "SweepLocked", "LOCK_NAME", "Summary",
+    "write_summary", "read_summary",
     "best", "best_lines", "round_off_rows", "Progress",
 ]
 # Used from outside the package too: _workers by rover_cosim.report, _fmu_store by the Dask tests.

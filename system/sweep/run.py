@@ -1,9 +1,11 @@
-"""Running a sweep: :func:`run_sweep` serves cached points, runs the rest on a backend, writes the summary."""
+"""Running a sweep: :func:`run_sweep` serves cached points, runs the rest on a backend, writes the summary;
+:func:`sweep_grid` is the work of ``rover-cosim sweep``: it checks, plans, runs and draws."""
 import contextlib
 import os
 import signal
 import threading
 from pathlib import Path
+from typing import NamedTuple
 
 from ..results import write_results
 from .cache import SWEEP_CACHE, _write_json, check_cache_entry
@@ -194,3 +196,82 @@ def _run_sweep(plan_, out_dir, cache_dir, results_dir, workers, dask, keep_resul
         raise SweepInterrupted(f"interrupted ({describe(signum)}): {len(s.rows)} of {len(plan_.points)} cases done "
                                f"and cached in {out_dir}; run the same command again to continue", s, signum)
     return summary()
+
+
+class SweepOutcome(NamedTuple):
+    """What :func:`sweep_grid` ran and wrote."""
+
+    #: Summary of every case (rows in grid order, summary.csv's path).
+    summary: Summary
+    #: The Plan that was run.
+    plan: object
+    #: The figures drawn (DIR/errors.png), or [] without plots.
+    plots: list
+
+
+def sweep_grid(base, paths, grid, out_dir, workers=None, dask=None, keep_results=False, timeout=None, max_cases=None,
+               plots=True, stop_signals=None, log=None, announce=False):
+    """Run a sweep as ``rover-cosim sweep`` does: checked, planned, run, summarised and drawn.
+
+    In this order: ``out_dir`` is checked (made once the plan holds); the FMUs
+    ``base`` names are checked against their roles
+    (:func:`rover_cosim.run_command.guard_parts`); the sweep is planned
+    (:func:`~rover_cosim.sweep.plan.plan`); with ``announce``, one line says how
+    many cases run where; the cases run (:func:`run_sweep`, which writes
+    ``out_dir/summary.csv`` and the cache); then ``out_dir/errors.png`` is drawn
+    (:func:`rover_cosim.sweep_plots.plot_summary`) unless ``plots`` is False.
+
+    Parameters
+    ----------
+    base : rover_cosim.scenario.RunConfig
+        What every case shares.
+    paths : list of str
+        Paths I, II, III or FILE.csv path tables.
+    grid : dict
+        ``{"INSTANCE.PARAM": [values]}``, swept as a cartesian product with ``paths``.
+    out_dir : path
+    workers, dask, keep_results, timeout
+        As for :func:`run_sweep`.
+    max_cases : int, optional
+        Refuse a sweep of more cases (default :data:`~rover_cosim.sweep.plan.MAX_CASES`).
+    plots : bool, optional
+        Draw the figures (not after a stop).
+    stop_signals : rover_cosim.signals.StopSignals, optional
+    log : callable, optional
+        ``log(line)``: notes and the progress of builds and checks.
+    announce : bool, optional
+        Log the number of cases and where they run, before they start.
+
+    Returns
+    -------
+    SweepOutcome
+
+    Raises
+    ------
+    SweepInterrupted
+        On a stop request, after writing the summary of the cases finished (no figures are drawn).
+    rover_cosim.errors.ConfigError, rover_cosim.errors.FMUError, rover_cosim.errors.OutputPathError
+        A sweep that cannot be run, before anything runs.
+    """
+    from ..outputs import output_folder
+    from ..run_command import guard_parts, instance_sets
+    from .plan import plan
+
+    output_folder(out_dir, create=False)   # made by run_sweep, once the plan holds
+    guard_parts({"controller": base.controller, "plant": base.plant}, algorithm=base.algorithm,
+                parameters=instance_sets(base.sets), log=log)
+    kwargs = {"max_cases": max_cases} if max_cases is not None else {}
+    sweep_plan = plan(base, paths, grid, log=log, **kwargs)
+    if announce and log is not None:
+        where = f"Dask {dask}" if dask else f"{workers or len(os.sched_getaffinity(0))} local workers"
+        n = len(sweep_plan.points)
+        log(f"{n} case{'s' if n != 1 else ''} ({' x '.join(str(len(v)) for v in [paths, *grid.values()])}) "
+            f"on {where}, into {out_dir}/")
+    result = run_sweep(sweep_plan, out_dir, workers=workers, dask=dask, keep_results=keep_results, timeout=timeout,
+                       stop_signals=stop_signals, log=log)
+    if plots:
+        from ..sweep_plots import plot_summary
+        pngs = plot_summary(result.rows, sweep_plan, out_dir)
+    else:
+        pngs = []
+    return SweepOutcome(result, sweep_plan, pngs)
