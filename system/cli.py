@@ -4,8 +4,6 @@ Every user error is one line on stderr and a non-zero exit: 2 for usage errors
 (bad options, bad files, bad parameters), 1 for a simulation that failed.
 """
 import argparse
-import codecs
-import contextlib
 import logging
 import math
 import os
@@ -695,46 +693,16 @@ def main(argv=None):
     """
     import signal
 
-    from .outputs import ClosedPipeGuard
+    from .outputs import ClosedPipeGuard, names_as_their_bytes
 
     default_hook = sys.unraisablehook
     sys.unraisablehook = _quiet_stop_in_finalizer(default_hook)
     try:
-        with ClosedPipeGuard() as guard, _names_as_their_bytes():
+        with ClosedPipeGuard() as guard, names_as_their_bytes():
             code = _main(argv)
     finally:
         sys.unraisablehook = default_hook
     return 128 + signal.SIGPIPE if guard.stdout_closed and code == EXIT_OK else code
-
-
-def _as_their_bytes(error):
-    """A codec error handler: a file name's undecodable byte (a surrogate U+DC80..U+DCFF, as Python decodes a
-    name the locale cannot) is written as that byte; any other character the stream cannot encode as \\u escapes."""
-    chars = error.object[error.start:error.end]
-    if isinstance(error, UnicodeEncodeError) and all(0xDC80 <= ord(c) <= 0xDCFF for c in chars):
-        return bytes(ord(c) - 0xDC00 for c in chars), error.end
-    return codecs.backslashreplace_errors(error)
-
-
-@contextlib.contextmanager
-def _names_as_their_bytes():
-    """stdout and stderr write a path the locale could not decode (LC_ALL=C, a folder named 'bé') as the bytes
-    it is named by, which the user's terminal shows as they typed it, instead of Python's '\\udcc3\\udca9'."""
-    codecs.register_error("rover_cosim.as_their_bytes", _as_their_bytes)
-    streams = [(s, s.errors) for s in (sys.stdout, sys.stderr) if hasattr(s, "reconfigure")]
-    for stream, _ in streams:
-        try:
-            stream.reconfigure(errors="rover_cosim.as_their_bytes")
-        except (ValueError, OSError):   # closed, or not a text stream of ours to change
-            pass
-    try:
-        yield
-    finally:
-        for stream, errors in streams:
-            try:
-                stream.reconfigure(errors=errors)
-            except (ValueError, OSError):
-                pass
 
 
 def _quiet_stop_in_finalizer(default):

@@ -37,7 +37,13 @@ assume that another user can write into an output folder):
 
 A run's results (``run --out FILE.csv``) are two files written as one:
 :class:`ResultFiles`.
+
+The streams the command line prints on: :class:`ClosedPipeGuard` (a reader of
+stdout that went away) and :func:`names_as_their_bytes` (a path the locale cannot
+decode, printed as the bytes it is named by).
 """
+import codecs
+import contextlib
 import errno
 import json
 import os
@@ -726,3 +732,38 @@ class ClosedPipeGuard:
             for name, stream in self._saved.items():
                 setattr(sys, name, stream)
         return False
+
+
+# -- names on the terminal as they were typed ---------------------------------------------
+
+
+def _as_their_bytes(error):
+    """A codec error handler: a file name's undecodable byte (a surrogate U+DC80..U+DCFF, as Python decodes a
+    name the locale cannot) is written as that byte; any other character the stream cannot encode as \\u escapes."""
+    chars = error.object[error.start:error.end]
+    if isinstance(error, UnicodeEncodeError) and all(0xDC80 <= ord(c) <= 0xDCFF for c in chars):
+        return bytes(ord(c) - 0xDC00 for c in chars), error.end
+    return codecs.backslashreplace_errors(error)
+
+
+@contextlib.contextmanager
+def names_as_their_bytes():
+    """stdout and stderr write a path the locale could not decode (LC_ALL=C, a folder named 'bé') as the bytes
+    it is named by, which the user's terminal shows as they typed it, instead of Python's '\\udcc3\\udca9'."""
+    import sys
+
+    codecs.register_error("rover_cosim.as_their_bytes", _as_their_bytes)
+    streams = [(s, s.errors) for s in (sys.stdout, sys.stderr) if hasattr(s, "reconfigure")]
+    for stream, _ in streams:
+        try:
+            stream.reconfigure(errors="rover_cosim.as_their_bytes")
+        except (ValueError, OSError):   # closed, or not a text stream of ours to change
+            pass
+    try:
+        yield
+    finally:
+        for stream, errors in streams:
+            try:
+                stream.reconfigure(errors=errors)
+            except (ValueError, OSError):
+                pass
