@@ -476,10 +476,10 @@ def _report_outcome(args, outcome, code):
 def _cmd_run(args):
     if args.system is not None:
         return _cmd_run_system(args)
-    from .run_command import run_case
+    from .run_command import run_config
     from .run_notes import note_saturation, summary
 
-    case, outcome = run_case(_config_from(args), out=args.out, timeout=args.timeout, progress=True,
+    case, outcome = run_config(_config_from(args), out=args.out, timeout=args.timeout, progress=True,
                              stop_signals=_STOP.get("signals"), log=_say, on_outcome=_written(args))
     code = _exit_status(outcome)
     print(summary(case, outcome.metrics, outcome.result))

@@ -7,7 +7,7 @@ said about it.  A run that failed, timed out or was interrupted still returns wh
 computed.  Nothing here prints: notes go to ``log``, and the command line says what the
 outcome holds.
 
-:func:`run_case` runs one Figure 3 case (``rover-cosim run``), :func:`run_ssp` an SSP
+:func:`run_config` runs one Figure 3 case (``rover-cosim run``), :func:`run_ssp` an SSP
 file (``rover-cosim run --system``); both check the results file, then the FMUs they
 were given (:func:`guard_parts`), before anything runs.
 """
@@ -17,7 +17,7 @@ from typing import NamedTuple
 
 
 class CaseOutcome(NamedTuple):
-    """What :func:`run_case` ran and what it left."""
+    """What :func:`run_config` ran and what it left."""
 
     #: rover_cosim.scenario.Case, the resolved configuration that ran.
     case: object
@@ -142,7 +142,7 @@ def _ended(outcome, on_outcome):
     return outcome
 
 
-def run_case(config, out=None, timeout=None, progress=False, stop_signals=None, log=None, on_outcome=None):
+def run_config(config, out=None, timeout=None, progress=False, stop_signals=None, log=None, on_outcome=None):
     """Run one Figure 3 case as ``rover-cosim run`` does: checked, supervised, its results kept.
 
     In this order: ``out`` is checked (its folder is made only when the run
@@ -225,7 +225,7 @@ def run_ssp(system, out=None, step=None, stop_time=None, output_interval=None, a
     sets : dict, optional
         instance -> {parameter: value}, over the file's bindings.
     timeout, progress, stop_signals, log, on_outcome
-        As for :func:`run_case` (``on_outcome`` is called before the unpacked
+        As for :func:`run_config` (``on_outcome`` is called before the unpacked
         FMUs are removed).
 
     Returns

@@ -13,7 +13,7 @@ from rover_cosim.benchmark import make_benchmark
 from rover_cosim.cli import main
 from rover_cosim.errors import ConfigError, OutputPathError
 from rover_cosim.export import export_case
-from rover_cosim.run_command import run_case, run_ssp
+from rover_cosim.run_command import run_config, run_ssp
 from rover_cosim.scenario import RunConfig
 from rover_cosim.sweep import sweep_grid
 
@@ -37,11 +37,11 @@ def _rows(path, drop=()):
         return [{k: v for k, v in row.items() if k not in drop} for row in csv.DictReader(f)]
 
 
-def test_run_case_writes_what_rover_cosim_run_writes_and_prints_nothing(fmu_dir, tmp_path, capsys):
+def test_run_config_writes_what_rover_cosim_run_writes_and_prints_nothing(fmu_dir, tmp_path, capsys):
     notes = []
-    case, outcome = run_case(_config(fmu_dir, sets={"controller.tau": 0.2}), out=tmp_path / "api" / "r.csv",
+    case, outcome = run_config(_config(fmu_dir, sets={"controller.tau": 0.2}), out=tmp_path / "api" / "r.csv",
                              log=notes.append)
-    assert capsys.readouterr() == ("", ""), "run_case printed"
+    assert capsys.readouterr() == ("", ""), "run_config printed"
     assert outcome.failure is None and outcome.result.status == "complete", outcome.result.reason
     assert outcome.written == tmp_path / "api" / "r.csv"
     assert case.parameters["controller"]["tau"] == 0.2, case.parameters["controller"]
@@ -52,14 +52,14 @@ def test_run_case_writes_what_rover_cosim_run_writes_and_prints_nothing(fmu_dir,
     assert api["metrics"] == cli["metrics"], (api["metrics"], cli["metrics"])
 
 
-def test_run_case_raises_where_the_command_prints_one_line(fmu_dir, tmp_path, capsys):
+def test_run_config_raises_where_the_command_prints_one_line(fmu_dir, tmp_path, capsys):
     (tmp_path / "folder.csv").mkdir()
     with pytest.raises(OutputPathError, match=r"^--out .*folder\.csv: .* exists and is a folder"):
-        run_case(_config(fmu_dir), out=tmp_path / "folder.csv")
+        run_config(_config(fmu_dir), out=tmp_path / "folder.csv")
     table = tmp_path / "path.csv"
     table.write_text("time,x_d,y_d\n0,0,0\n1,1,0\n2,2,0\n")
     with pytest.raises(OutputPathError, match="is the path table given by --path"):
-        run_case(_config(fmu_dir, path=str(table)), out=table)
+        run_config(_config(fmu_dir, path=str(table)), out=table)
     assert capsys.readouterr() == ("", ""), "an error was printed as well as raised"
 
 
