@@ -433,6 +433,13 @@ def _note(text):
         _say(text)
 
 
+def _check_workers(args):
+    """--workers of report, benchmark and sweep: a whole number >= 1 (checked before anything runs)."""
+    if args.workers is not None and args.workers < 1:
+        raise UsageError(f"rover-cosim {args.command}: --workers {args.workers} is out of range: must be an integer "
+                         f">= 1")
+
+
 def _exit_status(outcome):
     """The exit status of a run (a rover_cosim.run_command.RunOutcome): 1 failed, 128 + the signal that stopped it."""
     from .signals import exit_status
@@ -480,7 +487,7 @@ def _cmd_run(args):
     from .run_notes import note_saturation, summary
 
     case, outcome = run_config(_config_from(args), out=args.out, timeout=args.timeout, progress=True,
-                             stop_signals=_STOP.get("signals"), log=_say, on_outcome=_written(args))
+                               stop_signals=_STOP.get("signals"), log=_say, on_outcome=_written(args))
     code = _exit_status(outcome)
     print(summary(case, outcome.metrics, outcome.result))
     _note(note_saturation(case, outcome.metrics))
@@ -529,7 +536,7 @@ def _cmd_export(args):
 def _cmd_check(args):
     from .contract import check_fmu, report_lines
 
-    result = check_fmu(args.fmu, args.role, log=lambda msg: print(msg, file=sys.stderr))
+    result = check_fmu(args.fmu, args.role, log=_say)
     print("\n".join(report_lines(args.fmu, result)))
     return EXIT_OK if result.conforms else EXIT_FAILED
 
@@ -560,8 +567,7 @@ def _cmd_animate(args):
 def _cmd_report(args):
     from .report import make_report
 
-    if args.workers is not None and args.workers < 1:
-        raise UsageError(f"rover-cosim report: --workers {args.workers} is out of range: must be an integer >= 1")
+    _check_workers(args)
     print(make_report(args.out, paths=args.paths, fmt=args.format, dpi=args.dpi, workers=args.workers,
                       benchmark=args.benchmark, log=_say))
     return EXIT_OK
@@ -571,8 +577,7 @@ def _cmd_benchmark(args):
     from .benchmark import REPORT_NAME, make_benchmark
     from .sweep import SweepInterrupted
 
-    if args.workers is not None and args.workers < 1:
-        raise UsageError(f"rover-cosim benchmark: --workers {args.workers} is out of range: must be an integer >= 1")
+    _check_workers(args)
     try:
         report, results = make_benchmark(args.out, args.cache, paths=args.path, scenarios=args.scenario,
                                          controllers=args.controller, stop_time=args.stop_time, workers=args.workers,
@@ -597,8 +602,7 @@ def _cmd_benchmark(args):
 def _cmd_sweep(args):
     from .sweep import SweepInterrupted, best_lines, parse_grid, sweep_grid
 
-    if args.workers is not None and args.workers < 1:
-        raise UsageError(f"rover-cosim sweep: --workers {args.workers} is out of range: must be an integer >= 1")
+    _check_workers(args)
     grid = {}
     for text in args.grid:
         key, values = parse_grid(text)
