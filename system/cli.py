@@ -1,5 +1,12 @@
 """rover-cosim command line: argument parsing and messages only.
 
+Each command's work is a function of the module that owns it (run:
+rover_cosim.run_command.run_config and run_ssp; export: rover_cosim.export.export_case;
+sweep: rover_cosim.sweep.sweep_grid; report: rover_cosim.report.make_report; benchmark:
+rover_cosim.benchmark.make_benchmark; build: rover_cosim.build_command.build; plot,
+animate: rover_cosim.plots.plot_file, rover_cosim.animate.animate_file); here the options
+become their arguments, and what they return or raise becomes lines and an exit status.
+
 Every user error is one line on stderr and a non-zero exit: 2 for usage errors
 (bad options, bad files, bad parameters), 1 for a simulation that failed.
 """
