@@ -9,7 +9,14 @@ Checks what only a long run shows and prints a table:
 
     python benchmarks/long_run.py [--laps 1000] [--output-interval 1.0]
 
-1000 laps are 5.4e7 communication steps: about 20 minutes on this machine.
+1000 laps (the default) are 5.4e7 communication steps.  ``--laps 100`` (5.4e6 steps, and
+5.4e5 for the run of a tenth of the laps) took 619 s wall and 226 s of CPU, the build of
+the FMUs included, on this project's 2-core x86_64 VM, shared, at load 6.1 rising to 6.6
+(``uptime``; 2026-12-17 19:22 UTC), where the floor of
+``python benchmarks/bench_step.py --floor`` was 30.5 us CPU and 77.1 us wall per step
+before, 24.5 us CPU and 74.4 us wall after.  The time grows with the steps (that run's
+100 laps took 557 s wall, its 10 laps 53 s), so the default takes about ten times as long
+as ``--laps 100``: some 35 minutes of CPU here (an estimate; the 1000 laps were not timed).
 """
 import argparse
 import json
