@@ -128,7 +128,10 @@ NOT_RUN = {
 #: Directives for the commands of generated documents, {document: {command: directives}}.
 GENERATED_MARKS = {
     "docs/reproduction/REPRODUCTION.md": {
-        # the generator: 12-45 s, and it rewrites the report, which must come out byte-identical
+        # the generator, and it rewrites the report, which must come out byte-identical; `/usr/bin/time
+        # rover-cosim report --out DIR` took 185 s wall and 69.4 s of CPU on the 2-core x86_64 VM, shared, at
+        # load 6.1 rising to 7.5 (2026-12-17 19:33 UTC), where the floor of `python benchmarks/bench_step.py
+        # --floor` was 24.6 us CPU and 47.1 us wall per step before, 24.8 us CPU and 58.5 us wall after
         "rover-cosim report": "slow",
         # one lap each at the auto time scale (the README's results table runs the same three)
         "rover-cosim run --path I --guidance tracking --time-scale auto": "slow",
