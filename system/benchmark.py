@@ -474,7 +474,43 @@ def mechanism_facts(plan_, monitor=MONITOR):
         out["sliding_mode_hold"] = {"along_track_floor_m": sliding["k_x"] / sliding["lambda_x"],
                                     "heading_floor_rad": sliding["k_theta"] / sliding["lambda_theta"],
                                     "time_constant_s": sliding["phi_x"] / sliding["k_x"] if sliding["k_x"] else None}
+    out.update(_motor_speedup_facts(plan_, gains, settle))
     return out
+
+
+def _motor_speedup_facts(plan_, gains, settle):
+    """{"motor_speedup": {controller: {path: rover_cosim.mechanisms.motors.motor_speedup}}}: on the motors (the
+    scenario dynamic), what the holds as a disturbance predict for each retuned variant against the published
+    gains, on the paths where a track reverses; {} without the scenario or a retuned variant."""
+    from rover_models import dynamics
+
+    from .mechanisms.motors import hold_pulses, motor_speedup
+    from .rover5 import poles
+
+    out = {}
+    points = _cases_of(plan_, "dynamic")
+    for point in points:
+        label = point.coords["controller"]
+        base = label[:-len(RETUNED)] if label.endswith(RETUNED) else None
+        if base not in gains:
+            continue
+        law, names = MECHANISM_LAWS[base]
+        case = point.case
+        plant = case.parameters["plant"]
+        p = {k: plant.get(k, v) for k, v in dynamics.DEFAULTS.items()}
+        if p["chi"] != 1.0 or not hold_pulses(case.trajectory, p):
+            continue
+        retuned = {**gains[base], **{n: case.parameters["controller"][n] for n in names}}
+        alpha = None
+        if law != "integral":
+            alpha = max(abs(z) for z in poles(base, retuned)) / max(abs(z) for z in poles(base, gains[base]))
+        found = motor_speedup(case.trajectory, case.time_scale, law, gains[base], retuned, p, settle, alpha)
+        if found is not None:
+            if law == "integral":
+                found.update(omega_n_published=gains[base]["omega_n"], omega_n_retuned=retuned["omega_n"],
+                             k_p=retuned["k_p"])
+            out.setdefault(base, {})[point.coords["path"]] = found
+    return {"motor_speedup": out} if out else {}
 
 
 def _is_circle(trajectory, samples=64):

@@ -15,7 +15,7 @@ from . import mechanisms
 from .benchmark import COMMAND, MECHANISM_LAWS, RETUNED, ROUND_OFF_M, cases_for, scenario_entry, short_name
 from .rover5 import PUBLISHED
 from .scenario import RunConfig
-from .templating import SMALLEST_SHARE_SHOWN, share
+from .templating import SMALLEST_SHARE_SHOWN, share, times_all
 
 #: Two values within this factor of each other are "about the same" in the sentences.
 SAME = 1.1
@@ -580,10 +580,70 @@ def rover5_findings(results, scenario):
         here, ref = _worst_settled(results, scenario, label), _worst_settled(results, scenario, base)
         if here is not None and ref:
             f["retuned_ratios"].append({"controller": base, "ratio": here / ref})
+    f["speedup"] = _motor_speedup(results, f["retuned_ratios"]) if motors and not odometry and chi == 1.0 else None
     rule = facts.get("rule", {})
     f["odometry_rule"] = rule if retuned and odometry and rule.get("omega_star_with_odometry_rad_s") is not None \
         else None
     return f
+
+
+#: The retuned-over-published ratio the holds as a disturbance predict (rover_cosim.mechanisms.motors) "agrees" with
+#: the measured one within this relative difference: the model holds each track for R2's time at the path's own
+#: rate, where the loop frees it sooner (tests/test_mechanisms_dynamic.py checks it against runs at another alpha).
+MOTOR_SPEEDUP_AGREE = 0.2
+
+
+def _worst_of(by_path, key):
+    values = [f[key] for f in by_path.values()]
+    return max(values) if values else None
+
+
+def _motor_speedup(results, measured):
+    """Why the retuned gains cut the error on the motors, or not: per controller, the ratio
+    :func:`rover_cosim.mechanisms.motors.motor_speedup` predicts (the worst path's, as measured: each gains' largest
+    settled RMS over the paths) beside the measured one (``measured``: the ``retuned_ratios``), alpha and the
+    exponents k = -ln(ratio)/ln(alpha); the integral controller apart (its k_p, its omega_n published and
+    retuned).  None without the facts."""
+    facts = (results.get("mechanisms") or {}).get("motor_speedup")
+    if not facts:
+        return None
+    seen = {r["controller"]: r["ratio"] for r in measured}
+    laws, integral = [], None
+    for base, by_path in facts.items():
+        if base not in seen:
+            continue
+        predicted = _worst_of(by_path, "retuned_m") / _worst_of(by_path, "published_m")
+        any_path = next(iter(by_path.values()))
+        row = {"controller": base, "predicted": predicted, "measured": seen[base],
+               "off": abs(seen[base] / predicted - 1.0), "paths": sorted(by_path)}
+        if any_path["alpha"] is None:
+            integral = {**row, "k_p": any_path["k_p"], "omega_n_published": any_path["omega_n_published"],
+                        "omega_n_retuned": any_path["omega_n_retuned"]}
+            continue
+        alpha = any_path["alpha"]
+        row.update(alpha=alpha, k_predicted=-math.log(predicted) / math.log(alpha),
+                   k_measured=-math.log(seen[base]) / math.log(alpha))
+        row["agree"] = row["off"] <= MOTOR_SPEEDUP_AGREE
+        laws.append(row)
+    if not laws and integral is None:
+        return None
+    laws.sort(key=lambda r: results["controllers"].index(r["controller"]))
+    reversals = max((len(f["reversals"]) for f in results.get("rover5", {}).get("paths", {}).values()), default=0)
+    for r in laws:
+        # a retuned variant held more often than the paths reverse a track: the model holds each track once there
+        holds = _holds_of(results, r["controller"] + RETUNED)
+        r["held_more"] = {"holds": holds, "reversals": reversals} if holds and holds > reversals else None
+    texts = {key: iter(times_all([r[key] for r in laws] + ([integral[key]] if integral else [])))
+             for key in ("predicted", "measured")}
+    for r in laws + ([integral] if integral else []):
+        r.update(predicted_text=next(texts["predicted"]), measured_text=next(texts["measured"]))
+    return {"laws": laws, "integral": integral, "within": MOTOR_SPEEDUP_AGREE,
+            "agreeing": [r for r in laws if r["agree"]], "disagreeing": [r for r in laws if not r["agree"]]}
+
+
+def _holds_of(results, label):
+    """The most holds a lap ``label`` has in the scenario dynamic, over the paths."""
+    return max((c["motors"]["holds"] for c in cases_for(results, "dynamic", label) if "motors" in c), default=None)
 
 
 def _motor_facts(results, scenario, done, facts):
@@ -776,7 +836,13 @@ def rover5_section_facts(results):
         here, ref = _worst_settled(results, "dynamic", label), _worst_settled(results, "dynamic", integral)
         if here is not None and ref:
             out["dynamic"] = {"published_m": ref, "retuned_m": here, "ratio": here / ref,
-                              "friction_limited": here / ref > 1.0 / SAME}
+                              "friction_limited": here / ref > 1.0 / SAME, "lag_only": None}
+            # without the friction (rover_cosim.mechanisms.motors, friction=False): the tracks' lag alone
+            by_path = (results.get("mechanisms") or {}).get("motor_speedup", {}).get(integral)
+            if by_path:
+                lag = _worst_of(by_path, "lag_only_m")
+                out["dynamic"]["lag_only"] = {"predicted_m": lag, "ratio": lag / _worst_of(by_path, "published_m"),
+                                              "within": AGREE, "k_p": next(iter(by_path.values()))["k_p"]}
     return out
 
 

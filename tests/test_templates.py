@@ -63,6 +63,8 @@ ALLOWED = {
         (r"1 − √\(H/A\)", "the formula of rover_cosim.mechanisms.held_pose: the share of a held pose's steps at the limit"),
         (r"only 1/|1/s", "1/χ of each turn; the unit 1/s"),
         (r"atan\(k_y e_y\) = 0|T_m = 1", "the sliding surface held at 0; the kinematic plant's unit motor"),
+        (r"k = 1 along the track and 2 across it",
+         "the homogeneity exponents of the laws' disturbance-to-error transfer (rover_cosim.mechanisms.motors)"),
         (r"; 0 when e never|gain k < 1", "the definitions: the tube time is 0 for a run that never leaves it; k < 1"),
         # facts of the code and of the tests, stated as text
         (r"`anti_windup = 1`", "the sliding-mode FMU's parameter value for conditional integration (the old rule)"),
