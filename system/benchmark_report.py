@@ -638,7 +638,8 @@ def _motor_speedup(results, measured):
     for r in laws + ([integral] if integral else []):
         r.update(predicted_text=next(texts["predicted"]), measured_text=next(texts["measured"]))
     return {"laws": laws, "integral": integral, "within": MOTOR_SPEEDUP_AGREE,
-            "agreeing": [r for r in laws if r["agree"]], "disagreeing": [r for r in laws if not r["agree"]]}
+            "agreeing": [r for r in laws if r["agree"]], "disagreeing": [r for r in laws if not r["agree"]],
+            "disagreeing_several": sum(not r["agree"] for r in laws) > 1}
 
 
 def _holds_of(results, label):
