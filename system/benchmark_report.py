@@ -842,8 +842,9 @@ def rover5_section_facts(results):
             by_path = (results.get("mechanisms") or {}).get("motor_speedup", {}).get(integral)
             if by_path:
                 lag = _worst_of(by_path, "lag_only_m")
-                out["dynamic"]["lag_only"] = {"predicted_m": lag, "ratio": lag / _worst_of(by_path, "published_m"),
-                                              "within": AGREE, "k_p": next(iter(by_path.values()))["k_p"]}
+                # the friction-free error (M2) predicts, against the error measured with the friction
+                out["dynamic"]["lag_only"] = {"predicted_m": lag, "ratio": lag / ref, "within": AGREE,
+                                              "k_p": next(iter(by_path.values()))["k_p"]}
     return out
 
 

@@ -55,7 +55,7 @@ SLOW = (
     "tests/test_hostile_stop.py::test_a_stop_while_figures_are_drawn[Ctrl-C",
     "tests/test_interop_fmus.py::test_comparison_table_rows_are_measured",
     "tests/test_mechanisms.py::test_the_clamp_on_the_wheel_states_is_what_turns_the_noise_into_a_lag",
-    "tests/test_mechanisms_dynamic.py::test_without_the_friction_the_worst_paths_error_falls_by_the_predicted_factor",
+    "tests/test_mechanisms_dynamic.py::test_without_the_friction_the_worst_paths_error_is_the_predicted_lag_alone",
     "tests/test_mechanisms.py::test_the_noise_lag_is_a_drift_the_same_for_another_seed",
     "tests/test_mechanisms.py::test_the_old_sliding_mode_anti_windup_holds_e_x_at_k_x_over_lambda_x",
     "tests/test_own_controller_tutorial.py::test_the_tutorial_runs_as_printed",

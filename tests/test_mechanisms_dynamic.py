@@ -92,16 +92,18 @@ def test_the_integral_controllers_error_moves_with_k_p_not_with_omega_n(fmu_dir)
     assert k_p_2 / at_100 < 0.9, "k_p sets it"
 
 
-def test_without_the_friction_the_worst_paths_error_falls_by_the_predicted_factor(fmu_dir, committed):
+def test_without_the_friction_the_worst_paths_error_is_the_predicted_lag_alone(fmu_dir, committed):
     """The sentence of "The Rover 5's motors against the steering loop": the integral controller's worst path's
     RMS error after 20 s in the scenario dynamic, without the friction (tau_s = tau_c = 0, so only the tracks' lag is
-    left), over the committed one with it, is the ratio (M2) predicts (``rover5.dynamic.lag_only.ratio``) within
-    benchmark_report.AGREE (seen: 0.525 against 0.541).  Three whole laps: about 35 s of CPU, under -m slow."""
+    left), is what (M2) predicts (``rover5.dynamic.lag_only.predicted_m``) within benchmark_report.AGREE (seen:
+    2.25e-4 m against 2.31e-4 m), and so is its ratio to the committed error with the friction (seen: 0.488 against
+    0.503): about half of it, not below a third.  Three whole laps: about 35 s of CPU, under -m slow."""
     worst = max(_run(fmu_dir, "IntegralController", {"plant.tau_s": 0.0, "plant.tau_c": 0.0}, path=p, stop=None)[0]
                 ["settled_rms_error_m"] for p in ("I", "II", "III"))
     with_friction = max(c["metrics"]["settled_rms_error_m"] for c in benchmark.cases_for(
         committed, "dynamic", "IntegralController"))
     lag = benchmark_report.rover5_section_facts(committed)["dynamic"]["lag_only"]
+    assert worst == pytest.approx(lag["predicted_m"], rel=lag["within"]), (worst, lag)
     assert worst / with_friction == pytest.approx(lag["ratio"], rel=lag["within"]), (worst, with_friction, lag)
     assert worst / with_friction > 1 / 3, "the friction is about half of it, not two thirds"
 
@@ -139,13 +141,14 @@ def test_the_committed_dynamic_paragraph_states_the_predicted_and_measured_ratio
 
 
 def test_the_committed_motors_section_states_the_friction_free_ratio(committed):
-    """The motors section's sentence on the friction quotes the ratio (M2) predicts without it, and the tolerance
-    the run test above asserts it with; no "below a third" any more (the runs say about a half)."""
+    """The motors section's sentence on the friction quotes the error (M2) predicts without it, its ratio to the
+    measured error with it, and the tolerance the run test above asserts it with; no "below a third" any more."""
     d = benchmark_report.rover5_section_facts(committed)["dynamic"]
     text = _section(_text(), "The Rover 5's motors against the steering loop")
     assert "falls below a third" not in text
-    assert (f"falls to {d['lag_only']['ratio']:.3g}× of it" in text
-            and f"measures that ratio within {100 * benchmark_report.AGREE:.0f} %" in text), d
+    assert d["lag_only"]["ratio"] == pytest.approx(d["lag_only"]["predicted_m"] / d["published_m"], rel=1e-12)
+    assert (f"to be {d['lag_only']['predicted_m']:.2e} m, {d['lag_only']['ratio']:.3g}× the {d['published_m']:.2e} m "
+            f"with it" in text and f"measures that error within {100 * benchmark_report.AGREE:.0f} %" in text), d
 
 
 def test_the_sampled_odometrys_omega_n_keeps_45_degrees_with_half_a_sample_of_delay(committed):
