@@ -482,7 +482,7 @@ def _motor_speedup_facts(plan_, gains, settle):
     """{"motor_speedup": {controller: {path: rover_cosim.mechanisms.motors.motor_speedup}}}: on the motors (the
     scenario dynamic), what the holds as a disturbance predict for each retuned variant against the published
     gains, on the paths where a track reverses; {} without the scenario or a retuned variant."""
-    from rover_models import dynamics
+    from rover_models import dynamics, odometry
 
     from .mechanisms.motors import hold_pulses, motor_speedup
     from .rover5 import poles
@@ -510,7 +510,21 @@ def _motor_speedup_facts(plan_, gains, settle):
                 found.update(omega_n_published=gains[base]["omega_n"], omega_n_retuned=retuned["omega_n"],
                              k_p=retuned["k_p"])
             out.setdefault(base, {})[point.coords["path"]] = found
-    return {"motor_speedup": out} if out else {}
+    found = {"motor_speedup": out} if out else {}
+    # the odometry's sample-and-hold in the steering loop (rover_cosim.rover5, eq. R3): the largest omega_n for the
+    # margin, and the heading overshoot there, from the plant and the sample period of the runs with both
+    sampled = next((q for q in _cases_of(plan_, "dynamic-odometry") if q.coords["controller"] == "IntegralController"),
+                   None)
+    if sampled is not None:
+        from .rover5 import heading_overshoot, max_omega_n_sampled, sample_hold_delay
+
+        plant = sampled.case.parameters["plant"]
+        p = {k: plant.get(k, v) for k, v in dynamics.DEFAULTS.items()}
+        T_s = sampled.case.parameters.get("sensor", {}).get("T_s", odometry.SAMPLE_PERIOD)
+        omega = max_omega_n_sampled(p, T_s)
+        found["odometry_steering"] = {"T_s": T_s, "delay_s": sample_hold_delay(T_s), "omega_n_rad_s": omega,
+                                      "heading_overshoot": heading_overshoot(p, omega, delay=sample_hold_delay(T_s))}
+    return found
 
 
 def _is_circle(trajectory, samples=64):

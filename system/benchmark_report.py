@@ -832,6 +832,7 @@ def rover5_section_facts(results):
     integral = "IntegralController"
     label = integral + RETUNED
     out = {**f, "dynamic": None, "retuned_in": [x["name"] for x in results["scenarios"] if x.get("retuned")],
+           "odometry_steering": (results.get("mechanisms") or {}).get("odometry_steering"),
            "method": _symbols(f["rule"]["method"]) if results.get("retuned") else None}
     if "dynamic" in [x["name"] for x in results["scenarios"]] and label in results.get("retuned", {}):
         here, ref = _worst_settled(results, "dynamic", label), _worst_settled(results, "dynamic", integral)

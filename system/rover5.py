@@ -148,15 +148,31 @@ def max_omega_n(p, pm_min_deg=PM_MIN_DEG, zeta=ZETA_PAPER, delay=0.0):
     return lo
 
 
-def characteristic_polynomial(p, omega_n=OMEGA_N_PAPER, zeta=ZETA_PAPER, motors=True):
+#: The order of the Pade approximation of a delay in :func:`characteristic_polynomial`.
+PADE_ORDER = 6
+
+
+def characteristic_polynomial(p, omega_n=OMEGA_N_PAPER, zeta=ZETA_PAPER, motors=True, delay=0.0):
     """(numerator of S, characteristic polynomial), coefficients highest power first (numpy polynomials).
 
     S = 1/(1 + L) = s (s + 2 zeta omega_n) D_T / (s (s + 2 zeta omega_n) D_T + omega_n^2 N_T);
-    without motors N_T = D_T = 1.
+    without motors N_T = D_T = 1.  A ``delay`` d (s) in L is e^(-s d) ~ P(s)/Q(s), the Pade approximation of
+    order :data:`PADE_ORDER` (its phase is the delay's to 1e-6 rad while omega d < 2): N_T P and D_T Q.
     """
     import numpy as np
 
     base = np.array([1.0, 2.0 * zeta * omega_n, 0.0])
+    if delay:
+        # e^(-x) ~ sum c_k (-x)^k / sum c_k x^k, c_k = (2n - k)! n! / ((2n)! k! (n - k)!), x = s delay
+        n = PADE_ORDER
+        c = [math.factorial(2 * n - k) * math.factorial(n) / (math.factorial(2 * n) * math.factorial(k) *
+                                                               math.factorial(n - k)) * delay ** k for k in range(n + 1)]
+        P = np.array([(-1) ** k * c[k] for k in range(n, -1, -1)])
+        Q = np.array([c[k] for k in range(n, -1, -1)])
+        num, den = characteristic_polynomial(p, omega_n, zeta, motors)
+        gain = np.polysub(den, num)                 # omega_n^2 N_T, the loop gain's numerator
+        numerator = np.polymul(num, Q)
+        return numerator, np.polyadd(numerator, np.polymul(gain, P))
     if not motors:
         return base, np.polyadd(base, [omega_n * omega_n])
     J_d = p["eta"] * p["N"] ** 2 * p["J_m"]
@@ -177,24 +193,49 @@ def closed_loop_poles(p, omega_n=OMEGA_N_PAPER, zeta=ZETA_PAPER, motors=True):
     return sorted(np.roots(characteristic_polynomial(p, omega_n, zeta, motors)[1]), key=abs)
 
 
-def heading_response(p, omega_n=OMEGA_N_PAPER, zeta=ZETA_PAPER, motors=True, t_end=None, points=20001):
+def heading_response(p, omega_n=OMEGA_N_PAPER, zeta=ZETA_PAPER, motors=True, t_end=None, points=20001, delay=0.0):
     """(t, y): an initial heading error of 1 rad decays as y(t), the step response of S = 1/(1 + L).
 
-    Its overshoot past the path is -min y (:func:`heading_overshoot`).
+    Its overshoot past the path is -min y (:func:`heading_overshoot`).  ``delay``: in L, as
+    :func:`characteristic_polynomial` (the odometry's sample-and-hold: :func:`sample_hold_delay`).
     """
     import numpy as np
     from scipy import signal
 
-    num, den = characteristic_polynomial(p, omega_n, zeta, motors)
+    num, den = characteristic_polynomial(p, omega_n, zeta, motors, delay)
     slowest = min(abs(r.real) for r in np.roots(den) if abs(r) > 0)
     t = np.linspace(0.0, t_end if t_end is not None else 12.0 / slowest, points)
     _, y = signal.step((num, den), T=t)
     return t, y
 
 
-def heading_overshoot(p, omega_n=OMEGA_N_PAPER, zeta=ZETA_PAPER, motors=True):
+def heading_overshoot(p, omega_n=OMEGA_N_PAPER, zeta=ZETA_PAPER, motors=True, delay=0.0):
     """How far an initial heading error overshoots the path, as a fraction of it: -min y of :func:`heading_response`."""
-    return float(-min(heading_response(p, omega_n, zeta, motors)[1]))
+    return float(-min(heading_response(p, omega_n, zeta, motors, delay=delay)[1]))
+
+
+def sample_hold_delay(T_s):
+    """The delay (s) the odometry's sample-and-hold puts into the steering loop: T_s/2.
+
+    The controller sees the pose sampled every T_s and held in between: a zero-order hold, whose
+    frequency response is e^(-j omega T_s/2) sin(omega T_s/2)/(omega T_s/2).  Its phase is exactly
+    that of a delay T_s/2; its gain, 0.997 at omega = 25 rad/s for T_s = 10 ms, is left out (it
+    moves the crossover by 0.3 %).  (The controller steps at h inside the hold, so the pose it sees is,
+    on average, (T_s - h)/2 old: the delay T_s/2 is within h/2 of that.)
+    """
+    return 0.5 * T_s
+
+
+def max_omega_n_sampled(p, T_s, pm_min_deg=PM_MIN_DEG, zeta=ZETA_PAPER):
+    """The largest omega_n (rad/s) that keeps a phase margin >= pm_min_deg with the motors and the odometry's
+    sample-and-hold in the steering loop: :func:`max_omega_n` with L(s) e^(-s T_s/2) (:func:`sample_hold_delay`).
+
+    At it, with omega_c where |L(j omega_c)| = |omega_n^2 T_m(j omega_c) / (j omega_c (j omega_c + 2 zeta
+    omega_n))| = 1 (the delay has gain 1)::
+
+        pm_min = pi/2 - atan(omega_c / (2 zeta omega_n)) + arg T_m(j omega_c) - omega_c T_s / 2          (R3)
+    """
+    return max_omega_n(p, pm_min_deg, zeta, delay=sample_hold_delay(T_s))
 
 
 # -- the retuned gains -------------------------------------------------------------------------------
@@ -410,7 +451,7 @@ def analysis(p=None, paths=("I", "II", "III"), time_scales=None, settle_time=20.
                  "phase_margin_deg": deg(phase_margin(p, omega_star)[1]),
                  "heading_overshoot": heading_overshoot(p, omega_star),
                  "omega_star_over_bandwidth": omega_star / dynamics.speed_loop_bandwidth(p, turning=True),
-                 "omega_star_with_odometry_rad_s": max_omega_n(p, delay=0.5 * odometry.SAMPLE_PERIOD),
+                 "omega_star_with_odometry_rad_s": max_omega_n_sampled(p, odometry.SAMPLE_PERIOD),
                  "method": RETUNING_METHOD.format(pm=PM_MIN_DEG, omega=omega_star)},
         "retuning": {name: {"alpha": c["alpha"], "p_max_rad_s": c["p_max"]}
                      for name, c in retuning["controllers"].items()},

@@ -175,6 +175,70 @@ def test_the_sampled_odometrys_omega_n_keeps_45_degrees_with_half_a_sample_of_de
     assert w_n < committed["rover5"]["rule"]["omega_star_rad_s"]
 
 
+#: The heading runs with the odometry: path I at twice the benchmark's time scale (the tracks far from v_max), an
+#: initial heading error of 10 mrad (the hold's own lag of the heading, |omega_r| (T_s - h)/2 = 0.26 mrad, is
+#: measured from the error's settled value), counts 1e6 a revolution (the Rover 5's, 2 mrad of heading a count,
+#: would swamp it: this checks the hold's delay, not the counts).
+HEADING_DELTA, HEADING_COUNTS = 0.01, 1e6
+#: Absolute tolerance on the overshoot (fraction of the initial error); seen: at most 0.016 (T_s/2; the mean age of
+#: the pose, (T_s - h)/2, predicts 23.4 % and 32.2 %, within 0.006).
+HEADING_TOL = 0.02
+
+
+def _odometry_heading_overshoot(fmu_dir, omega_n):
+    """The integral controller on dynamic-odometry, position loop off (k_p = 0): how far the heading error
+    overshoots its settled value, as a fraction of where it starts from it."""
+    from rover_models.control_law import wrap
+
+    fmus = {n: fmu_dir / f"{n}.fmu" for n in ("RoverPlantDynamic", "OdometrySensor")}
+    config = apply_scenario("dynamic-odometry", RunConfig(
+        path="I", plant=fmu_dir / "RoverPlant.fmu", controller=fmu_dir / "IntegralController.fmu",
+        offset=(0.0, HEADING_DELTA), stop_time=1.0, output_interval=0.001,
+        time_scale=2 * auto_time_scale("I", P["b"], P["v_max"]),
+        sets={"controller.k_p": 0.0, "controller.omega_n": omega_n}), fmus=fmus)
+    config = dataclasses.replace(config, sets={**config.sets, "sensor.counts_per_rev": HEADING_COUNTS})
+    r, _, _ = run_case(prepare(config))
+    t = np.asarray(r["time"])
+    e = np.array([wrap(a - b) for a, b in zip(r["theta"], r["theta_des"])])
+    settled = e[t > 0.8].mean()
+    return -(e.min() - settled) / (e[0] - settled)
+
+
+def test_the_odometrys_hold_costs_the_overshoot_its_delay_predicts(fmu_dir, committed):
+    """At the sampled odometry's omega_n (27.8 rad/s) an initial heading error overshoots by what the steering loop
+    with T_m and the delay T_s/2 predicts (the committed 24.1 %; seen 23.1 %), within HEADING_TOL; at omega* the
+    hold raises it from the motors' 23.9 % to the predicted 33.2 % (seen 31.7 %)."""
+    rule, sampled = committed["rover5"]["rule"], committed["mechanisms"]["odometry_steering"]
+    delay = rover5.sample_hold_delay(odometry.SAMPLE_PERIOD)
+    # the plant's parameters as the cases carry them (to the last digit or so)
+    assert sampled["omega_n_rad_s"] == pytest.approx(rule["omega_star_with_odometry_rad_s"], rel=1e-9)
+    assert sampled["delay_s"] == delay
+    for omega_n, predicted in ((sampled["omega_n_rad_s"], sampled["heading_overshoot"]),
+                               (rule["omega_star_rad_s"], rover5.heading_overshoot(P, rule["omega_star_rad_s"],
+                                                                                   delay=delay))):
+        assert predicted == pytest.approx(rover5.heading_overshoot(P, omega_n, delay=delay), rel=1e-6)
+        seen = _odometry_heading_overshoot(fmu_dir, omega_n)
+        assert seen == pytest.approx(predicted, abs=HEADING_TOL), (f"omega_n = {omega_n:.4g}", seen, predicted)
+    assert seen > rule["heading_overshoot"] + 3 * HEADING_TOL, ("at omega*, the hold's cost", seen)
+    text = _section(_text(), "The Rover 5's motors against the steering loop")
+    assert (f"in the loop as well it is {sampled['omega_n_rad_s']:.1f} rad/s, where, with the hold, the overshoot is "
+            f"{100 * sampled['heading_overshoot']:.1f} %") in text
+
+
+def test_the_pade_delay_has_the_delays_phase():
+    """The delay in the steering loop's polynomials (rover5.characteristic_polynomial) is e^(-s d): the loop gain
+    they give has the phase of L(j omega) e^(-j omega d) to 1e-6 rad up to omega d = 1, and omega_n -> 0 delay -> 0
+    gives the undelayed overshoot."""
+    d = rover5.sample_hold_delay(odometry.SAMPLE_PERIOD)
+    num, den = rover5.characteristic_polynomial(P, 27.0, delay=d)
+    for w in (1.0, 10.0, 30.0, 100.0):
+        s = 1j * w
+        L = np.polyval(np.polysub(den, num), s) / np.polyval(num, s)
+        assert L == pytest.approx(rover5.steering_loop(P, w, 27.0, delay=d), rel=1e-6), w
+    assert rover5.heading_overshoot(P, 100.0, delay=1e-9) == pytest.approx(rover5.heading_overshoot(P, 100.0),
+                                                                           abs=1e-6)
+
+
 if __name__ == "__main__":
     for alpha in (1.0, 2.0, 4.073647540326509):
         print(f"Kanayama alpha = {alpha:.3g}: (M2) RMS over the first {WINDOW:g} s of path II",
