@@ -9,8 +9,9 @@ at the rate a.  To the controller that is a disturbance on the track's speed::
     delta_j(t) = -a (t - t_c)    for t_c <= t < t_c + tau, else 0                         (M1)
 
 i.e. on the robot's speed and turn rate d_v = delta_j / 2, d_omega = -/+ delta_j / b (left/right track).  The
-settled error is each law's response to (M1) (and to the tracks' lag T_m, which alone is far smaller: run
-without the pulses, ``friction=False``).  Written as the laws' continuous error equations (robot frame, as in
+settled error is each law's response to (M1) and to the tracks' lag T_m behind the commands (alone, without the
+pulses: ``friction=False``, :func:`motor_speedup`'s ``lag_only_m``; on path II a few per cent of sliding mode's
+error, a quarter to a third of PID's and Kanayama's, half of the integral controller's).  Written as the laws' continuous error equations (robot frame, as in
 :mod:`.hold_delay`), with the tracks in them in their two modes::
 
     e_x' = omega e_y - v + v_r cos e_theta,  e_y' = -omega e_x + v_r sin e_theta,  e_theta' = omega_r - omega
@@ -31,7 +32,11 @@ with the gains scaled as ``rover_cosim.rover5.retuned_gains`` scales them (every
     PID       e_x = -s d_v / (s^2 + alpha Kp_x s + alpha^2 Ki_x)                               alpha^-1 G_1(s/alpha)
               e_y = -v_r s d_omega / (s^3 + alpha v_r Kd_y s^2 + alpha^2 v_r^2 Kp_y s + alpha^3 v_r^3 Ki_y)
                                                                                                 alpha^-2 G_1(s/alpha)
-    sliding   (boundary layers kept, inside them) the same as Kanayama's, lambda_x + k_x/phi_x for K_x.
+    sliding   (boundary layers kept, inside them; a = lambda_x + k_x/phi_x, c = lambda_x k_x/phi_x, and the
+              same with theta; sigma = e_theta + atan(k_y e_y))
+              e_x = -s d_v / (s^2 + alpha a_x s + alpha^2 c_x)                                 alpha^-1 G_1(s/alpha)
+              sigma = -s d_omega / (s^2 + alpha a_theta s + alpha^2 c_theta),
+              e_y = v_r sigma / (s + alpha v_r k_y)                                            alpha^-2 G_1(s/alpha)
 
 So G_alpha(s) = alpha^-k G_1(s/alpha) with k = 1 along the track and 2 across it.  A disturbance much slower than
 the loop is cut by alpha^-k; one much faster (an impulse to the loop) leaves a response alpha^(1-k) as large that
