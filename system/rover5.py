@@ -165,8 +165,8 @@ def characteristic_polynomial(p, omega_n=OMEGA_N_PAPER, zeta=ZETA_PAPER, motors=
     if delay:
         # e^(-x) ~ sum c_k (-x)^k / sum c_k x^k, c_k = (2n - k)! n! / ((2n)! k! (n - k)!), x = s delay
         n = PADE_ORDER
-        c = [math.factorial(2 * n - k) * math.factorial(n) / (math.factorial(2 * n) * math.factorial(k) *
-                                                               math.factorial(n - k)) * delay ** k for k in range(n + 1)]
+        f = math.factorial
+        c = [f(2 * n - k) * f(n) / (f(2 * n) * f(k) * f(n - k)) * delay ** k for k in range(n + 1)]
         P = np.array([(-1) ** k * c[k] for k in range(n, -1, -1)])
         Q = np.array([c[k] for k in range(n, -1, -1)])
         num, den = characteristic_polynomial(p, omega_n, zeta, motors)

@@ -88,7 +88,8 @@ def test_the_integral_controllers_error_moves_with_k_p_not_with_omega_n(fmu_dir)
     base = _model("integral", INTEGRAL)
     assert _model("integral", {**INTEGRAL, "omega_n": 20.0}) == pytest.approx(base, rel=0.01), "(M2): omega_n"
     predicted = _model("integral", {**INTEGRAL, "k_p": 2.0}) / base
-    assert k_p_2 / at_100 == pytest.approx(predicted, rel=benchmark_report.AGREE), ("k_p = 2", k_p_2 / at_100, predicted)
+    assert k_p_2 / at_100 == pytest.approx(predicted, rel=benchmark_report.AGREE), \
+        ("k_p = 2", k_p_2 / at_100, predicted)
     assert k_p_2 / at_100 < 0.9, "k_p sets it"
 
 

@@ -11,8 +11,8 @@ at the rate a.  To the controller that is a disturbance on the track's speed::
 i.e. on the robot's speed and turn rate d_v = delta_j / 2, d_omega = -/+ delta_j / b (left/right track).  The
 settled error is each law's response to (M1) and to the tracks' lag T_m behind the commands (alone, without the
 pulses: ``friction=False``, :func:`motor_speedup`'s ``lag_only_m``; on path II a few per cent of sliding mode's
-error, a quarter to a third of PID's and Kanayama's, half of the integral controller's).  Written as the laws' continuous error equations (robot frame, as in
-:mod:`.hold_delay`), with the tracks in them in their two modes::
+error, a quarter to a third of PID's and Kanayama's, half of the integral controller's).  Written as the laws'
+continuous error equations (robot frame, as in :mod:`.hold_delay`), with the tracks in them in their two modes::
 
     e_x' = omega e_y - v + v_r cos e_theta,  e_y' = -omega e_x + v_r sin e_theta,  e_theta' = omega_r - omega
     v = T_straight(s) v_c + d_v,             omega = T_turn(s) omega_c + d_omega                 (M2)
