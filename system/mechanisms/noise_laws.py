@@ -1,0 +1,155 @@
+"""Pose noise through Kanayama's, the PID's and the sliding mode's loops: the error it leaves (scenario noise).
+
+**The linearised loop.**  Each law (:func:`rover_cosim.mechanisms.laws.law_command`)
+computes (v, omega) and its integrals' rates from the *measured* errors
+e_m = e + n, where n = (n_x, n_y, n_theta) is the sensor's noise seen in the
+robot frame: the position noise, isotropic with sigma_xy per axis, rotated by
+the heading, stays white with sigma_xy per axis, and the heading noise enters
+e_theta with sigma_theta.  About the path (e = 0, the integrals 0) the state
+x = (e_x, e_y, e_theta, i_1, i_2) obeys, with J the Jacobian of the law's
+(v - v_r, omega - omega_r, i_1', i_2') in (e_m, i)::
+
+    x' = A x + N n,    A = A_0 + M J,    N = (M J)[:, :3]
+
+where A_0 carries the error kinematics (e_x' = omega_r e_y - (v - v_r),
+e_y' = -omega_r e_x + v_r e_theta, e_theta' = -(omega - omega_r)) and M maps
+(v - v_r, omega - omega_r, i_1', i_2') into x'.  A sample held over each step h
+is, for loops slow against 1/h, white noise of spectral density Sigma h,
+Sigma = diag(sigma_xy^2, sigma_xy^2, sigma_theta^2).  The covariance P of x then
+obeys the Lyapunov equation::
+
+    P' = A P + P A' + N Sigma h N'                                   (L1)
+
+stationary on a circle (path I: A P + P A' + N Sigma h N' = 0), and solved
+along the lap where v_r, omega_r vary (paths II, III).  The settled RMS error
+is sqrt(mean over t >= T_s of P_xx + P_yy): |p - p_d| = |(e_x, e_y)|.
+
+**The wheel commands.**  The left wheel's command is v_L = v - b omega / 2, so
+its jitter about the path's wheel speed is w_L = c_L (x + (n, 0)), c_L = (1,
+-b/2) J_(v, omega): variance c_L P c_L' + c_L Sigma c_L' (the noise of this
+step is independent of the state it meets).  Its white part is a
+high-frequency jitter at the sample rate.
+
+**Clipping at v_max.**  On path I the outer wheel's path speed sits a margin
+m = v_max - (v_r + b |omega_r| / 2) below the limit, within the jitter (m /
+sigma_w about 1), and the plant clips what is beyond.  The plant integrates
+the wheel speeds, so what the clipped part changes is the applied speed's
+*mean* (the high-frequency rest the loop integrates away, as it does the
+unclipped jitter): a command of mean mu + Delta, Gaussian jitter sigma_w,
+clipped at mu + m, has the mean mu + Delta - E[(Delta + w - m)^+] with::
+
+    E[(w - c)^+] = sigma_w phi(c / sigma_w) - c (1 - Phi(c / sigma_w))  (C1)
+
+The robot stays on the path only if the applied mean is the path's, i.e. the
+law raises its mean command by the Delta that solves Delta = E[(Delta + w - m)^+]
+(:func:`clip_deficit`).  How it raises it is the law's:
+
+* with integral action on the errors (the sliding mode's surfaces, the PID's
+  integrators), the integrals carry Delta and the errors' means stay 0: the
+  clipping costs nothing but a shift of the mean command;
+* Kanayama's law is static, so only a steady error can carry it: the outer
+  (left, on path I) wheel's command up by Delta means v up by Delta/2 and
+  omega down by Delta/b, i.e. K_x e_x = Delta/2 and v_r (K_y e_y + K_theta
+  e_theta) = -Delta/b, with e_theta = omega_r e_x / v_r from e_y' = 0
+  (:func:`kanayama_clip_offset`).  That steady offset adds to the noise's
+  RMS: sqrt(P_xx + P_yy + |offset|^2).
+
+The PID has integrators, but they integrate *conditionally*
+(``rover_models.pid.clamped_increments``): while the outer wheel's command is
+beyond v_max, an increment that would push it further out is dropped.  Under
+noise the wheel is beyond the limit mostly when the measured e_x (or -e_y) has
+a large sample, so the increments dropped are the large samples of one sign:
+a rectifier.  The integrator then stops only where the samples it keeps
+average to zero, E[e_m ; kept] = 0, which holds only at a true mean error of
+the other sign (:func:`pid_rectified_offset` solves both integrators'
+conditions with the wheel's clipped mean, as above).
+"""
+import math
+
+import numpy as np
+
+from .laws import law_command, reference, trajectory_of
+
+#: Central-difference step for the laws' Jacobians (the laws are smooth, sat linear, about e = 0).
+_DE = 1e-7
+
+
+def linear_loop(law, gains, v_r, omega_r):
+    """(A, N, J) of the law's loop linearised about the path at (v_r, omega_r) (module docstring).
+
+    J is the Jacobian of (v - v_r, omega - omega_r, i_1', i_2') in (e_x, e_y,
+    e_theta, i_1, i_2), A the closed loop's 5 x 5 matrix and N (5 x 3) how the
+    measurement noise (n_x, n_y, n_theta) enters it.
+    """
+    jac = np.zeros((4, 5))
+    for j in range(5):
+        up, down = [0.0] * 5, [0.0] * 5
+        up[j], down[j] = _DE, -_DE
+        jac[:, j] = (np.array(law_command(law, gains, *up, v_r, omega_r))
+                     - np.array(law_command(law, gains, *down, v_r, omega_r))) / (2 * _DE)
+    a0 = np.zeros((5, 5))
+    a0[0, 1], a0[1, 0], a0[1, 2] = omega_r, -omega_r, v_r
+    m = np.zeros((5, 4))
+    m[0, 0], m[2, 1], m[3, 2], m[4, 3] = -1.0, -1.0, 1.0, 1.0
+    mj = m @ jac
+    keep = [0, 1, 2] + [3 + j for j in range(2) if jac[2 + j].any()]   # a law without integrals (Kanayama): 3 states
+    return (a0 + mj)[np.ix_(keep, keep)], mj[keep, :3], jac[:, keep]
+
+
+def _noise_intensity(sigma_xy, sigma_theta, h):
+    return np.diag([sigma_xy ** 2, sigma_xy ** 2, sigma_theta ** 2]) * h
+
+
+def stationary_covariance(law, gains, v_r, omega_r, sigma_xy, sigma_theta, h):
+    """P of (L1) at constant (v_r, omega_r): A P + P A' + N Sigma h N' = 0; ValueError for an unstable loop."""
+    from scipy.linalg import solve_continuous_lyapunov
+
+    a, n, _ = linear_loop(law, gains, v_r, omega_r)
+    if max(np.linalg.eigvals(a).real) >= 0.0:
+        raise ValueError(f"{law} at v_r = {v_r!r} m/s: the linearised loop is not stable: no stationary covariance")
+    return solve_continuous_lyapunov(a, -n @ _noise_intensity(sigma_xy, sigma_theta, h) @ n.T)
+
+
+def wheel_jitter(law, gains, v_r, omega_r, sigma_xy, sigma_theta, h, b, wheel="L"):
+    """Standard deviation of a wheel command about the path's, m/s: c (P + Sigma) c' (module docstring)."""
+    p = stationary_covariance(law, gains, v_r, omega_r, sigma_xy, sigma_theta, h)
+    _, _, jac = linear_loop(law, gains, v_r, omega_r)
+    c = np.array([1.0, -0.5 * b if wheel == "L" else 0.5 * b]) @ jac[:2]
+    sigma = np.diag([sigma_xy ** 2, sigma_xy ** 2, sigma_theta ** 2])
+    return math.sqrt(c @ p @ c + c[:3] @ sigma @ c[:3])
+
+
+def noise_error(path, time_scale, law, gains, sigma_xy, sigma_theta, h, settle_time, stop_time=None):
+    """The settled RMS error the pose noise leaves through the linearised loop, m (module docstring, L1).
+
+    On a circle the stationary covariance; on any other path (L1) integrated
+    from P = 0 at t = 0 (the noise starts with the run) and averaged over the
+    samples t_j = j h >= ``settle_time`` (every 10th: P is smooth) up to
+    ``stop_time`` (default: a lap).  None when the run ends before
+    ``settle_time``.
+    """
+    from scipy.integrate import solve_ivp
+
+    trajectory = trajectory_of(path, time_scale)
+    stop = trajectory.period if stop_time is None else stop_time
+    if stop < settle_time:
+        return None
+    v0, w0 = trajectory.body_velocity(0.0)
+    rates = [trajectory.body_velocity(stop * i / 64) for i in range(65)]
+    if max(abs(v - v0) + abs(w - w0) for v, w in rates) < 1e-12:
+        p = stationary_covariance(law, gains, v0, w0, sigma_xy, sigma_theta, h)
+        return math.sqrt(p[0, 0] + p[1, 1])
+    q = _noise_intensity(sigma_xy, sigma_theta, h)
+    size = linear_loop(law, gains, v0, w0)[0].shape[0]
+
+    def rhs(t, flat):
+        a, n, _ = linear_loop(law, gains, *reference(trajectory, t))
+        p = flat.reshape(size, size)
+        return (a @ p + p @ a.T + n @ q @ n.T).reshape(-1)
+
+    samples = np.arange(math.ceil(settle_time / h - 1e-9), round(stop / h) + 1, 10) * h
+    sol = solve_ivp(rhs, (0.0, samples[-1]), np.zeros(size * size), method="LSODA", rtol=1e-6, atol=1e-16, max_step=0.05,
+                    t_eval=samples)
+    if not sol.success:
+        raise RuntimeError(f"path {path}, {law}: the covariance equation did not solve: {sol.message}")
+    return float(math.sqrt(np.mean(sol.y[0] + sol.y[size + 1])))
