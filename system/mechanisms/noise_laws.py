@@ -119,37 +119,160 @@ def wheel_jitter(law, gains, v_r, omega_r, sigma_xy, sigma_theta, h, b, wheel="L
     return math.sqrt(c @ p @ c + c[:3] @ sigma @ c[:3])
 
 
-def noise_error(path, time_scale, law, gains, sigma_xy, sigma_theta, h, settle_time, stop_time=None):
-    """The settled RMS error the pose noise leaves through the linearised loop, m (module docstring, L1).
+#: The laws whose integrators integrate conditionally (``rover_models.pid.clamped_increments``): an increment
+#: that would push a wheel beyond the limit further out is dropped.  The sliding mode's default anti-windup
+#: re-initialises s only after phi/k of saturation, which pose noise (a step or a few) never reaches: under
+#: noise its integrals integrate freely.
+CONDITIONAL = frozenset({"pid"})
 
-    On a circle the stationary covariance; on any other path (L1) integrated
-    from P = 0 at t = 0 (the noise starts with the run) and averaged over the
-    samples t_j = j h >= ``settle_time`` (every 10th: P is smooth) up to
-    ``stop_time`` (default: a lap).  None when the run ends before
-    ``settle_time``.
+
+def bivariate_upper(a, c, rho):
+    """P(Z_1 > a, Z_2 > c) for standard normals of correlation rho (Owen's T function; |rho| < 1)."""
+    from scipy.special import ndtr, owens_t
+
+    h, k = -a, -c                                  # P(Z_1 > a, Z_2 > c) = Phi_2(-a, -c; rho)
+    h = h if abs(h) > 1e-12 else 1e-12
+    k = k if abs(k) > 1e-12 else 1e-12
+    r = math.sqrt(1.0 - rho * rho)
+    beta = 0.5 if h * k < 0.0 else 0.0
+    return float(0.5 * (ndtr(h) + ndtr(k)) - owens_t(h, (k - rho * h) / (h * r)) - owens_t(k, (h - rho * k) / (k * r))
+                 - beta)
+
+
+def upper_mean(mu_x, s_x, a, mu_u, s_u, c, rho):
+    """E[X ; X > a, U > c] for jointly normal X ~ N(mu_x, s_x^2), U ~ N(mu_u, s_u^2) of correlation rho."""
+    from scipy.special import ndtr
+
+    alpha, gamma = (a - mu_x) / s_x, (c - mu_u) / s_u
+    r = math.sqrt(1.0 - rho * rho)
+    pdf = lambda z: math.exp(-0.5 * z * z) / math.sqrt(2.0 * math.pi)   # noqa: E731
+    tail = (pdf(alpha) * ndtr(-(gamma - rho * alpha) / r) + rho * pdf(gamma) * ndtr(-(alpha - rho * gamma) / r))
+    return mu_x * bivariate_upper(alpha, gamma, rho) + s_x * float(tail)
+
+
+def clip_excess(mean, sigma, limit):
+    """E[(u - limit)^+] for u ~ N(mean, sigma^2): the mean of what a clip at ``limit`` takes off (C1)."""
+    from scipy.special import ndtr
+
+    z = (mean - limit) / sigma
+    return sigma * math.exp(-0.5 * z * z) / math.sqrt(2.0 * math.pi) + (mean - limit) * float(ndtr(z))
+
+
+def _wheel_rows(jac, b):
+    """d(v_L, v_R command)/d(state) of the linearised law (v_L, v_R = v -/+ b omega / 2)."""
+    return np.array([[1.0, -0.5 * b], [1.0, 0.5 * b]]) @ jac[:2]
+
+
+def _noise_of_states(size, sigma_xy, sigma_theta):
+    sigma = np.zeros((size, size))
+    sigma[0, 0] = sigma[1, 1] = sigma_xy ** 2
+    sigma[2, 2] = sigma_theta ** 2
+    return sigma
+
+
+def _mean_rates(law, jac, rows, mean, cov, wheels, v_max):
+    """The mean field: the mean commands' part the clip takes off, and the integrals' mean rates.
+
+    ``mean`` is the state's mean, ``cov`` the covariance of the state the
+    law sees (the state's and this step's noise), ``wheels`` the path's own
+    wheel speeds.  Returns (deficit_L, deficit_R, rates of the integrals).
+    """
+    u = wheels + rows @ mean
+    s = np.sqrt(np.einsum("ij,jk,ik->i", rows, cov, rows))
+    deficit = np.array([clip_excess(u[i], s[i], v_max) - clip_excess(-u[i], s[i], v_max) for i in range(2)])
+    n_int = jac.shape[1] - 3
+    rates = jac[2:2 + n_int] @ mean if n_int else np.zeros(0)
+    if law in CONDITIONAL:
+        rates = rates.copy()
+        for j in range(n_int):
+            d = jac[2 + j]                          # the integral's rate, linear in the state the law sees
+            mu_x, s_x = d @ mean, math.sqrt(d @ cov @ d)
+            for i in range(2):
+                gain = rows[i, 3 + j]               # how the integral moves the wheel
+                rho = float(d @ cov @ rows[i]) / (s_x * s[i])
+                # blocked: the wheel beyond +v_max and the step pushing it further out (gain * rate > 0)
+                if gain > 0.0:
+                    rates[j] -= upper_mean(mu_x, s_x, 0.0, u[i], s[i], v_max, rho)
+                elif gain < 0.0:
+                    rates[j] += upper_mean(-mu_x, s_x, 0.0, u[i], s[i], v_max, -rho)
+    return deficit, rates
+
+
+def noise_prediction(path, time_scale, law, gains, sigma_xy, sigma_theta, h, b, v_max, settle_time, stop_time=None,
+                     clip=True):
+    """What the pose noise does to the law's loop over the lap: the settled RMS error, m, and how it comes about.
+
+    Integrates, from the run's start (all zero), the covariance (L1) of the
+    linearised loop together with the state's mean under the clip at
+    +/- v_max (the module docstring): the mean field
+
+        xbar' = A xbar + M_uv (deficits) + (integrals' rates, rectified where CONDITIONAL)
+
+    with each wheel's deficit E[(u - v_max)^+] - E[(-u - v_max)^+] (C1) for its
+    command u ~ N(path's + c xbar, c (P + Sigma) c').  ``clip=False`` leaves
+    the clip out (the wheel limit out of reach).  Averaged over the samples
+    t_j = j h >= ``settle_time`` (every 10th) up to ``stop_time`` (default: a
+    lap).
+
+    Returns
+    -------
+    dict or None
+        ``rms_m`` sqrt(mean of P_xx + P_yy + |(xbar_x, xbar_y)|^2), the
+        prediction; ``noise_rms_m`` sqrt(mean of P_xx + P_yy), the linear
+        loop's alone; ``offset_rms_m`` the mean's RMS; ``saturated_fraction``
+        the mean share of steps at which a wheel command is at or beyond
+        +/- v_max (the wheels' joint normal law); ``jitter_m_s`` the largest
+        standard deviation of a wheel command; ``mean_error_m`` the mean
+        (e_x, e_y) at the end.  None when the run ends before ``settle_time``.
     """
     from scipy.integrate import solve_ivp
+    from scipy.stats import multivariate_normal
 
     trajectory = trajectory_of(path, time_scale)
     stop = trajectory.period if stop_time is None else stop_time
     if stop < settle_time:
         return None
-    v0, w0 = trajectory.body_velocity(0.0)
-    rates = [trajectory.body_velocity(stop * i / 64) for i in range(65)]
-    if max(abs(v - v0) + abs(w - w0) for v, w in rates) < 1e-12:
-        p = stationary_covariance(law, gains, v0, w0, sigma_xy, sigma_theta, h)
-        return math.sqrt(p[0, 0] + p[1, 1])
-    q = _noise_intensity(sigma_xy, sigma_theta, h)
+    v0, w0 = reference(trajectory, 0.0)
     size = linear_loop(law, gains, v0, w0)[0].shape[0]
+    q = _noise_intensity(sigma_xy, sigma_theta, h)
+    sigma = _noise_of_states(size, sigma_xy, sigma_theta)
+    m_map = np.zeros((size, 2))                     # how a (v, omega) taken off moves the errors: e_x' = -v, e_theta' = -omega
+    m_map[0, 0], m_map[2, 1] = 1.0, 1.0
 
-    def rhs(t, flat):
-        a, n, _ = linear_loop(law, gains, *reference(trajectory, t))
-        p = flat.reshape(size, size)
-        return (a @ p + p @ a.T + n @ q @ n.T).reshape(-1)
+    def loop(t):
+        v_r, omega_r = reference(trajectory, t)
+        a, n, jac = linear_loop(law, gains, v_r, omega_r)
+        return a, n, jac, _wheel_rows(jac, b), np.array([v_r - 0.5 * b * omega_r, v_r + 0.5 * b * omega_r])
+
+    def rhs(t, y):
+        a, n, jac, rows, wheels = loop(t)
+        mean, p = y[:size], y[size:].reshape(size, size)
+        dp = a @ p + p @ a.T + n @ q @ n.T
+        dmean = a @ mean
+        if clip:
+            deficit, rates = _mean_rates(law, jac, rows, mean, p + sigma, wheels, v_max)
+            dmean = dmean + m_map @ np.array([0.5 * (deficit[0] + deficit[1]), (deficit[1] - deficit[0]) / b])
+            dmean[3:] = rates
+        return np.concatenate([dmean, dp.reshape(-1)])
 
     samples = np.arange(math.ceil(settle_time / h - 1e-9), round(stop / h) + 1, 10) * h
-    sol = solve_ivp(rhs, (0.0, samples[-1]), np.zeros(size * size), method="LSODA", rtol=1e-6, atol=1e-16, max_step=0.05,
+    sol = solve_ivp(rhs, (0.0, samples[-1]), np.zeros(size + size * size), method="LSODA", rtol=1e-6,
+                    atol=np.concatenate([np.full(size, 1e-10), np.full(size * size, 1e-16)]), max_step=0.05,
                     t_eval=samples)
     if not sol.success:
-        raise RuntimeError(f"path {path}, {law}: the covariance equation did not solve: {sol.message}")
-    return float(math.sqrt(np.mean(sol.y[0] + sol.y[size + 1])))
+        raise RuntimeError(f"path {path}, {law}: the mean and covariance equations did not solve: {sol.message}")
+    mean, p = sol.y[:size], sol.y[size:].reshape(size, size, -1)
+    noise2 = p[0, 0] + p[1, 1]
+    offset2 = mean[0] ** 2 + mean[1] ** 2
+    saturated, jitter = [], 0.0
+    for j, t in enumerate(sol.t):
+        _, _, _, rows, wheels = loop(t)
+        c = rows @ (p[:, :, j] + sigma) @ rows.T
+        s = np.sqrt(np.diag(c))
+        jitter = max(jitter, float(s.max()))
+        u = wheels + rows @ mean[:, j]
+        inside = multivariate_normal(u, c).cdf(np.full(2, v_max), lower_limit=np.full(2, -v_max))
+        saturated.append(1.0 - float(inside))
+    return {"rms_m": float(math.sqrt(np.mean(noise2 + offset2))), "noise_rms_m": float(math.sqrt(np.mean(noise2))),
+            "offset_rms_m": float(math.sqrt(np.mean(offset2))), "saturated_fraction": float(np.mean(saturated)),
+            "jitter_m_s": jitter, "mean_error_m": [float(mean[0, -1]), float(mean[1, -1])]}
