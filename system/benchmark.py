@@ -474,7 +474,41 @@ def mechanism_facts(plan_, monitor=MONITOR):
         out["sliding_mode_hold"] = {"along_track_floor_m": sliding["k_x"] / sliding["lambda_x"],
                                     "heading_floor_rad": sliding["k_theta"] / sliding["lambda_theta"],
                                     "time_constant_s": sliding["phi_x"] / sliding["k_x"] if sliding["k_x"] else None}
+    out.update(_noise_laws_facts(plan_, gains, settle))
     return out
+
+
+#: The path's own wheel is "within the jitter" of v_max when within this many of its standard deviations (the clip
+#: then acts on more than 2 % of the steps).
+NEAR_LIMIT_SIGMAS = 2.0
+
+
+def _noise_laws_facts(plan_, gains, settle):
+    """The pose noise through Kanayama's, the PID's and the sliding mode's loops, per case of the noise scenario:
+    ``rover_cosim.mechanisms.noise_laws.noise_prediction`` (the linearised loop's covariance and the mean the
+    clip at v_max leaves), with the margin by which the path's outer wheel stays below v_max."""
+    from .mechanisms.noise_laws import noise_prediction
+
+    laws = {}
+    for point in _cases_of(plan_, "noise"):
+        controller = point.coords["controller"]
+        law = MECHANISM_LAWS.get(controller, (None,))[0]
+        if controller not in gains or law not in ("kanayama", "pid", "sliding_mode"):
+            continue
+        case = point.case
+        sensor, plant = case.parameters.get("sensor", {}), case.parameters["plant"]
+        v_max = min(plant["v_max"], case.parameters["controller"].get("v_max", plant["v_max"]))
+        found = noise_prediction(case.trajectory, case.time_scale, law, gains[controller],
+                                 math.hypot(sensor.get("sigma_x", 0.0), sensor.get("sigma_y", 0.0)) / math.sqrt(2.0),
+                                 sensor.get("sigma_theta", 0.0), case.config.step, plant["b"], v_max, settle,
+                                 case.stop_time)
+        if found is not None:
+            found["near_limit_sigmas"] = NEAR_LIMIT_SIGMAS
+            found["margin_m_s"] = v_max - _peak_demand_rates(case.trajectory, plant["b"])[2]
+            found["near_limit_fraction"] = _near_limit_fraction(case.trajectory, plant["b"], v_max,
+                                                                NEAR_LIMIT_SIGMAS * found["jitter_m_s"])
+            laws.setdefault(controller, {})[point.coords["path"]] = found
+    return {"noise_laws": laws} if laws else {}
 
 
 def _is_circle(trajectory, samples=64):

@@ -457,7 +457,107 @@ def _noise(results, scenario, facts):
             q = max(results["paths"], key=lambda q: (_metrics_of(results, scenario, top, q) or {}).get(
                 "saturated_fraction") or 0.0)
             sliding["most_saturated"] = {"fraction": sat[top], "path": q}
-    return None if drift is None and sliding is None else {"drift": drift, "sliding": sliding}
+    laws = _noise_laws(results, scenario, facts)
+    tube_end = _tube_at_the_end(results, scenario, f, path)
+    if tube_end is not None and drift is not None:
+        drift["tube_end"] = tube_end
+    return None if drift is None and sliding is None and laws is None else {"drift": drift, "sliding": sliding,
+                                                                             "laws": laws}
+
+
+#: A lap that ends with the error outside the tube by at most this fraction of the tube is a near tie with one that ends
+#: inside it.
+NEAR_TIE = 0.1
+
+
+def _tube_at_the_end(results, scenario, f, drift_path):
+    """The integral controller on the paths it does not drift on, where its error is a lag that shrinks as the lap
+    ends: each path's final error against the tube, and whether those outside are a near tie (within NEAR_TIE)."""
+    if not f:
+        return None
+    tube, rows = results["settings"]["tube_m"], []
+    for p in results["paths"]:
+        case = next(iter(cases_for(results, scenario, "IntegralController", p)), None)
+        if p == drift_path or case is None or case["status"] != "complete":
+            continue
+        m = case["metrics"]
+        rows.append({"path": p, "final_error_m": m["final_error_m"], "tube_time_s": m["tube_time_s"],
+                     "lap_end_s": case["stop_time"], "over_tube": m["final_error_m"] / tube - 1.0})
+    entered = [r for r in rows if r["tube_time_s"] is not None]
+    outside = [r for r in rows if r["tube_time_s"] is None]
+    if not entered or not outside:
+        return None
+    return {"entered": entered, "outside": outside, "near_tie": all(r["over_tube"] <= NEAR_TIE for r in outside),
+            "seeds": TUBE_END_SEEDS}
+
+
+#: The seeds tests/test_mechanisms_noise.py runs the integral controller with on paths II and III (beside seed 1).
+TUBE_END_SEEDS = (2, 3)
+#: One run's settled RMS error under pose noise "agrees" with its prediction within this: one seed is one sample
+#: of the noise, and runs of seeds 1 to 5 scatter by up to 16 % about the prediction's mean square (Kanayama, path I;
+#: tests/test_mechanisms_noise.py). The mean square over NOISE_SEEDS seeds must agree within AGREE.
+NOISE_AGREE = 0.15
+#: How many seeds tests/test_mechanisms_noise.py averages over (seed 1, the benchmark's, and the next ones).
+NOISE_SEEDS = 4
+#: A predicted share of the steps at the limit "agrees" with the measured one within this, in absolute terms.
+SHARE_AGREE = 0.015
+#: The wheel limit, m/s, tests/test_mechanisms_noise.py raises v_max to in plant and controller (out of the jitter's reach).
+RAISED_V_MAX = 1.0
+#: The order the noise sentences name the laws in.
+NOISE_LAWS = ("KanayamaController", "PIDController", "SlidingModeController")
+
+
+def _noise_laws(results, scenario, facts):
+    """Pose noise through Kanayama's, the PID's and the sliding mode's loops
+    (``rover_cosim.mechanisms.noise_laws``): per controller and path the settled RMS error predicted (the linear
+    loop's alone, and with the clip's mean) against the measured one, the share of the steps at the limit predicted
+    and measured; the circle (path I), where the outer wheel is within the jitter of v_max all lap, against the
+    other paths."""
+    f = facts.get("noise_laws")
+    controllers = [c for c in NOISE_LAWS if c in (f or {}) and c in results["controllers"]]
+    if not controllers:
+        return None
+    rows, pairs, shares = [], [], []
+    for c in controllers:
+        per_path = []
+        for p in results["paths"]:
+            pred, m = f[c].get(p), _metrics_of(results, scenario, c, p)
+            if pred is None or m is None or m["settled_rms_error_m"] is None:
+                return None
+            per_path.append({"path": p, **pred, "measured_m": m["settled_rms_error_m"],
+                             "measured_saturated": m["saturated_fraction"],
+                             "deviation": m["settled_rms_error_m"] / pred["rms_m"] - 1.0})
+            pairs.append((pred["rms_m"], m["settled_rms_error_m"]))
+            shares.append(abs(pred["saturated_fraction"] - (m["saturated_fraction"] or 0.0)))
+        rows.append({"controller": c, "paths": per_path})
+    circle = next((p for p in results["paths"] if all(
+        f[c][p]["near_limit_fraction"] == 1.0 for c in controllers)), None)
+    others = [p for p in results["paths"] if p != circle]
+    dev = _agreement(pairs)
+    out = {"rows": rows, "deviation": dev, "agree": dev is not None and dev <= NOISE_AGREE,
+           "share_deviation": max(shares), "share_agree": max(shares) <= SHARE_AGREE, "tolerance": NOISE_AGREE,
+           "seeds": NOISE_SEEDS, "seeds_tolerance": AGREE, "raised_v_max_m_s": RAISED_V_MAX,
+           "first": next((r["controller"] for r in results["rankings"].get(scenario, [])), None), "share_tolerance": SHARE_AGREE, "circle": None}
+    if circle is None or not others:
+        return out
+    by = {r["controller"]: {q["path"]: q for q in r["paths"]} for r in rows}
+    first = by[controllers[0]][circle]
+    worse = []
+    for c in controllers:
+        here, there = by[c][circle], [by[c][p] for p in others]
+        worse.append({"controller": c, "predicted_ratio": here["rms_m"] / max(q["rms_m"] for q in there),
+                      "measured_ratio": here["measured_m"] / max(q["measured_m"] for q in there),
+                      "noise_ratio": here["noise_rms_m"] / max(q["noise_rms_m"] for q in there)})
+    out["circle"] = {
+        "path": circle, "others": others, "margin_m_s": first["margin_m_s"],
+        "near_limit_sigmas": first["near_limit_sigmas"],
+        "jitters": [{"controller": c, "jitter_m_s": by[c][circle]["jitter_m_s"]} for c in controllers],
+        "near_limit": [{"path": p, "fraction": by[controllers[0]][p]["near_limit_fraction"]} for p in others],
+        "ratios": worse, "integrals_free": "SlidingModeController" in by
+        and by["SlidingModeController"][circle]["offset_rms_m"] < 0.01 * by["SlidingModeController"][circle]["rms_m"],
+        "most_saturated": max(controllers, key=lambda c: by[c][circle]["measured_saturated"] or 0.0),
+        "by": by}
+    return out
 
 
 def _bias_balance(results, scenario, facts):

@@ -30,39 +30,54 @@ its jitter about the path's wheel speed is w_L = c_L (x + (n, 0)), c_L = (1,
 step is independent of the state it meets).  Its white part is a
 high-frequency jitter at the sample rate.
 
-**Clipping at v_max.**  On path I the outer wheel's path speed sits a margin
-m = v_max - (v_r + b |omega_r| / 2) below the limit, within the jitter (m /
-sigma_w about 1), and the plant clips what is beyond.  The plant integrates
-the wheel speeds, so what the clipped part changes is the applied speed's
-*mean* (the high-frequency rest the loop integrates away, as it does the
-unclipped jitter): a command of mean mu + Delta, Gaussian jitter sigma_w,
-clipped at mu + m, has the mean mu + Delta - E[(Delta + w - m)^+] with::
+**Clipping at v_max: the mean field.**  On path I the outer wheel's path speed
+sits a margin m = v_max - (v_r + b |omega_r| / 2) below the limit, within the
+jitter (m / sigma_w about 1), and the clamp takes off what is beyond.  The
+plant integrates the wheel speeds, so the part clipped acts through its *mean*:
+the high-frequency rest the loop integrates away, as it does the unclipped
+jitter.  A command u ~ N(mu, sigma_w^2) clipped at v_max loses on average::
 
-    E[(w - c)^+] = sigma_w phi(c / sigma_w) - c (1 - Phi(c / sigma_w))  (C1)
+    E[(u - v_max)^+] = sigma_w phi(z) + (mu - v_max) Phi(z),  z = (mu - v_max) / sigma_w     (C1)
 
-The robot stays on the path only if the applied mean is the path's, i.e. the
-law raises its mean command by the Delta that solves Delta = E[(Delta + w - m)^+]
-(:func:`clip_deficit`).  How it raises it is the law's:
+(and the same below -v_max).  Taking the state as Gaussian, mean xbar and
+covariance P (the "statistical linearisation" of the clip), the mean obeys::
 
-* with integral action on the errors (the sliding mode's surfaces, the PID's
-  integrators), the integrals carry Delta and the errors' means stay 0: the
-  clipping costs nothing but a shift of the mean command;
-* Kanayama's law is static, so only a steady error can carry it: the outer
-  (left, on path I) wheel's command up by Delta means v up by Delta/2 and
-  omega down by Delta/b, i.e. K_x e_x = Delta/2 and v_r (K_y e_y + K_theta
-  e_theta) = -Delta/b, with e_theta = omega_r e_x / v_r from e_y' = 0
-  (:func:`kanayama_clip_offset`).  That steady offset adds to the noise's
-  RMS: sqrt(P_xx + P_yy + |offset|^2).
+    xbar' = A xbar + M_(v, omega) (deficits) + (the integrals' mean rates)           (M1)
 
-The PID has integrators, but they integrate *conditionally*
-(``rover_models.pid.clamped_increments``): while the outer wheel's command is
-beyond v_max, an increment that would push it further out is dropped.  Under
-noise the wheel is beyond the limit mostly when the measured e_x (or -e_y) has
-a large sample, so the increments dropped are the large samples of one sign:
-a rectifier.  The integrator then stops only where the samples it keeps
-average to zero, E[e_m ; kept] = 0, which holds only at a true mean error of
-the other sign (:func:`pid_rectified_offset` solves both integrators'
-conditions with the wheel's clipped mean, as above).
+with the wheels' deficits (C1), turned into (v, omega) by v = (v_L + v_R)/2,
+omega = (v_R - v_L)/b, taken off the commands.  The robot stays on the path
+only where each law raises its mean command by the deficit; how is the law's:
+
+* with free integral action on the errors (the sliding mode's surfaces: its
+  anti-windup re-initialises s only after phi/k of saturation, which noise, a
+  step or a few beyond the limit at a time, never reaches), the integrals carry
+  the deficit and the errors' mean is 0: the clip costs no accuracy;
+* Kanayama's law is static, so only a steady error carries it: the outer wheel
+  up by Delta means v up by Delta/2 and omega down by Delta/b, K_x e_x =
+  Delta/2 and v_r (K_y e_y + K_theta e_theta) = -Delta/b, with e_theta =
+  omega_r e_x / v_r: an offset that adds to the noise's RMS;
+* the PID's integrators integrate *conditionally* (``CONDITIONAL``,
+  ``rover_models.pid.clamped_increments``): while a wheel's command is beyond
+  v_max an increment pushing it further out is dropped.  Under noise the wheel
+  is beyond the limit mostly when the measured e_x (or -e_y, by the sign of the
+  integral's effect on that wheel) has a large sample, so the increments
+  dropped are large samples of one sign, a rectifier: the integral's mean rate
+  is E[d] - E[d ; u_W > v_max, g_W d > 0] (d the increment, g_W its effect on
+  wheel W), for jointly normal (d, u_W) (:func:`upper_mean`), and the
+  integrator comes to rest only at a true mean error of the other sign.
+
+The prediction is then E|e|^2 = |(xbar_x, xbar_y)|^2 + P_xx + P_yy over the
+settled window, and the share of steps at the limit P(u_L or u_R beyond
++/- v_max) for the wheels' joint normal law.  P is the unclipped loop's (the
+clip lowers it by a few per cent where it acts).
+
+**One seed is one sample.**  The settled RMS of one run scatters about the
+prediction from seed to seed: (S1) estimates that scatter for the linear
+Gaussian part, the window mean of |e|^2 over T having the variance
+(4/T) [tr(S X) + xbar' S (G + G') S xbar], A X + X A' + P S P = 0, G = -A^-1 P,
+S picking (e_x, e_y) (quasi-stationary along the lap).  It leaves out how
+the clipped mean itself scatters, and runs of other seeds scatter up to about
+twice as much (tests/test_mechanisms_noise.py).
 """
 import math
 
@@ -198,6 +213,17 @@ def _mean_rates(law, jac, rows, mean, cov, wheels, v_max):
     return deficit, rates
 
 
+def _window_variance_rate(a, p, mean):
+    """T Var(mean of |e|^2 over a window T), m^4 s, of the stationary loop (A, P) about ``mean`` (module docstring, S1)."""
+    from scipy.linalg import solve_continuous_lyapunov
+
+    sel = np.zeros_like(p)
+    sel[0, 0] = sel[1, 1] = 1.0
+    x = solve_continuous_lyapunov(a, -p @ sel @ p)
+    g = -np.linalg.solve(a, p)
+    return 4.0 * (float(np.trace(sel @ x)) + float(mean @ sel @ (g + g.T) @ sel @ mean))
+
+
 def noise_prediction(path, time_scale, law, gains, sigma_xy, sigma_theta, h, b, v_max, settle_time, stop_time=None,
                      clip=True):
     """What the pose noise does to the law's loop over the lap: the settled RMS error, m, and how it comes about.
@@ -264,6 +290,12 @@ def noise_prediction(path, time_scale, law, gains, sigma_xy, sigma_theta, h, b, 
     mean, p = sol.y[:size], sol.y[size:].reshape(size, size, -1)
     noise2 = p[0, 0] + p[1, 1]
     offset2 = mean[0] ** 2 + mean[1] ** 2
+    rms = math.sqrt(np.mean(noise2 + offset2))
+    window = sol.t[-1] - sol.t[0]
+    var = []
+    for j in range(0, len(sol.t), 10):
+        a = loop(sol.t[j])[0]
+        var.append(_window_variance_rate(a, p[:, :, j], mean[:, j]))
     saturated, jitter = [], 0.0
     for j, t in enumerate(sol.t):
         _, _, _, rows, wheels = loop(t)
@@ -273,6 +305,7 @@ def noise_prediction(path, time_scale, law, gains, sigma_xy, sigma_theta, h, b, 
         u = wheels + rows @ mean[:, j]
         inside = multivariate_normal(u, c).cdf(np.full(2, v_max), lower_limit=np.full(2, -v_max))
         saturated.append(1.0 - float(inside))
-    return {"rms_m": float(math.sqrt(np.mean(noise2 + offset2))), "noise_rms_m": float(math.sqrt(np.mean(noise2))),
+    spread = math.sqrt(max(np.mean(var), 0.0) / window) / (2.0 * rms) if window > 0 else None
+    return {"rms_m": float(rms), "noise_rms_m": float(math.sqrt(np.mean(noise2))), "spread_m": spread,
             "offset_rms_m": float(math.sqrt(np.mean(offset2))), "saturated_fraction": float(np.mean(saturated)),
             "jitter_m_s": jitter, "mean_error_m": [float(mean[0, -1]), float(mean[1, -1])]}
