@@ -551,6 +551,7 @@ def _noise_laws(results, scenario, facts):
     out["circle"] = {
         "path": circle, "others": others, "margin_m_s": first["margin_m_s"],
         "near_limit_sigmas": first["near_limit_sigmas"],
+        "noise_last": max(controllers, key=lambda c: by[c][circle]["noise_rms_m"]),
         "jitters": [{"controller": c, "jitter_m_s": by[c][circle]["jitter_m_s"]} for c in controllers],
         "near_limit": [{"path": p, "fraction": by[controllers[0]][p]["near_limit_fraction"]} for p in others],
         "ratios": worse, "integrals_free": "SlidingModeController" in by

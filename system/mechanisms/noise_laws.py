@@ -93,8 +93,9 @@ def linear_loop(law, gains, v_r, omega_r):
     """(A, N, J) of the law's loop linearised about the path at (v_r, omega_r) (module docstring).
 
     J is the Jacobian of (v - v_r, omega - omega_r, i_1', i_2') in (e_x, e_y,
-    e_theta, i_1, i_2), A the closed loop's 5 x 5 matrix and N (5 x 3) how the
-    measurement noise (n_x, n_y, n_theta) enters it.
+    e_theta, i_1, i_2), A the closed loop's matrix and N (states x 3) how the
+    measurement noise (n_x, n_y, n_theta) enters it.  The states are the
+    errors and the integrals the law has: none for Kanayama's (3 states).
     """
     jac = np.zeros((4, 5))
     for j in range(5):
