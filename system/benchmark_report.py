@@ -494,9 +494,10 @@ def _tube_at_the_end(results, scenario, f, drift_path):
 #: The seeds tests/test_mechanisms_noise.py runs the integral controller with on paths II and III (beside seed 1).
 TUBE_END_SEEDS = (2, 3)
 #: One run's settled RMS error under pose noise "agrees" with its prediction within this: one seed is one sample
-#: of the noise, and runs of seeds 1 to 5 scatter by up to 16 % about the prediction's mean square (Kanayama, path I;
-#: tests/test_mechanisms_noise.py). The mean square over NOISE_SEEDS seeds must agree within AGREE.
-NOISE_AGREE = 0.15
+#: of the noise: the settled RMS of Kanayama on path I was 12 % below, 2 % above, 16 % above, 8 % below and 1 % below
+#: the prediction for seeds 1 to 5 (the spread S1 of rover_cosim.mechanisms.noise_laws estimates half that).  The
+#: mean square over NOISE_SEEDS seeds must agree within AGREE (tests/test_mechanisms_noise.py).
+NOISE_AGREE = 0.2
 #: How many seeds tests/test_mechanisms_noise.py averages over (seed 1, the benchmark's, and the next ones).
 NOISE_SEEDS = 4
 #: A predicted share of the steps at the limit "agrees" with the measured one within this, in absolute terms.

@@ -228,11 +228,12 @@ def test_the_integral_controller_ends_path_II_inside_and_path_III_just_outside_f
     for seed in br.TUBE_END_SEEDS:
         for path in ("II", "III"):
             result, m = _noise_run(fmus, "IntegralController", path=path, seed=seed, output_interval=0.01)
-            t = np.array(result["time"])
-            e = np.hypot(np.array(result["x"]) - np.array(result["x_d"]), np.array(result["y"]) - np.array(result["y_d"]))
+            t, theta = np.array(result["time"]), np.array(result["theta"])
+            dx, dy = np.array(result["x_d"]) - np.array(result["x"]), np.array(result["y_d"]) - np.array(result["y"])
+            e, along = np.hypot(dx, dy), np.cos(theta) * dx + np.sin(theta) * dy
             last = t >= t[-1] - 1.0
             assert e[last][0] > 0.01 and np.polyfit(t[last], np.log(e[last]), 1)[0] < -0.3, (seed, path)
-            assert abs(np.array(result["e_x"])[last]).mean() > 0.9 * e[last].mean(), "a lag along the track"
+            assert along[last].mean() > 0.9 * e[last].mean(), f"seed {seed}, path {path}: a lag along the track"
             if path == "II":
                 assert m["tube_time_s"] is not None and m["final_error_m"] < 0.01, (seed, m["final_error_m"])
             else:
