@@ -12,7 +12,7 @@ from rover_models.kinematics import WHEEL_BASE
 from rover_models.trajectories import FEASIBILITY_MARGIN, PATHS, make_trajectory
 
 from . import mechanisms
-from .benchmark import COMMAND, MECHANISM_LAWS, RETUNED, ROUND_OFF_M, cases_for, scenario_entry, short_name
+from .benchmark import COMMAND, MECHANISM_LAWS, NEAR_LIMIT_SIGMAS, RETUNED, ROUND_OFF_M, cases_for, scenario_entry, short_name
 from .rover5 import PUBLISHED
 from .scenario import RunConfig
 from .templating import SMALLEST_SHARE_SHOWN, share
@@ -488,7 +488,7 @@ def _tube_at_the_end(results, scenario, f, drift_path):
     if not entered or not outside:
         return None
     return {"entered": entered, "outside": outside, "near_tie": all(r["over_tube"] <= NEAR_TIE for r in outside),
-            "seeds": TUBE_END_SEEDS}
+            "seeds": TUBE_END_SEEDS, "near_limit_sigmas": NEAR_LIMIT_SIGMAS}
 
 
 #: The seeds tests/test_mechanisms_noise.py runs the integral controller with on paths II and III (beside seed 1).

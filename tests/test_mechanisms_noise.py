@@ -222,12 +222,22 @@ def test_the_pids_conditional_integration_is_what_costs_it_on_path_I(committed):
     assert math.sqrt(np.mean(free ** 2)) < 0.5 * m["settled_rms_error_m"]
 
 
-def test_the_integral_controller_ends_path_II_inside_and_path_III_just_outside_for_other_seeds(fmus):
+def test_the_integral_controller_ends_path_II_inside_and_path_III_just_outside_for_other_seeds(fmus, committed):
     """Seeds TUBE_END_SEEDS: path II ends in the tube, path III just outside it (within NEAR_TIE), both with the error
-    shrinking over the last second, an along-track lag."""
+    shrinking over the last second, an along-track lag; after T_s the error grows on average (over 1 s) while the
+    path's outer wheel is within NEAR_LIMIT_SIGMAS of the jitter from v_max and shrinks while it is not."""
     for seed in br.TUBE_END_SEEDS:
         for path in ("II", "III"):
             result, m = _noise_run(fmus, "IntegralController", path=path, seed=seed, output_interval=0.01)
+            jitter = committed["mechanisms"]["integral_noise"]["paths"][path]["wheel_jitter_m_s"]
+            trajectory = Trajectory(path, auto_time_scale(path, WHEEL_BASE, V_MAX))
+            t_all = np.array(result["time"])
+            need = np.array([v + 0.5 * WHEEL_BASE * abs(w) for v, w in map(trajectory.body_velocity, t_all)])
+            e_all = np.hypot(np.array(result["x"]) - np.array(result["x_d"]), np.array(result["y"]) - np.array(result["y_d"]))
+            growth = np.gradient(np.convolve(e_all, np.ones(100) / 100, mode="same"), t_all)
+            window = (t_all >= SETTLE) & (t_all <= t_all[-1] - 1.0)
+            near = need > V_MAX - br.NEAR_LIMIT_SIGMAS * jitter
+            assert growth[window & near].mean() > 0.002 and growth[window & ~near].mean() < -0.002, (seed, path)
             t, theta = np.array(result["time"]), np.array(result["theta"])
             dx, dy = np.array(result["x_d"]) - np.array(result["x"]), np.array(result["y_d"]) - np.array(result["y"])
             e, along = np.hypot(dx, dy), np.cos(theta) * dx + np.sin(theta) * dy
