@@ -149,11 +149,15 @@ def test_on_the_circle_the_mean_field_settles_where_the_clip_balances():
 def test_with_the_limit_out_of_reach_every_error_is_the_linear_loops(fmus, committed):
     """Path I with v_max raised in plant and controller (the same path, the same time scale): each law's settled RMS
     error is the linearised loop's, within 5 %; sliding mode's is the one it has with the limit (the clip cost it
-    nothing), Kanayama's and the PID's fall by more than a third."""
+    nothing), Kanayama's and the PID's fall by more than a third; the outer (left) wheel's command jitters with the
+    predicted standard deviation."""
     raised = {"plant.v_max": br.RAISED_V_MAX, "controller.v_max": br.RAISED_V_MAX}
     for controller in LAWS:
-        _, m = _noise_run(fmus, controller, sets=raised)
+        result, m = _noise_run(fmus, controller, sets=raised, output_interval=H)
         assert m["saturated_fraction"] == 0.0, controller
+        late = np.array(result["time"]) >= SETTLE
+        jitter = committed["mechanisms"]["noise_laws"][controller]["I"]["jitter_m_s"]
+        assert np.array(result["v_L_cmd"])[late].std() == pytest.approx(jitter, rel=br.AGREE), controller
         linear = committed["mechanisms"]["noise_laws"][controller]["I"]["noise_rms_m"]
         assert m["settled_rms_error_m"] == pytest.approx(linear, rel=br.AGREE), controller   # seen 0.3 - 1.3 %
         limited = _metrics(committed, "noise", controller, "I")["settled_rms_error_m"]
@@ -163,7 +167,7 @@ def test_with_the_limit_out_of_reach_every_error_is_the_linear_loops(fmus, commi
             assert m["settled_rms_error_m"] < 0.67 * limited, controller
 
 
-@pytest.mark.parametrize("controller", ["KanayamaController", "PIDController"])
+@pytest.mark.parametrize("controller", sorted(LAWS))
 def test_over_seeds_the_mean_square_is_the_prediction(fmus, committed, controller):
     """Seeds 1 to NOISE_SEEDS on path I: the settled RMS over the seeds (root of the mean square) is the mean-field
     prediction within AGREE, every seed's within NOISE_AGREE, the shares of the steps at the limit within SHARE_AGREE."""
