@@ -13,22 +13,31 @@ rate omega_r; h the communication step; b the wheel base.
 
 One module per mechanism, each deriving it in its docstring:
 
-==================  ===========================================================  ==========
-module              mechanism                                                    scenario
-==================  ===========================================================  ==========
-:mod:`.steering`    the integral controller's discrete steering loop             h5, h20
-:mod:`.noise`       pose noise through that loop: the wheel-speed jitter          noise
-:mod:`.anti_windup` the sliding mode's earlier anti-windup, stuck off its layer   noise
-:mod:`.hold_delay`  the sample-and-hold: the command h/2 late                     nominal
-:mod:`.bias`        a pose bias: where each law keeps the measured pose           bias
-:mod:`.mismatch`    a wheel the integral controller does not know is slow         mismatch
-:mod:`.tight`       a wheel limit below the path's need                           tight
-:mod:`.offset`      a start off the path: exp(-k_p t)                             offset
-:mod:`.held_pose`   a pose held while the reference moves on                      odometry
-==================  ===========================================================  ==========
+=========================  =============================================================  ================
+module                     mechanism                                                      scenario
+=========================  =============================================================  ================
+:mod:`.steering`           the integral controller's discrete steering loop               h5, h20
+:mod:`.integral_sampling`  its wheel states stepped once, then held: the sampling error   nominal, h5
+:mod:`.hold_delay`         the sample-and-hold: the command h/2 late                      nominal
+:mod:`.noise`              pose noise through the integral controller's loop: the jitter  noise
+:mod:`.noise_laws`         pose noise through the other laws, with the clipped wheels     noise
+:mod:`.anti_windup`        the sliding mode's earlier anti-windup, stuck off its layer    noise
+:mod:`.bias`               a pose bias: where each law keeps the measured pose            bias
+:mod:`.bias_start`         the bias as a step at the first step: effort, tube times       bias
+:mod:`.mismatch`           a wheel the integral controller does not know is slow          mismatch
+:mod:`.mismatch_laws`      the other laws on the mismatched plant                         mismatch
+:mod:`.tight`              a wheel limit below the path's need                            tight
+:mod:`.tight_laws`         the laws that clip each wheel: where the turn goes             tight
+:mod:`.offset`             a start off the path: exp(-k_p t)                              offset
+:mod:`.offset_start`       the start with the wheel limit out of reach                    offset
+:mod:`.held_pose`          a pose held while the reference moves on                       odometry
+:mod:`.motors`             the tracks' holds as a disturbance: what retuning does         dynamic
+:mod:`.odometry_motors`    the odometry on the motors: lag, voltage, holds                dynamic-odometry
+=========================  =============================================================  ================
 
 :mod:`.laws` holds what they share: the path's reference and the laws'
-continuous-time commands.  The names below are re-exported here.
+continuous-time commands.  The names of the first modules are re-exported here
+(older code and BENCHMARK.md name them so); import the others from their module.
 """
 from .anti_windup import sliding_mode_stuck_error
 from .bias import bias_error, bias_offset
