@@ -8,7 +8,6 @@ prediction and measurement agree; these tests say how closely they must).
 """
 import copy
 import functools
-import json
 import math
 from pathlib import Path
 
@@ -18,29 +17,14 @@ import pytest
 from rover_cosim import benchmark, benchmark_report, mechanisms as mm
 from rover_cosim.monitors import BenchmarkMonitor, MotorBenchmarkMonitor
 from rover_cosim.scenario import RunConfig, apply_scenario, prepare, run_case
-from rover_models import control_law, dynamics, kanayama, pid, sliding_mode as sm
+from rover_models import control_law, dynamics, kanayama, sliding_mode as sm
 from rover_models.kinematics import V_MAX, WHEEL_BASE
 from rover_models.trajectories import Trajectory, auto_time_scale
 
+from mechanism_support import COMMITTED, GAINS, committed, fmus   # noqa: F401 (fixtures)
+
 REPO = Path(__file__).resolve().parents[1]
-COMMITTED = REPO / "docs" / "benchmark"
 OMEGA_N, ZETA, K_P, TAU = 100.0, 0.7, 1.0, 0.1
-GAINS = {
-    "KanayamaController": {"K_x": kanayama.K_X, "K_y": kanayama.K_Y, "K_theta": kanayama.K_THETA},
-    "PIDController": {"Kp_x": pid.KP_X, "Ki_x": pid.KI_X, "Kp_y": pid.KP_Y, "Ki_y": pid.KI_Y, "Kd_y": pid.KD_Y},
-    "SlidingModeController": {"lambda_x": sm.LAMBDA_X, "k_x": sm.K_X, "phi_x": sm.PHI_X, "k_y": sm.K_Y,
-                              "lambda_theta": sm.LAMBDA_THETA, "k_theta": sm.K_THETA, "phi_theta": sm.PHI_THETA},
-}
-
-
-@pytest.fixture
-def fmus(fmu_dir):
-    return {name: fmu_dir / f"{name}.fmu" for name in ("RoverPlant", "PoseSensor") + benchmark.CONTROLLERS}
-
-
-@pytest.fixture(scope="module")
-def committed():
-    return json.loads((COMMITTED / benchmark.RESULTS_NAME).read_text())
 
 
 def _run(fmus, controller, scenario="nominal", path="I", **kw):

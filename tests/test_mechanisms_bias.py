@@ -9,9 +9,7 @@ last time the quasi-static error (the balanced offset plus the position bias)
 is outside it: without the position bias the sliding mode never leaves it.
 Then the committed report's sentences against the committed numbers.
 """
-import json
 import math
-from pathlib import Path
 
 import pytest
 
@@ -24,19 +22,10 @@ from rover_models import sliding_mode as sm
 from rover_models.kinematics import V_MAX, WHEEL_BASE
 from rover_models.trajectories import Trajectory, auto_time_scale
 
-COMMITTED = Path(__file__).resolve().parents[1] / "docs" / "benchmark"
+from mechanism_support import COMMITTED, committed, fmus   # noqa: F401 (fixtures)
+
 OMEGA_N, ZETA, K_P, H = 100.0, 0.7, 1.0, 0.001
 B_X, B_THETA = 0.005, 0.05
-
-
-@pytest.fixture
-def fmus(fmu_dir):
-    return {name: fmu_dir / f"{name}.fmu" for name in ("RoverPlant", "PoseSensor") + benchmark.CONTROLLERS}
-
-
-@pytest.fixture(scope="module")
-def committed():
-    return json.loads((COMMITTED / benchmark.RESULTS_NAME).read_text())
 
 
 def _scale(path):

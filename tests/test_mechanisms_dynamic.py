@@ -13,7 +13,6 @@
 """
 import cmath
 import dataclasses
-import json
 import math
 from pathlib import Path
 
@@ -27,18 +26,14 @@ from rover_cosim.scenario import RunConfig, apply_scenario, prepare, run_case
 from rover_models import dynamics, kanayama, odometry
 from rover_models.trajectories import auto_time_scale
 
+from mechanism_support import COMMITTED, committed   # noqa: F401 (fixtures)
+
 REPO = Path(__file__).resolve().parents[1]
-COMMITTED = REPO / "docs" / "benchmark"
 P = dynamics.DEFAULTS
 INTEGRAL = {"omega_n": 100.0, "zeta": 0.7, "tau": 0.1, "k_p": 1.0, "b": P["b"]}
 KANAYAMA = {"K_x": kanayama.K_X, "K_y": kanayama.K_Y, "K_theta": kanayama.K_THETA}
 #: The first 20 s of path II hold the left track twice (5.3 and 7.9 s): the runs and the equations over them.
 WINDOW = 20.0
-
-
-@pytest.fixture(scope="module")
-def committed():
-    return json.loads((COMMITTED / benchmark.RESULTS_NAME).read_text())
 
 
 def _run(fmu_dir, controller, sets, path="II", stop=WINDOW):

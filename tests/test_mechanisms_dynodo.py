@@ -16,7 +16,6 @@ the cause; and the committed report's sentences against the committed numbers.
 """
 import copy
 import functools
-import json
 import math
 from pathlib import Path
 
@@ -31,8 +30,9 @@ from rover_models import dynamics, odometry
 from rover_models.kinematics import V_MAX, WHEEL_BASE
 from rover_models.trajectories import Trajectory, auto_time_scale
 
+from mechanism_support import COMMITTED, committed   # noqa: F401 (fixtures)
+
 REPO = Path(__file__).resolve().parents[1]
-COMMITTED = REPO / "docs" / "benchmark"
 P = dynamics.DEFAULTS
 T_S, H = odometry.SAMPLE_PERIOD, 0.001
 COUNT = dynamics.SPROCKET_RADIUS * odometry.count_angle()
@@ -40,11 +40,6 @@ COUNT = dynamics.SPROCKET_RADIUS * odometry.count_angle()
 EXACT = {"counts_per_rev": benchmark_report.EXACT_COUNTS * odometry.COUNTS_PER_REV, "T_s": H}
 ONLY_HOLD = {"counts_per_rev": EXACT["counts_per_rev"]}
 ONLY_COUNTS = {"T_s": H}
-
-
-@pytest.fixture(scope="module")
-def committed():
-    return json.loads((COMMITTED / benchmark.RESULTS_NAME).read_text())
 
 
 @functools.lru_cache(maxsize=1)

@@ -7,7 +7,6 @@ disturbance comes back as an offset, as the model without integral action
 says), and the heading errors the PID and sliding mode leave on paths II and III.
 """
 import copy
-import json
 import math
 from pathlib import Path
 
@@ -17,25 +16,17 @@ import pytest
 from rover_cosim import benchmark
 from rover_cosim.mechanisms.mismatch_laws import mismatch_coefficients, mismatch_law_error, plant_velocity
 from rover_cosim.scenario import RunConfig, apply_scenario, prepare, run_case
-from rover_models import kinematics, pid, sliding_mode as sm
+from rover_models import kinematics, sliding_mode as sm
 from rover_models.kinematics import V_MAX, WHEEL_BASE
 from rover_models.trajectories import auto_time_scale
 
+from mechanism_support import COMMITTED, LAWS, committed   # noqa: F401 (fixtures)
+
 REPO = Path(__file__).resolve().parents[1]
-COMMITTED = REPO / "docs" / "benchmark"
 #: The scenario's plant (rover_cosim.scenario.SCENARIOS["mismatch"]) and what the controllers assume.
 K_L, K_R, B_PLANT, B_CONTROLLER = 0.95, 1.0, 0.30, WHEEL_BASE
-GAINS = {
-    "pid": {"Kp_x": pid.KP_X, "Ki_x": pid.KI_X, "Kp_y": pid.KP_Y, "Ki_y": pid.KI_Y, "Kd_y": pid.KD_Y},
-    "sliding_mode": {"lambda_x": sm.LAMBDA_X, "k_x": sm.K_X, "phi_x": sm.PHI_X, "k_y": sm.K_Y,
-                     "lambda_theta": sm.LAMBDA_THETA, "k_theta": sm.K_THETA, "phi_theta": sm.PHI_THETA},
-}
+GAINS = {law: gains for law, gains in LAWS.values() if law != "kanayama"}
 FMU_OF = {"pid": "PIDController", "sliding_mode": "SlidingModeController"}
-
-
-@pytest.fixture(scope="module")
-def committed():
-    return json.loads((COMMITTED / benchmark.RESULTS_NAME).read_text())
 
 
 def _metrics(results, controller, path):

@@ -4,7 +4,6 @@ committed report's sentences against the committed numbers.
 
 The noise scenario: sigma 2 mm in x and y, 0.01 rad in theta, a new sample every 1 ms step, seed 1.
 """
-import json
 import math
 from pathlib import Path
 
@@ -15,32 +14,15 @@ from rover_cosim import benchmark, benchmark_report as br
 from rover_cosim.mechanisms import noise_laws as nl
 from rover_cosim.monitors import BenchmarkMonitor
 from rover_cosim.scenario import RunConfig, apply_scenario, prepare, run_case
-from rover_models import kanayama, pid, sliding_mode as sm
+from rover_models import kanayama, pid
 from rover_models.kinematics import V_MAX, WHEEL_BASE
 from rover_models.trajectories import Trajectory, auto_time_scale
 
+from mechanism_support import COMMITTED, LAWS, committed, fmus   # noqa: F401 (fixtures)
+
 REPO = Path(__file__).resolve().parents[1]
-COMMITTED = REPO / "docs" / "benchmark"
 SIGMA_XY, SIGMA_THETA, H, SETTLE = 0.002, 0.01, 0.001, 20.0
-LAWS = {
-    "KanayamaController": ("kanayama", {"K_x": kanayama.K_X, "K_y": kanayama.K_Y, "K_theta": kanayama.K_THETA}),
-    "PIDController": ("pid", {"Kp_x": pid.KP_X, "Ki_x": pid.KI_X, "Kp_y": pid.KP_Y, "Ki_y": pid.KI_Y,
-                              "Kd_y": pid.KD_Y}),
-    "SlidingModeController": ("sliding_mode", {"lambda_x": sm.LAMBDA_X, "k_x": sm.K_X, "phi_x": sm.PHI_X,
-                                               "k_y": sm.K_Y, "lambda_theta": sm.LAMBDA_THETA,
-                                               "k_theta": sm.K_THETA, "phi_theta": sm.PHI_THETA}),
-}
 SCALE_I = auto_time_scale("I", WHEEL_BASE, V_MAX)
-
-
-@pytest.fixture
-def fmus(fmu_dir):
-    return {name: fmu_dir / f"{name}.fmu" for name in ("RoverPlant", "PoseSensor") + benchmark.CONTROLLERS}
-
-
-@pytest.fixture(scope="module")
-def committed():
-    return json.loads((COMMITTED / benchmark.RESULTS_NAME).read_text())
 
 
 def _metrics(results, scenario, controller, path):

@@ -8,7 +8,6 @@ committed numbers and against runs of the built FMUs made here, with one thing
 changed (the step, the guidance gain, the PID's integral gains).
 """
 import copy
-import json
 import math
 from pathlib import Path
 
@@ -25,15 +24,11 @@ from rover_models import control_law, pid
 from rover_models.kinematics import V_MAX, WHEEL_BASE
 from rover_models.trajectories import Trajectory, auto_time_scale
 
+from mechanism_support import COMMITTED, committed   # noqa: F401 (fixtures)
+
 REPO = Path(__file__).resolve().parents[1]
-COMMITTED = REPO / "docs" / "benchmark"
 INTEGRAL = {"omega_n": 100.0, "zeta": 0.7, "tau": 0.1, "k_p": 1.0, "b": WHEEL_BASE}
 PID = {"Kp_x": pid.KP_X, "Ki_x": pid.KI_X, "Kp_y": pid.KP_Y, "Ki_y": pid.KI_Y, "Kd_y": pid.KD_Y}
-
-
-@pytest.fixture(scope="module")
-def committed():
-    return json.loads((COMMITTED / benchmark.RESULTS_NAME).read_text())
 
 
 def _metrics(results, scenario, controller, path):

@@ -7,8 +7,6 @@ benchmark's time scale kept) come within 5 cm when the laws' continuous error
 equations, unclipped, say; with the limit they take several times as long.
 Then the committed report's sentence against the committed numbers.
 """
-import json
-from pathlib import Path
 
 import pytest
 
@@ -16,33 +14,15 @@ from rover_cosim import benchmark
 from rover_cosim.mechanisms.offset_start import offset_errors, wide_tube_time
 from rover_cosim.monitors import BenchmarkMonitor
 from rover_cosim.scenario import RunConfig, apply_scenario, prepare, run_case
-from rover_models import kanayama, pid, sliding_mode as sm
 from rover_models.kinematics import V_MAX, WHEEL_BASE
 from rover_models.trajectories import auto_time_scale
 
-COMMITTED = Path(__file__).resolve().parents[1] / "docs" / "benchmark"
+from mechanism_support import COMMITTED, LAWS, committed, fmus   # noqa: F401 (fixtures)
+
 SCALE = auto_time_scale("I", WHEEL_BASE, V_MAX)
 WIDE = 0.05
-LAWS = {
-    "KanayamaController": ("kanayama", {"K_x": kanayama.K_X, "K_y": kanayama.K_Y, "K_theta": kanayama.K_THETA}),
-    "PIDController": ("pid", {"Kp_x": pid.KP_X, "Ki_x": pid.KI_X, "Kp_y": pid.KP_Y, "Ki_y": pid.KI_Y,
-                              "Kd_y": pid.KD_Y}),
-    "SlidingModeController": ("sliding_mode", {"lambda_x": sm.LAMBDA_X, "k_x": sm.K_X, "phi_x": sm.PHI_X, "k_y": sm.K_Y,
-                                               "lambda_theta": sm.LAMBDA_THETA, "k_theta": sm.K_THETA,
-                                               "phi_theta": sm.PHI_THETA}),
-}
 #: The wheel limit out of reach: above the largest command any unclipped law asks for from the start (1.30 m/s).
 OUT_OF_REACH = 2.0
-
-
-@pytest.fixture
-def fmus(fmu_dir):
-    return {name: fmu_dir / f"{name}.fmu" for name in ("RoverPlant",) + benchmark.CONTROLLERS}
-
-
-@pytest.fixture(scope="module")
-def committed():
-    return json.loads((COMMITTED / benchmark.RESULTS_NAME).read_text())
 
 
 def _run(fmus, controller, **kw):

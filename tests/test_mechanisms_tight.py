@@ -6,9 +6,7 @@ same with the speed terms removed (the cause of the lost turn); the sliding
 mode's one reversal against its effort at two steps; and the committed
 report's sentences against the committed numbers.
 """
-import json
 import math
-from pathlib import Path
 
 import numpy as np
 import pytest
@@ -18,31 +16,13 @@ from rover_cosim.mechanisms.tight import turn_limited_speed
 from rover_cosim.mechanisms.tight_laws import clipped_lap, reversal_effort, wheel_clip_motion
 from rover_cosim.monitors import BenchmarkMonitor
 from rover_cosim.scenario import RunConfig, apply_scenario, prepare, run_case
-from rover_models import kanayama, pid, sliding_mode as sm
 from rover_models.kinematics import V_MAX, WHEEL_BASE
 from rover_models.trajectories import Trajectory, auto_time_scale
 
-COMMITTED = Path(__file__).resolve().parents[1] / "docs" / "benchmark"
+from mechanism_support import COMMITTED, LAWS, committed, fmus   # noqa: F401 (fixtures)
+
 TIGHT = 0.24
 SCALE = auto_time_scale("I", WHEEL_BASE, V_MAX)
-LAWS = {
-    "KanayamaController": ("kanayama", {"K_x": kanayama.K_X, "K_y": kanayama.K_Y, "K_theta": kanayama.K_THETA}),
-    "PIDController": ("pid", {"Kp_x": pid.KP_X, "Ki_x": pid.KI_X, "Kp_y": pid.KP_Y, "Ki_y": pid.KI_Y,
-                              "Kd_y": pid.KD_Y}),
-    "SlidingModeController": ("sliding_mode", {"lambda_x": sm.LAMBDA_X, "k_x": sm.K_X, "phi_x": sm.PHI_X, "k_y": sm.K_Y,
-                                               "lambda_theta": sm.LAMBDA_THETA, "k_theta": sm.K_THETA,
-                                               "phi_theta": sm.PHI_THETA}),
-}
-
-
-@pytest.fixture
-def fmus(fmu_dir):
-    return {name: fmu_dir / f"{name}.fmu" for name in ("RoverPlant", "PoseSensor") + benchmark.CONTROLLERS}
-
-
-@pytest.fixture(scope="module")
-def committed():
-    return json.loads((COMMITTED / benchmark.RESULTS_NAME).read_text())
 
 
 def _run(fmus, controller, **kw):
