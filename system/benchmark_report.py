@@ -953,7 +953,7 @@ def _motor_speedup(results, measured):
                "off": abs(seen[base] / predicted - 1.0), "paths": sorted(by_path)}
         if any_path["alpha"] is None:
             integral = {**row, "k_p": any_path["k_p"], "omega_n_published": any_path["omega_n_published"],
-                        "omega_n_retuned": any_path["omega_n_retuned"]}
+                        "omega_n_retuned": any_path["omega_n_retuned"], "agree": row["off"] <= MOTOR_SPEEDUP_AGREE}
             continue
         alpha = any_path["alpha"]
         row.update(alpha=alpha, k_predicted=-math.log(predicted) / math.log(alpha),

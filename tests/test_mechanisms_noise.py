@@ -255,7 +255,8 @@ def test_the_committed_noise_laws_paragraph_states_the_predictions(committed):
         assert facts[controller]["I"]["near_limit_fraction"] == 1.0
     assert facts["SlidingModeController"]["I"]["offset_rms_m"] < 1e-9
     assert "so the clip costs no accuracy" in text
-    assert f"a predicted mean error of {facts['PIDController']['I']['offset_rms_m']:.2e} m on path I" in text
+    assert (f"a predicted mean error (the errors' mean, to which the noise adds its spread) of "
+            f"{facts['PIDController']['I']['offset_rms_m']:.2e} m on path I") in text
     assert "(tests/test_mechanisms_noise.py)" in text
 
 

@@ -39,7 +39,8 @@ with the gains scaled as ``rover_cosim.rover5.retuned_gains`` scales them (every
               e_y = v_r sigma / (s + alpha v_r k_y)                                            alpha^-2 G_1(s/alpha)
 
 So G_alpha(s) = alpha^-k G_1(s/alpha) with k = 1 along the track and 2 across it.  A disturbance much slower than
-the loop is cut by alpha^-k; one much faster (an impulse to the loop) leaves a response alpha^(1-k) as large that
+the loop is cut by alpha^-k where G_1(0) != 0 (Kanayama), by alpha^-(k+1) where the law's integral action makes
+G_1(0) = 0 (the PID, sliding mode: s in the numerator); one much faster (an impulse to the loop) leaves a response alpha^(1-k) as large that
 lasts 1/alpha as long, its RMS over a fixed window cut by alpha^(1/2-k).  The hold (M1) lasts tau = 0.49 s,
 between the two regimes for the published poles (about 1 to 10 rad/s at the paths' speeds), so the reduction is
 computed, not a power: :func:`motor_speedup` solves (M2) with the published and the retuned gains and returns
