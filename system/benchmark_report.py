@@ -21,9 +21,6 @@ from .templating import SMALLEST_SHARE_SHOWN, share, times_all
 SAME = 1.1
 #: A run's peak motor voltage is "the steady voltage of a track at the path's top speed" within this, V.
 STEADY_V = 0.05
-#: The errors where a track is held are "within" the displacement (R2) when at most this many times it: the
-#: displacement and a quarter, which the tracks' lag behind their commands (up to 0.4 mm) can add.
-HOLD_ERROR_BOUND = 1.25
 #: A run's settled error is "within 5 %" of another's (its nominal run's, the position bias) within this.
 NEAR = 0.05
 
@@ -982,6 +979,30 @@ def _holds_of(results, label):
     return max((c["motors"]["holds"] for c in cases_for(results, "dynamic", label) if "motors" in c), default=None)
 
 
+def hold_bound(results):
+    """What the errors where a track is held may reach: the displacement (R2) and the tracks' lag behind their
+    commands, the largest error any published law's continuous error equations with T_m in them leave without the
+    friction (eq. M2 of :mod:`rover_cosim.mechanisms.motors`, ``lag_only_max_m``, over the paths where a track
+    reverses); None on paths that never reverse a track.
+
+    Returns
+    -------
+    dict or None
+        {"displacement_m", "lag_m" (None without the mechanism's facts: then the bound is the displacement
+        alone), "bound_m": their sum, "bound": bound_m / displacement_m}.
+    """
+    paths = results.get("rover5", {}).get("paths", {})
+    shifts = [r["displacement_m"] for f in paths.values() for r in f.get("reversals", [])]
+    if not shifts:
+        return None
+    shift = max(shifts)
+    lags = [f["lag_only_max_m"] for by_path in ((results.get("mechanisms") or {}).get("motor_speedup") or {}).values()
+            for f in by_path.values() if f.get("lag_only_max_m") is not None]
+    lag = max(lags) if lags else None
+    return {"displacement_m": shift, "lag_m": lag, "bound_m": shift + (lag or 0.0),
+            "bound": (shift + (lag or 0.0)) / shift}
+
+
 def _motor_facts(results, scenario, done, facts):
     """On the motors: the paths where no track is ever held; where the tracks reverse, the holds (R2) against the
     errors; the peak motor voltage against the battery and against a track's steady voltage at the top speed."""
@@ -998,6 +1019,7 @@ def _motor_facts(results, scenario, done, facts):
         stick = max(r["stick_s"] for rs in busy.values() for r in rs)
         shift = max(r["displacement_m"] for rs in busy.values() for r in rs)
         there = [c for c in done if c["path"] in busy]
+        bound = hold_bound(results)
         high = max(there, key=lambda c: c["metrics"]["max_error_m"])
         out["holds"] = {
             "paths": list(busy), "reversals": sorted({len(r) for r in busy.values()}),
@@ -1006,7 +1028,8 @@ def _motor_facts(results, scenario, done, facts):
             "deficit_m": max(r["deficit_m"] for rs in busy.values() for r in rs), "displacement_m": shift,
             "least": min(there, key=lambda c: c["metrics"]["max_error_m"]), "most": high,
             "most_over_displacement": high["metrics"]["max_error_m"] / shift,
-            "within_displacement": high["metrics"]["max_error_m"] <= HOLD_ERROR_BOUND * shift, "bound": HOLD_ERROR_BOUND}
+            "within_displacement": high["metrics"]["max_error_m"] <= bound["bound_m"], "bound": bound["bound"],
+            "lag_m": bound["lag_m"]}
     peak = max(done, key=lambda c: c["motors"]["max_voltage_V"] if "motors" in c else 0.0)
     V = facts.get("motors", {}).get("V_bat_V")
     limited = max((c["motors"]["voltage_limited_fraction"] or 0.0) for c in done if "motors" in c)
@@ -1167,10 +1190,10 @@ def _odometry_motors(results, scenario, done):
     against the runs; None without those facts.
 
     * ``lag``: eq. (M1) where a track reverses: the robot's speed there, the sample's age and the count's shares
-      of L, and L; ``over``: per controller whose largest error on paths II/III is beyond HOLD_ERROR_BOUND times the
-      displacement (R2), its largest error over the lap and after T_s, each against the dynamic scenario's plus L,
+      of L, and L; ``over``: per controller whose largest error on paths II/III is beyond :func:`hold_bound` (the
+      displacement, R2, and the tracks' lag), its largest error over the lap and after T_s, each against the dynamic scenario's plus L,
       and ``over_agree`` (all within the tolerance, r dphi/4); ``within_bound``: every run's largest error is at
-      most HOLD_ERROR_BOUND times the displacement plus L and the tolerance;
+      most :func:`hold_bound` plus L and the tolerance;
     * ``voltage``: eq. (M2): on path I the published laws' voltage bands against the headroom, and per modelled
       controller the predicted and measured shares at the battery's limit on every path, ``voltage_agree``;
     * ``holds``: eq. (M3): per modelled controller the predicted holds a lap (mean over the sawtooth's phases,
@@ -1189,12 +1212,13 @@ def _odometry_motors(results, scenario, done):
         facts = m["paths"][paths[0]]
         rev = max((r for p in paths for r in m["paths"][p]["reversals"]), key=lambda r: r["lag_m"])
         T_s, h, count = facts["T_s"], facts["step_s"], facts["count_m"]
-        shift = max(r["displacement_m"] for p in paths for r in analysis[p]["reversals"])
+        bound = hold_bound(results)
+        shift = bound["displacement_m"]
         lag, tol = rev["lag_m"], facts["tolerance_m"]
         out["lag"] = {"speed_m_s": rev["speed_m_s"], "age_m": rev["speed_m_s"] * (T_s - h) / 2.0,
                       "count_part_m": count / 2.0, "lag_m": lag, "tolerance_m": tol, "T_s": T_s, "step_s": h,
-                      "count_m": count, "bound": HOLD_ERROR_BOUND, "displacement_m": shift,
-                      "bound_m": HOLD_ERROR_BOUND * shift + lag + tol, "paths": paths}
+                      "count_m": count, "displacement_m": shift, "tracks_lag_m": bound["lag_m"],
+                      "bound_m": bound["bound_m"] + lag + tol, "paths": paths}
         there = [c for c in done if c["path"] in paths]
         out["within_bound"] = bool(there) and all(c["metrics"]["max_error_m"] <= out["lag"]["bound_m"] for c in there)
         for label in results["controllers"]:
@@ -1202,7 +1226,7 @@ def _odometry_motors(results, scenario, done):
             if not runs:
                 continue
             worst = max(runs, key=lambda c: c["metrics"]["max_error_m"])
-            if worst["metrics"]["max_error_m"] <= HOLD_ERROR_BOUND * shift:
+            if worst["metrics"]["max_error_m"] <= bound["bound_m"]:
                 continue
             dyn = _metrics_of(results, "dynamic", label, worst["path"])
             if dyn is None:

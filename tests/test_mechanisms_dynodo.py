@@ -254,7 +254,7 @@ def test_the_committed_largest_errors_are_the_true_poses_plus_the_lag(committed)
     for r in f["over"]:
         assert abs(r["measured_m"] - r["predicted_m"]) <= COUNT / 4, r
         assert abs(r["settled_measured_m"] - r["settled_predicted_m"]) <= COUNT / 4, r
-        assert r["measured_m"] > benchmark_report.HOLD_ERROR_BOUND * lag["displacement_m"], r
+        assert r["measured_m"] > benchmark_report.hold_bound(committed)["bound_m"], r
     assert f["over_agree"] and f["within_bound"]
     text = _section(_text(), "dynamic-odometry")
     assert "so the holds alone do not explain it" not in text

@@ -265,11 +265,12 @@ def test_the_error_on_path_ii_is_the_tracks_static_friction(fmu_dir, controller)
 def test_the_committed_motor_runs_hold_a_track_at_every_reversal(committed, scenario):
     """What BENCHMARK.md's dynamic and dynamic-odometry sections say: a hold at every reversal (on the true pose,
     one each with the published gains) and none on path I, each shorter than (R2) for the path's own rate; on the
-    true pose no error larger than the uncorrected displacement (R2's |a| tau^2 / 4) and a quarter (the lag of the
-    tracks behind their commands adds up to 0.4 mm): HOLD_ERROR_BOUND. With the odometry the bound is not met (the
-    page says so, and why: the next test, and tests/test_mechanisms_dynodo.py)."""
+    true pose no error larger than the uncorrected displacement (R2's |a| tau^2 / 4) and the tracks' lag behind
+    their commands (the largest error without the friction, eq. M2 of rover_cosim.mechanisms.motors):
+    benchmark_report.hold_bound (tests/test_hold_bound.py checks the lag against runs). With the odometry the bound
+    is not met (the page says so, and why: the next test, and tests/test_mechanisms_dynodo.py)."""
     analysis = committed["rover5"]["paths"]
-    bound = benchmark_report.HOLD_ERROR_BOUND
+    bound = benchmark_report.hold_bound(committed)["bound_m"]
     over = []
     for c in committed["cases"]:
         if c["scenario"] != scenario:
@@ -284,7 +285,7 @@ def test_the_committed_motor_runs_hold_a_track_at_every_reversal(committed, scen
         if reversals:
             assert 0 < c["motors"]["longest_hold_s"] < max(r["stick_s"] for r in reversals), \
                 (scenario, c["controller"], c["path"])
-            if c["metrics"]["max_error_m"] > bound * max(r["displacement_m"] for r in reversals):
+            if c["metrics"]["max_error_m"] > bound:
                 over.append((c["controller"], c["path"]))
         else:
             assert c["motors"]["longest_hold_s"] == 0.0
@@ -298,7 +299,7 @@ def _section(page, scenario):
 @pytest.mark.parametrize("scenario", ["dynamic", "dynamic-odometry"])
 def test_the_page_says_whether_the_holds_explain_the_largest_errors(committed, scenario):
     """The holds' sentence names the error it quotes (the whole lap's, not the table's after T_s), and says the
-    largest error's multiple of the displacement whether or not it is within HOLD_ERROR_BOUND, and, when it is
+    largest error's multiple of the displacement whether or not it is within benchmark_report.hold_bound, and, when it is
     not, what adds the rest (with the odometry: its lag) or that the holds alone do not explain it."""
     h = benchmark_report.rover5_findings(committed, scenario)["holds"]
     there = [c for c in committed["cases"] if c["scenario"] == scenario and c["path"] in h["paths"]]
@@ -311,17 +312,20 @@ def test_the_page_says_whether_the_holds_explain_the_largest_errors(committed, s
     assert (f"Over the whole lap (the table's errors are after {committed['settings']['settle_time_s']:g} s) the "
             f"largest errors on paths II and III are ") in text, scenario
     assert f"{most['metrics']['max_error_m']:.2e} m ({short}, path {most['path']})" in text, scenario
-    if ratio <= benchmark_report.HOLD_ERROR_BOUND:
+    bound = benchmark_report.hold_bound(committed)
+    assert bound["bound"] == pytest.approx((shift + bound["lag_m"]) / shift, rel=1e-12) and h["bound"] == bound["bound"]
+    if ratio <= bound["bound"]:
         assert f"at most {ratio:.3g}× that displacement" in text, scenario
         assert "do not explain" not in text, scenario
     else:
         assert (f"the largest is {ratio:.3g}× that displacement, more than the "
-                f"{benchmark_report.HOLD_ERROR_BOUND:.3g}×") in text, scenario
+                f"{bound['bound']:.3g}×") in text, scenario
         # what explains the rest: the odometry's lag (rover_cosim.mechanisms.odometry_motors,
         # tests/test_mechanisms_dynodo.py), else the admission that the holds alone do not
         assert ("The rest is the odometry's" in text) != ("so the holds alone do not explain it" in text), scenario
         assert scenario != "dynamic-odometry" or "The rest is the odometry's" in text
-    assert scenario == "dynamic" or ratio > benchmark_report.HOLD_ERROR_BOUND, "dynamic-odometry: over the bound"
+    assert f"the lag is the largest error the laws leave without the friction, {bound['lag_m']:.2e} m" in text
+    assert scenario == "dynamic" or ratio > bound["bound"], "dynamic-odometry: over the bound"
 
 
 # -- effort on the motors ---------------------------------------------------------------------------------------

@@ -224,8 +224,8 @@ def motor_speedup(path, time_scale, law, published, retuned, p, settle_time, alp
     -------
     dict
         {"published_m", "retuned_m": settled RMS errors, "ratio": retuned / published, "alpha",
-        "exponent": -ln(ratio) / ln(alpha) (None without alpha or when alpha is 1), "lag_only_m": the published
-        gains' settled RMS without the holds (the tracks' lag alone)}; None when the lap ends before settle_time.
+        "exponent": -ln(ratio) / ln(alpha) (None without alpha or when alpha is 1), "lag_only_m", "lag_only_max_m": the
+        published gains' settled RMS and largest error over the lap without the holds (the tracks' lag alone)}; None when the lap ends before settle_time.
     """
     pub = motor_error(path, time_scale, law, published, p, settle_time)
     ret = motor_error(path, time_scale, law, retuned, p, settle_time)
@@ -235,4 +235,4 @@ def motor_speedup(path, time_scale, law, published, retuned, p, settle_time, alp
     ratio = ret[0] / pub[0]
     k = -math.log(ratio) / math.log(alpha) if alpha and alpha != 1.0 and ratio > 0 else None
     return {"published_m": pub[0], "retuned_m": ret[0], "ratio": ratio, "alpha": alpha, "exponent": k,
-            "lag_only_m": lag[0]}
+            "lag_only_m": lag[0], "lag_only_max_m": lag[1]}
