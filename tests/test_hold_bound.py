@@ -44,8 +44,8 @@ def _frictionless_max_error(fmu_dir, controller, path="II"):
 @pytest.mark.parametrize("controller", LAWS)
 def test_without_the_friction_the_largest_error_on_path_ii_is_the_predicted_lag(fmu_dir, committed, controller):
     """Path II, scenario dynamic, no friction: no track is held, and the largest error over the lap is the
-    committed (M2) prediction ``lag_only_max_m`` within LAG_AGREE (seen: Integral 3.98e-4 m against 3.98e-4 m,
-    Kanayama 3.90e-4 m against 3.90e-4 m; a lap each, about 7 s of CPU)."""
+    committed (M2) prediction ``lag_only_max_m`` within LAG_AGREE (seen: Integral 3.98e-4 m against 4.10e-4 m,
+    Kanayama 3.91e-4 m against 3.80e-4 m, 3 % each; a lap each, about 7 s of CPU)."""
     predicted = committed["mechanisms"]["motor_speedup"][controller]["II"]["lag_only_max_m"]
     measured, from_rows, held = _frictionless_max_error(fmu_dir, controller)
     assert not held, f"{controller}: without the friction no track is held"
