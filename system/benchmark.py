@@ -707,21 +707,32 @@ def _bias_start_facts(plan_, gains, monitor):
 
 
 def _offset_start_facts(plan_, gains, monitor):
-    """Scenario offset, per path and clipping law: the unclipped law's time to come within the wide tube from the
-    offset start, and the largest wheel command it asks for (rover_cosim.mechanisms.offset_start)."""
-    from .mechanisms.offset_start import wide_tube_time
+    """Scenario offset, per path and clipping law: the unclipped law's times to come within the wide tube and within
+    the tube from the offset start, and the largest wheel command it asks for (rover_cosim.mechanisms.offset_start);
+    for the integral controller its exp(-k_p t) decay's time from the start's position error into the tube
+    (rover_cosim.mechanisms.offset.decay_time)."""
+    from .mechanisms.offset import decay_time
+    from .mechanisms.offset_start import tube_times
 
     found = {}
     for point in _cases_of(plan_, "offset"):
         controller, case = point.coords["controller"], point.case
-        if controller not in gains or MECHANISM_LAWS[controller][0] == "integral" or case.config.offset is None:
+        if controller not in gains or case.config.offset is None:
             continue
         offset_y, offset_theta = case.config.offset
+        if MECHANISM_LAWS[controller][0] == "integral":
+            k_p = gains[controller]["k_p"]
+            found.setdefault(point.coords["path"], {})[controller] = {
+                "k_p": k_p, "start_error_m": abs(offset_y),
+                "tube_s": decay_time(k_p, abs(offset_y) / monitor.tube)}
+            continue
         params = case.parameters["controller"]
-        wide, peak = wide_tube_time(case.trajectory, case.time_scale, MECHANISM_LAWS[controller][0], gains[controller],
-                                    params.get("b", case.parameters["plant"]["b"]), offset_y, offset_theta,
-                                    monitor.wide * monitor.tube, stop_time=min(monitor.settle_time, case.stop_time))
-        found.setdefault(point.coords["path"], {})[controller] = {"wide_tube_s": wide, "peak_command_m_s": peak}
+        (wide, tube), peak = tube_times(case.trajectory, case.time_scale, MECHANISM_LAWS[controller][0],
+                                        gains[controller], params.get("b", case.parameters["plant"]["b"]), offset_y,
+                                        offset_theta, (monitor.wide * monitor.tube, monitor.tube),
+                                        stop_time=min(monitor.settle_time, case.stop_time))
+        found.setdefault(point.coords["path"], {})[controller] = {"wide_tube_s": wide, "tube_s": tube,
+                                                                  "peak_command_m_s": peak}
     return found
 
 

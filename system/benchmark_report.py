@@ -480,8 +480,26 @@ def _offset_decay(results, scenario, facts):
                             "late": [{"controller": c, "wide_tube_s": times[c, start][0], "saturated": saturated[c]}
                                      for c in late],
                             "unclipped": _offset_unclipped(late, (facts.get("offset_start") or {}).get(start),
-                                                           times, start)}
+                                                           times, start),
+                            "ranking": _offset_ranking(results["controllers"],
+                                                       (facts.get("offset_start") or {}).get(start), times, start)}
     return out
+
+
+def _offset_ranking(controllers, facts, times, path):
+    """Every controller on ``path`` by its time into the tube: unclipped (the clipping laws' continuous laws, the
+    integral controller's exp(-k_p t) decay; ``mechanisms["offset_start"]``) and as run, each order fastest first;
+    None unless every controller has both."""
+    if not facts or any(c not in facts or facts[c].get("tube_s") is None or (c, path) not in times
+                        for c in controllers):
+        return None
+    def row(c, s):
+        return {"controller": c, "tube_s": s}
+    unclipped = sorted((row(c, facts[c]["tube_s"]) for c in controllers), key=lambda r: r["tube_s"])
+    measured = sorted((row(c, sum(times[c, path])) for c in controllers), key=lambda r: r["tube_s"])
+    return {"unclipped": unclipped, "measured": measured,
+            "same_order": [r["controller"] for r in unclipped] == [r["controller"] for r in measured],
+            "integral_start_m": (facts.get("IntegralController") or {}).get("start_error_m"), "tolerance": AGREE}
 
 
 def _offset_unclipped(late, facts, times, path):

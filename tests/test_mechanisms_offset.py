@@ -5,13 +5,16 @@ Runs of the built FMUs from the offset start on path I with the wheel limit
 out of reach (v_max above every command the unclipped laws ask for, the
 benchmark's time scale kept) come within 5 cm when the laws' continuous error
 equations, unclipped, say; with the limit they take several times as long.
+Into the 1 cm tube too, and the integral controller (its limit out of reach at
+5 m/s) as its exp(-k_p t) decay says: unclipped the order is not the one run.
 Then the committed report's sentence against the committed numbers.
 """
 
 import pytest
 
-from rover_cosim import benchmark
-from rover_cosim.mechanisms.offset_start import offset_errors, wide_tube_time
+from rover_cosim import benchmark, benchmark_report
+from rover_cosim.mechanisms.offset import decay_time
+from rover_cosim.mechanisms.offset_start import offset_errors, tube_times, wide_tube_time
 from rover_cosim.monitors import BenchmarkMonitor
 from rover_cosim.scenario import RunConfig, apply_scenario, prepare, run_case
 from rover_models.kinematics import V_MAX, WHEEL_BASE
@@ -23,6 +26,10 @@ SCALE = auto_time_scale("I", WHEEL_BASE, V_MAX)
 WIDE = 0.05
 #: The wheel limit out of reach: above the largest command any unclipped law asks for from the start (1.30 m/s).
 OUT_OF_REACH = 2.0
+#: The integral controller's start asks for more (4.82 m/s: its inner loops turn the heading at once); at 2 m/s it is
+#: still at the limit on 0.34 % of the steps and enters the 1 cm tube at 2.49 s, 8 % after its decay.
+INTEGRAL_OUT_OF_REACH = 5.0
+TUBE = 0.01
 
 
 def _run(fmus, controller, **kw):
@@ -64,9 +71,49 @@ def test_with_the_limit_out_of_reach_the_clipping_laws_come_within_5_cm_when_the
         controller, limited["wide_tube_time_s"], predicted)
 
 
+@pytest.mark.parametrize("controller", sorted(LAWS) + ["IntegralController"])
+def test_with_the_limit_out_of_reach_every_controller_enters_the_1_cm_tube_when_its_model_says(fmus, committed,
+                                                                                              controller):
+    """Path I, the first 10 s, the limit out of reach: the time into the 1 cm tube (enter and stay) is the clipping
+    law's unclipped continuous law's within 2 % (seen 0.0 / 0.02 / 0.0 % for Kanayama / PID / Sliding mode:
+    2.208 / 2.876 / 1.662 s against 2.208 / 2.8765 / 1.662 s), and the integral controller's
+    ln(0.1/0.01)/k_p = 2.30 s within benchmark_report.AGREE = 5 % (seen 2.333 s, 1.3 %: its inner loops' lag)."""
+    if controller in LAWS:
+        law, gains = LAWS[controller]
+        (predicted,), peak = tube_times("I", SCALE, law, gains, WHEEL_BASE, 0.1, 0.3, (TUBE,), stop_time=10.0)
+        assert peak < OUT_OF_REACH, (controller, peak)
+        v_max, tolerance = OUT_OF_REACH, 0.02
+    else:
+        k_p = committed["mechanisms"]["offset_start"]["I"][controller]["k_p"]
+        predicted, v_max, tolerance = decay_time(k_p, 0.1 / TUBE), INTEGRAL_OUT_OF_REACH, benchmark_report.AGREE
+    free = _run(fmus, controller, stop_time=10.0, sets={"plant.v_max": v_max, "controller.v_max": v_max})
+    assert free["saturated_fraction"] == 0.0 and free["max_command_m_s"] < v_max, controller
+    assert free["tube_time_s"] == pytest.approx(predicted, rel=tolerance), (controller, free["tube_time_s"], predicted)
+
+
+def test_the_committed_offset_sentence_states_the_unclipped_ranking(committed):
+    """The committed 1 cm times on path I: the unclipped ones are the facts, the measured ones the runs', each order
+    fastest first; the sentence names both, and says the order is the limit's only when they differ."""
+    facts = committed["mechanisms"]["offset_start"]["I"]
+    unclipped = sorted(facts, key=lambda c: facts[c]["tube_s"])
+    measured = {c: benchmark.cases_for(committed, "offset", c, "I")[0]["metrics"]["tube_time_s"] for c in facts}
+    ran = sorted(measured, key=measured.get)
+    short = benchmark.SHORT_NAMES
+
+    def listed(order, times):
+        cells = [f"{short[c]} ({times[c]:.2f} s)" for c in order]
+        return ", ".join(cells[:-1]) + " and " + cells[-1]
+    text = _section("offset")
+    assert f"the order on path I is {listed(unclipped, {c: facts[c]['tube_s'] for c in facts})}" in text
+    assert f"as run it is {listed(ran, measured)}" in text
+    assert (unclipped != ran) == ("the order there is the wheel limit's, not the laws'" in text)
+
+
 def test_the_committed_offset_sentence_states_the_unclipped_times(committed):
     facts = committed["mechanisms"]["offset_start"]["I"]
     for controller, f in facts.items():
+        if controller == "IntegralController":
+            continue
         (case,) = benchmark.cases_for(committed, "offset", controller, "I")
         m = case["metrics"]
         assert m["wide_tube_time_s"] > 2 * f["wide_tube_s"] and m["saturated_fraction"] > 0.05, controller

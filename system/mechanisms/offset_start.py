@@ -1,5 +1,5 @@
-"""A start off the path with the wheel limit out of reach: when the clipping laws come within the wide tube
-(scenario offset).
+"""A start off the path with the wheel limit out of reach: when the clipping laws come within the wide tube and
+the tube (scenario offset).
 
 From the offset start (0.1 m to the left of the path, heading 0.3 rad further
 left) Kanayama, the PID and sliding mode command wheel speeds beyond v_max for
@@ -17,7 +17,8 @@ as the path runs, seen in a frame turned 0.3 rad further left), each law's
 integrals at their first step's values (the PID's at 0; the sliding mode's
 with s = 0: I = -sigma(0)/lambda), with the law's own (v, omega).  The
 last time |(e_x, e_y)| exceeds the wide tube is then the law's time to
-come within it, :func:`wide_tube_time`: what a run gives when its wheel
+come within it, :func:`wide_tube_time` (:func:`tube_times` for any tubes, the
+benchmark's 1 cm one too): what a run gives when its wheel
 limit is out of reach (tests/test_mechanisms_offset.py raises v_max, keeping
 the path's time scale).  Their rates are per metre travelled
 (Kanayama's double pole at -v_r sqrt(K_y)), so on a slower start the
@@ -40,12 +41,27 @@ def offset_errors(offset_y, offset_theta):
 
 def wide_tube_time(path, time_scale, law, gains, b, offset_y, offset_theta, wide, stop_time=20.0, samples=20000):
     """The last time the unclipped law's error |(e_x, e_y)| exceeds ``wide`` (m) from the offset start, s, and the
-    largest wheel command |v -/+ b omega / 2| it asks for on the way, m/s (module docstring).
+    largest wheel command |v -/+ b omega / 2| it asks for on the way, m/s (module docstring): :func:`tube_times`
+    with the one tube.
 
     Returns
     -------
     (float or None, float)
         None: never outside ``wide``.
+    """
+    (time,), peak = tube_times(path, time_scale, law, gains, b, offset_y, offset_theta, (wide,), stop_time, samples)
+    return time, peak
+
+
+def tube_times(path, time_scale, law, gains, b, offset_y, offset_theta, tubes, stop_time=20.0, samples=20000):
+    """For each tube radius in ``tubes`` (m), the last time the unclipped law's error |(e_x, e_y)| exceeds it from
+    the offset start, s (from then on it stays inside: the time into that tube as the benchmark measures it), and
+    the largest wheel command |v -/+ b omega / 2| it asks for on the way, m/s (module docstring).
+
+    Returns
+    -------
+    (list of float or None, float)
+        None: never outside that tube.
     """
     from scipy.integrate import solve_ivp
 
@@ -69,10 +85,10 @@ def wide_tube_time(path, time_scale, law, gains, b, offset_y, offset_theta, wide
     if not sol.success:
         raise RuntimeError(f"path {path}, {law}: the error equations did not solve: {sol.message}")
     error = np.hypot(sol.y[0], sol.y[1])
-    out = np.nonzero(error > wide)[0]
+    outs = [np.nonzero(error > tube)[0] for tube in tubes]
     peak = 0.0
     for k, t in enumerate(sol.t):
         v_r, omega_r = reference(trajectory, t)
         v, omega, _, _ = law_command(law, gains, *sol.y[:, k], v_r, omega_r)
         peak = max(peak, abs(v - 0.5 * b * omega), abs(v + 0.5 * b * omega))
-    return (float(sol.t[out[-1]]) if out.size else None), peak
+    return [float(sol.t[out[-1]]) if out.size else None for out in outs], peak
