@@ -3,7 +3,7 @@
 The benchmark (:mod:`rover_cosim.benchmark`) measures; this package
 predicts, from the laws' equations and the scenario's parameters, the numbers
 a mechanism implies, so that BENCHMARK.md can set one beside the other and
-tests/test_mechanisms.py can check that they agree.  Nothing here runs an
+tests/test_mechanisms*.py can check that they agree.  Nothing here runs an
 FMU: the predictions are closed forms, a discrete Lyapunov equation, or the
 continuous-time error equations solved by an ODE solver.
 
