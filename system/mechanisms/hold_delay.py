@@ -20,11 +20,9 @@ that acts through a slow loop (the PID's cross-track integrator, per metre
 travelled) leaves the error that loop has anyway.  The parts along (e_x) and
 across (e_y) the track say where it acts.
 """
-import math
-
 import numpy as np
 
-from .laws import law_command, reference, reference_rates, trajectory_of
+from .laws import error_rates, law_command, reference, reference_rates, solve_from_rest, trajectory_of
 
 
 def hold_delay_error(path, time_scale, law, gains, h, settle_time, stop_time=None):
@@ -55,8 +53,6 @@ def hold_delay_parts(path, time_scale, law, gains, h, settle_time, stop_time=Non
     xi_y; the sliding mode's I_x, I_theta, so that s_x = e_x and s_theta =
     sigma_theta): the same law without its integral action.
     """
-    from scipy.integrate import solve_ivp
-
     trajectory = trajectory_of(path, time_scale)
     stop = trajectory.period if stop_time is None else stop_time
 
@@ -69,16 +65,10 @@ def hold_delay_parts(path, time_scale, law, gains, h, settle_time, stop_time=Non
         v, omega, d_1, d_2 = law_command(law, gains, e_x, e_y, e_theta, i_1, i_2, v_r, omega_r)
         v -= 0.5 * h * dv
         omega -= 0.5 * h * dw
-        return [omega * e_y - v + v_r * math.cos(e_theta), -omega * e_x + v_r * math.sin(e_theta), omega_r - omega,
-                d_1, d_2]
+        return [*error_rates(v, omega, e_x, e_y, e_theta, v_r, omega_r), d_1, d_2]
 
-    first = math.ceil(settle_time / h - 1e-9)
-    samples = np.arange(first, round(stop / h) + 1) * h
-    if not samples.size:
+    sol = solve_from_rest(rhs, h, settle_time, stop, f"path {path}, {law}: the error equations")
+    if sol is None:
         return None
-    sol = solve_ivp(rhs, (0.0, samples[-1]), [0.0] * 5, method="LSODA", max_step=0.01, rtol=1e-9, atol=1e-15,
-                    t_eval=samples)
-    if not sol.success:
-        raise RuntimeError(f"path {path}, {law}: the error equations did not solve: {sol.message}")
     return {"rms_m": float(np.sqrt(np.mean(sol.y[0] ** 2 + sol.y[1] ** 2))),
             "along_m": float(np.sqrt(np.mean(sol.y[0] ** 2))), "cross_m": float(np.sqrt(np.mean(sol.y[1] ** 2)))}

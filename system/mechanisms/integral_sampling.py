@@ -59,7 +59,7 @@ import numpy as np
 from rover_models import control_law
 from rover_models.kinematics import V_MAX
 
-from .laws import reference, reference_rates, trajectory_of
+from .laws import error_rates, reference, reference_rates, solve_from_rest, trajectory_of
 
 
 def sampling_forcing(gains, h, v_r_dot, omega_r_dot):
@@ -117,8 +117,6 @@ def integral_sampling_error(path, time_scale, gains, h, settle_time, stop_time=N
     gains : dict
         ``omega_n``, ``zeta``, ``tau``, ``k_p``, ``b`` as in the FMU (``v_max`` optional: the guidance's cap).
     """
-    from scipy.integrate import solve_ivp
-
     trajectory = trajectory_of(path, time_scale)
     stop = trajectory.period if stop_time is None else stop_time
     omega_n, zeta, tau, k_p, b = (gains[k] for k in ("omega_n", "zeta", "tau", "k_p", "b"))
@@ -138,16 +136,10 @@ def integral_sampling_error(path, time_scale, gains, h, settle_time, stop_time=N
         delta_v, delta_d = sampling_forcing(gains, h, dv, dw)
         delta_v, delta_d = delta_v if speed else 0.0, delta_d if steering else 0.0
         v, omega = 0.5 * (w4 + w5), (w4 - w5) / b
-        return [omega * e_y - v + v_r * math.cos(e_theta), -omega * e_x + v_r * math.sin(e_theta), omega_r - omega,
+        return [*error_rates(v, omega, e_x, e_y, e_theta, v_r, omega_r),
                 u1 + delta_v + 0.5 * delta_d - (dv + 0.5 * b * dw), u2 + delta_v - 0.5 * delta_d - (dv - 0.5 * b * dw)]
 
-    step = h if h > 0 else 1e-3
-    first = math.ceil(settle_time / step - 1e-9)
-    samples = np.arange(first, round(stop / step) + 1) * step
-    if not samples.size:
+    sol = solve_from_rest(rhs, h if h > 0 else 1e-3, settle_time, stop, f"path {path}, integral controller: the loop")
+    if sol is None:
         return None
-    sol = solve_ivp(rhs, (0.0, samples[-1]), [0.0] * 5, method="LSODA", max_step=0.01, rtol=1e-9, atol=1e-15,
-                    t_eval=samples)
-    if not sol.success:
-        raise RuntimeError(f"path {path}, integral controller: the loop did not solve: {sol.message}")
     return float(np.sqrt(np.mean(sol.y[0] ** 2 + sol.y[1] ** 2)))

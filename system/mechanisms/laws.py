@@ -6,6 +6,8 @@ the error equations instead of running an FMU.
 """
 import math
 
+import numpy as np
+
 from rover_models.kinematics import WHEEL_BASE
 from rover_models.trajectories import Trajectory
 
@@ -61,3 +63,30 @@ def circle_rates(path, time_scale, b=WHEEL_BASE):
     trajectory = trajectory_of(path, time_scale)
     v_r, omega_r = trajectory.body_velocity(0.0)
     return v_r, omega_r, v_r + 0.5 * b * abs(omega_r)
+
+
+def error_rates(v, omega, e_x, e_y, e_theta, v_r, omega_r):
+    """(e_x', e_y', e_theta'): the exact robot-frame error kinematics of a robot at (v, omega) on the path::
+
+        e_x' = omega e_y - v + v_r cos e_theta
+        e_y' = -omega e_x + v_r sin e_theta
+        e_theta' = omega_r - omega
+    """
+    return [omega * e_y - v + v_r * math.cos(e_theta), -omega * e_x + v_r * math.sin(e_theta), omega_r - omega]
+
+
+def solve_from_rest(rhs, h, settle_time, stop, what):
+    """Five error states from zero, solved by ``rhs`` (LSODA, rtol 1e-9) at the samples t_j = j h >= ``settle_time``
+    up to ``stop``: the solution, or None when there is no such sample.  Raises RuntimeError("``what`` did not
+    solve: ...") when the solver fails."""
+    from scipy.integrate import solve_ivp
+
+    first = math.ceil(settle_time / h - 1e-9)
+    samples = np.arange(first, round(stop / h) + 1) * h
+    if not samples.size:
+        return None
+    sol = solve_ivp(rhs, (0.0, samples[-1]), [0.0] * 5, method="LSODA", max_step=0.01, rtol=1e-9, atol=1e-15,
+                    t_eval=samples)
+    if not sol.success:
+        raise RuntimeError(f"{what} did not solve: {sol.message}")
+    return sol

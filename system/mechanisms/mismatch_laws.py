@@ -45,11 +45,9 @@ the disturbance alone, or the integrators held at zero, to show which does
 what).  The sample-and-hold (:mod:`.hold_delay`) adds what it adds in the
 nominal scenario, well inside the agreement, and is left out.
 """
-import math
-
 import numpy as np
 
-from .laws import law_command, reference, trajectory_of
+from .laws import error_rates, law_command, reference, solve_from_rest, trajectory_of
 
 
 def plant_velocity(v, omega, k_L, k_R, b_controller, b_plant):
@@ -91,8 +89,6 @@ def mismatch_law_error(path, time_scale, law, gains, k_L, k_R, b_controller, b_p
     b_controller : float
         The wheel base the law turns omega into wheel commands with, m.
     """
-    from scipy.integrate import solve_ivp
-
     trajectory = trajectory_of(path, time_scale)
     stop = trajectory.period if stop_time is None else stop_time
 
@@ -104,17 +100,11 @@ def mismatch_law_error(path, time_scale, law, gains, k_L, k_R, b_controller, b_p
         v, omega, d_1, d_2 = law_command(law, gains, e_x, e_y, e_theta, i_1, i_2, v_r, omega_r)
         v_p, omega_p = plant_velocity(v, omega, k_L, k_R, b_controller, b_plant)
         v_p, omega_p = v_p if speed else v, omega_p if turn else omega
-        return [omega_p * e_y - v_p + v_r * math.cos(e_theta), -omega_p * e_x + v_r * math.sin(e_theta),
-                omega_r - omega_p, d_1, d_2]
+        return [*error_rates(v_p, omega_p, e_x, e_y, e_theta, v_r, omega_r), d_1, d_2]
 
-    first = math.ceil(settle_time / h - 1e-9)
-    samples = np.arange(first, round(stop / h) + 1) * h
-    if not samples.size:
+    sol = solve_from_rest(rhs, h, settle_time, stop, f"path {path}, {law}: the error equations")
+    if sol is None:
         return None
-    sol = solve_ivp(rhs, (0.0, samples[-1]), [0.0] * 5, method="LSODA", max_step=0.01, rtol=1e-9, atol=1e-15,
-                    t_eval=samples)
-    if not sol.success:
-        raise RuntimeError(f"path {path}, {law}: the error equations did not solve: {sol.message}")
     e_x, e_y = sol.y[0], sol.y[1]
     return {"rms_m": float(np.sqrt(np.mean(e_x ** 2 + e_y ** 2))), "along_m": float(np.sqrt(np.mean(e_x ** 2))),
             "cross_m": float(np.sqrt(np.mean(e_y ** 2))), "max_heading_rad": float(np.max(np.abs(sol.y[2])))}

@@ -79,8 +79,6 @@ other track at the path's speed there, for
 hold (it pushes the held track's command on) and the counts' own steps are
 left out.
 """
-import math
-
 from rover_models import dynamics
 
 from .held_pose import held_pose_limit_share, held_pose_ramp
