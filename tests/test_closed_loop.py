@@ -24,7 +24,8 @@ def test_path_I_tracks_within_1e_5_m_inside_the_wheel_limits(plant_fmu, controll
     assert m.max_wheel < m.v_max and m.saturated == 0
 
 
-@pytest.mark.parametrize("path, start, stop", [("II", "reference", None), ("I", "rest", 10.0)])
+@pytest.mark.parametrize("path, start, stop", [("II", "reference", None), ("II", "reference", 20.0),
+                                               ("I", "rest", 10.0)])
 def test_cosimulation_converges_to_reference_at_first_order(plant_fmu, controller_fmu, path, start, stop):
     errors = []
     for h in (0.002, 0.001, 0.0005):
