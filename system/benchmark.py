@@ -552,6 +552,7 @@ def mechanism_facts(plan_, monitor=MONITOR):
                                     "heading_floor_rad": sliding["k_theta"] / sliding["lambda_theta"],
                                     "time_constant_s": sliding["phi_x"] / sliding["k_x"] if sliding["k_x"] else None}
     out.update(_clip_bias_start_facts(plan_, gains, monitor))
+    out.update(_tight_paths_facts(plan_, gains, monitor))
     out.update(_nominal_mismatch_facts(plan_, gains, settle))
     out.update(_motor_speedup_facts(plan_, gains, settle))
     out.update(_noise_laws_facts(plan_, gains, settle))
@@ -666,6 +667,50 @@ def _tight_laws_facts(plan_, gains, monitor):
         found.setdefault(point.coords["path"], {})[controller] = entry
     return found
 
+
+def _tight_paths_facts(plan_, gains, monitor):
+    """Scenario tight on the paths that need more than v_max on stretches only (not circles): the stretches, the
+    distance lost on each (P1), the path's turning over it, and per law its continuous command with the wheels
+    clipped (the benchmark's numbers and each stretch's end state); for the integral controller its catch-up
+    (P2) from the lost distance and from its model's error at the stretch's end
+    (rover_cosim.mechanisms.tight_paths)."""
+    from .mechanisms.tight_paths import catch_up, clipped_trace, lap_numbers, lost_distance, over_limit_stretches, \
+        path_turn, peak_excess
+
+    found = {}
+    for point in _cases_of(plan_, "tight"):
+        controller, case = point.coords["controller"], point.case
+        if controller not in gains or _is_circle(case.trajectory):
+            continue
+        law, params = MECHANISM_LAWS[controller][0], case.parameters["controller"]
+        b = params.get("b", case.parameters["plant"]["b"])
+        v_max = min(params["v_max"], case.parameters["plant"]["v_max"])
+        path = found.get(point.coords["path"])
+        if path is None:
+            stretches = over_limit_stretches(case.trajectory, case.time_scale, b, v_max)
+            if not stretches:
+                continue
+            path = found[point.coords["path"]] = {
+                "v_max_m_s": v_max, "lap_s": case.stop_time, "stretches": [
+                    {"start_s": a, "end_s": e, "lost_m": lost_distance(case.trajectory, case.time_scale, b, v_max,
+                                                                       a, e),
+                     "path_turn_rad": path_turn(case.trajectory, case.time_scale, a, e),
+                     "peak_excess_m_s": peak_excess(case.trajectory, case.time_scale, b, v_max, a, e)}
+                    for a, e in stretches],
+                "by_controller": {}}
+        stretches = [(s["start_s"], s["end_s"]) for s in path["stretches"]]
+        trace = clipped_trace(case.trajectory, case.time_scale, law, gains[controller], b, v_max, dt=0.01,
+                              stop_time=case.stop_time)
+        entry = lap_numbers(trace, v_max, monitor.settle_time, monitor.tube, stretches)
+        if law == "integral":
+            first = path["stretches"][0]
+            entry["catch_up_s"] = {
+                "from_lost": catch_up(case.trajectory, case.time_scale, b, v_max, gains[controller]["k_p"],
+                                      first["lost_m"], first["end_s"], monitor.tube),
+                "from_model": catch_up(case.trajectory, case.time_scale, b, v_max, gains[controller]["k_p"],
+                                       entry["stretches"][0]["error_m"], first["end_s"], monitor.tube)}
+        path["by_controller"][controller] = entry
+    return {"tight_paths": found} if found else {}
 
 def _bias_start_facts(plan_, gains, monitor):
     """Scenario bias, per path: the step the bias makes at t0 in the integral controller's steering loop and the
