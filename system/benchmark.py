@@ -674,8 +674,8 @@ def _tight_paths_facts(plan_, gains, monitor):
     clipped (the benchmark's numbers and each stretch's end state); for the integral controller its catch-up
     (P2) from the lost distance and from its model's error at the stretch's end
     (rover_cosim.mechanisms.tight_paths)."""
-    from .mechanisms.tight_paths import catch_up, clipped_trace, lap_numbers, lost_distance, over_limit_stretches, \
-        path_turn, peak_excess
+    from .mechanisms.tight_paths import catch_up, clipped_trace, inner_over_time, lap_numbers, lost_distance, \
+        over_limit_stretches, path_turn, peak_excess
 
     found = {}
     for point in _cases_of(plan_, "tight"):
@@ -695,7 +695,8 @@ def _tight_paths_facts(plan_, gains, monitor):
                     {"start_s": a, "end_s": e, "lost_m": lost_distance(case.trajectory, case.time_scale, b, v_max,
                                                                        a, e),
                      "path_turn_rad": path_turn(case.trajectory, case.time_scale, a, e),
-                     "peak_excess_m_s": peak_excess(case.trajectory, case.time_scale, b, v_max, a, e)}
+                     "peak_excess_m_s": peak_excess(case.trajectory, case.time_scale, b, v_max, a, e),
+                     "inner_over_s": inner_over_time(case.trajectory, case.time_scale, b, v_max, a, e)}
                     for a, e in stretches],
                 "by_controller": {}}
         stretches = [(s["start_s"], s["end_s"]) for s in path["stretches"]]
@@ -709,6 +710,13 @@ def _tight_paths_facts(plan_, gains, monitor):
                                       first["lost_m"], first["end_s"], monitor.tube),
                 "from_model": catch_up(case.trajectory, case.time_scale, b, v_max, gains[controller]["k_p"],
                                        entry["stretches"][0]["error_m"], first["end_s"], monitor.tube)}
+        if controller in SPEED_TERMS:   # to the first stretch's end: do they keep the turn without them?
+            zeroed = {**gains[controller], **dict.fromkeys(SPEED_TERMS[controller], 0.0)}
+            end = stretches[0][1]
+            trace = clipped_trace(case.trajectory, case.time_scale, law, zeroed, b, v_max, dt=0.01,
+                                  stop_time=0.01 * math.ceil(end / 0.01) + 0.01)
+            entry["without_speed_terms"] = {"zeroed": list(SPEED_TERMS[controller]), **lap_numbers(
+                trace, v_max, monitor.settle_time, monitor.tube, stretches[:1])["stretches"][0]}
         path["by_controller"][controller] = entry
     return {"tight_paths": found} if found else {}
 

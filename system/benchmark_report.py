@@ -823,7 +823,76 @@ def _tight(results, scenario, facts):
                     "deviation": dev, "integral_turned": turned["IntegralController"],
                     "others_turned": [{"controller": c, "fraction": turned[c]} for c in others],
                     "clipping": _tight_clipping(results, scenario, (facts.get("tight_laws") or {}).get(path), path)})
-    return {"paths": out} if out else None
+    stretched = _tight_stretches(results, scenario, facts.get("tight_paths") or {})
+    return {"paths": out, "stretched": stretched} if out or stretched else None
+
+
+#: Two paths' numbers are "the same" (a path and its mirror image) within this relative difference.
+MIRRORED = 1e-6
+#: The numbers of a lap the continuous model with the wheels clipped is set against on the stretched paths.
+STRETCH_METRICS = ("settled_max_error_m", "settled_rms_error_m", "tube_time_s", "saturated_fraction")
+
+
+def _tight_stretches(results, scenario, facts):
+    """The paths that need more than v_max on stretches only (``mechanisms["tight_paths"]``, first such path):
+    the stretches, the integral controller's lost distance (P1) and catch-up (P2) against its run, each law's time
+    driving straight and at the limit after a stretch (its continuous model with the wheels clipped), the share
+    they make, the order, and the model's lap numbers against the runs' (``agree`` within AGREE).  None without
+    facts or runs."""
+    paths = [p for p in results["paths"] if p in facts]
+    if not paths:
+        return None
+    first = facts[paths[0]]
+    stretches, lap = first["stretches"], first["lap_s"]
+    rows, pairs = [], []
+    for c in results["controllers"]:
+        f = first["by_controller"].get(c)
+        measured = [_metrics_of(results, scenario, c, p) for p in paths]
+        if f is None or any(m is None or any(m[k] is None for k in STRETCH_METRICS) for m in measured):
+            continue
+        m = measured[0]
+        row = {"controller": c, **{f"predicted_{k}": f[k] for k in STRETCH_METRICS},
+               **{f"measured_{k}": m[k] for k in STRETCH_METRICS},
+               "straight_s": f["stretches"][0]["straight_s"], "limit_after_s": f["stretches"][0]["limit_after_s"],
+               "e_theta_rad": f["stretches"][0]["e_theta_rad"],
+               "straight_from_s": f["stretches"][0]["straight_from_s"],
+               "tube_after_s": m["tube_time_s"] - stretches[-1]["end_s"],
+               "parts_share": sum(s["end_s"] - s["start_s"] + x["limit_after_s"]
+                                  for s, x in zip(stretches, f["stretches"])) / lap,
+               "mirrored": all(abs(x[k] / m[k] - 1.0) <= MIRRORED for x in measured[1:] for k in STRETCH_METRICS
+                               if m[k])}
+        rows.append(row)
+        pairs += [(f[k], m[k]) for k in STRETCH_METRICS]
+        pairs.append((row["parts_share"], m["saturated_fraction"]))
+    dev = _agreement(pairs)
+    if dev is None:
+        return None
+    rows.sort(key=lambda r: r["measured_tube_time_s"])
+    order = [r["controller"] for r in rows]
+    same_order = all([r["controller"] for r in sorted(rows, key=lambda r: r[k])] == order
+                     for k in ("measured_settled_max_error_m", "measured_settled_rms_error_m",
+                               "measured_saturated_fraction", "straight_s"))
+    integral = None
+    f, m = first["by_controller"].get("IntegralController"), _metrics_of(results, scenario, "IntegralController",
+                                                                         paths[0])
+    if f and m and f.get("catch_up_s", {}).get("from_lost") is not None and m["tube_time_s"] is not None:
+        lost, tube_after = stretches[0]["lost_m"], m["tube_time_s"] - stretches[-1]["end_s"]
+        integral = {"lost_m": lost, "measured_m": m["settled_max_error_m"],
+                    "e_theta_rad": f["stretches"][0]["e_theta_rad"], "lost_deviation": abs(m["settled_max_error_m"] / lost - 1.0),
+                    "catch_up_s": f["catch_up_s"]["from_lost"], "tube_after_s": tube_after,
+                    "catch_up_deviation": abs(tube_after / f["catch_up_s"]["from_lost"] - 1.0)}
+        integral["agree"] = max(integral["lost_deviation"], integral["catch_up_deviation"]) <= AGREE
+    return {"paths": paths, "stretches": stretches, "lap_s": lap, "rows": rows, "deviation": dev, "agree": dev <= AGREE,
+            "mirrored": len(paths) > 1 and all(r["mirrored"] for r in rows),
+            "half_lap": len(stretches) == 2 and abs(stretches[1]["start_s"] - stretches[0]["start_s"] - lap / 2) < 1e-6
+            and abs(abs(stretches[1]["path_turn_rad"]) - abs(stretches[0]["path_turn_rad"])) < 1e-6,
+            "same_order": same_order, "straight_rows": [r for r in rows if r["straight_s"] > 0],
+            "without": [{"controller": c, "zeroed": w["zeroed"], "e_theta_rad": w["e_theta_rad"],
+                         "error_m": w["error_m"], "straight_s": w["straight_s"],
+                         "lost_deviation": abs(w["error_m"] / stretches[0]["lost_m"] - 1.0)}
+                        for c in results["controllers"]
+                        if (w := first["by_controller"].get(c, {}).get("without_speed_terms")) is not None],
+            "integral": integral}
 
 
 def _tight_clipping(results, scenario, laws, path):

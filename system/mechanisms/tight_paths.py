@@ -6,7 +6,9 @@ ending where the need falls back below the limit (:func:`over_limit_stretches`;
 the second is the first a half period later, mirrored, so each number of a
 lap is made twice).  On a stretch the need exceeds the limit by little
 (at most v_peak - v_max, 0.01 m/s), and the turn rate is small, so the laws
-lose distance, not the turn as on path I (:mod:`.tight_laws`).
+lose distance, not the turn as on path I (:mod:`.tight_laws`).  On part of a stretch the path's
+speed itself is above the limit: its inner wheel too needs more than v_max
+(:func:`inner_over_time`).
 
 **The stretch's lost distance.**  A robot that keeps the path's turn with the
 outer wheel at v_max runs at v_max - b |omega_r| / 2 (:mod:`.tight`) and
@@ -18,9 +20,14 @@ falls behind the path at the need's excess over the limit::
 holds the turn with its outer wheel state clamped, so it leaves the stretch
 with an along-track error d_lost and no other.  The clipping laws
 (Kanayama, the PID, sliding mode) give the turn way to their along-track
-terms (eq. T1, T2 of :mod:`.tight_laws`): behind, they raise the inner
-wheel's command, turn less than the path, and leave the stretch with a
-cross-track and heading error beside the lag.
+terms (eq. T1, T2 of :mod:`.tight_laws`): behind, their speed
+v = v_r cos e_theta + (K_x e_x, Kp_x e_x, lambda_x e_x + omega e_y) passes
+v_max + b |omega| / 2, both wheels clip at +v_max and the robot drives
+straight (omega_a = 0 by T1), leaving the path's turn on the stretch undone,
+for as long as the speed term keeps v - b |omega| / 2 above v_max: they leave
+the stretch with a heading and cross-track error beside the lag.  Without the
+speed terms the steering term soon brings the inner wheel back under the
+limit and the law keeps the turn, as the integral controller does.
 
 **The recovery.**  After the stretch the need stays close under the limit,
 v_max - (v_r + b |omega_r| / 2) growing from 0, so that to catch up each law
@@ -239,6 +246,15 @@ def peak_excess(path, time_scale, b, v_max, start, end, n=2000):
     """The largest excess of the need over v_max on [start, end] (``n`` + 1 samples), m/s."""
     trajectory = trajectory_of(path, time_scale)
     return max(trajectory.wheel_demand(t, b) for t in np.linspace(start, end, n + 1)) - v_max
+
+
+def inner_over_time(path, time_scale, b, v_max, start, end, n=20000):
+    """How long on [start, end] the path's inner wheel too needs more than v_max, v_r - b |omega_r| / 2 > v_max
+    (``n`` intervals), s: there any command at or above the path's wheel speeds clips both wheels."""
+    trajectory = trajectory_of(path, time_scale)
+    t = np.linspace(start, end, n + 1)
+    inner = np.array([v - 0.5 * b * abs(w) for v, w in (trajectory.body_velocity(x) for x in t)])
+    return float(np.count_nonzero(inner[:-1] > v_max) * (end - start) / n)
 
 
 def path_turn(path, time_scale, start, end, n=2000):
