@@ -87,14 +87,14 @@ def over_limit_stretches(path, time_scale, b, v_max, samples=20000):
                 lo = mid
             else:
                 hi = mid
-        t = 0.5 * (lo + hi)
+        t = float(0.5 * (lo + hi))
         if over[i]:
             out.append((start, t))
             start = None
         else:
             start = t
     if start is not None:
-        out.append((start, period))
+        out.append((start, float(period)))
     return out
 
 
