@@ -882,16 +882,21 @@ def _tight_stretches(results, scenario, facts):
                     "catch_up_s": f["catch_up_s"]["from_lost"], "tube_after_s": tube_after,
                     "catch_up_deviation": abs(tube_after / f["catch_up_s"]["from_lost"] - 1.0)}
         integral["agree"] = max(integral["lost_deviation"], integral["catch_up_deviation"]) <= AGREE
-    return {"paths": paths, "stretches": stretches, "lap_s": lap, "rows": rows, "deviation": dev, "agree": dev <= AGREE,
+    straight_rows = [r for r in rows if r["straight_s"] > 0]
+    without = [{"controller": c, "zeroed": w["zeroed"], "e_theta_rad": w["e_theta_rad"], "error_m": w["error_m"],
+                "straight_s": w["straight_s"], "lost_deviation": abs(w["error_m"] / stretches[0]["lost_m"] - 1.0)}
+               for c in results["controllers"]
+               if (w := first["by_controller"].get(c, {}).get("without_speed_terms")) is not None]
+    return {"paths": paths, "first_path": paths[0], "mirror_paths": paths[1:], "first": stretches[0],
+            "peak_excess_m_s": max(s["peak_excess_m_s"] for s in stretches),
+            "straight_from_into_s": min(r["straight_from_s"] for r in straight_rows) - stretches[0]["start_s"]
+            if straight_rows else None,
+            "without_lost_deviation": max(w["lost_deviation"] for w in without) if without else None,
+            "stretches": stretches, "lap_s": lap, "rows": rows, "deviation": dev, "agree": dev <= AGREE,
             "mirrored": len(paths) > 1 and all(r["mirrored"] for r in rows),
             "half_lap": len(stretches) == 2 and abs(stretches[1]["start_s"] - stretches[0]["start_s"] - lap / 2) < 1e-6
             and abs(abs(stretches[1]["path_turn_rad"]) - abs(stretches[0]["path_turn_rad"])) < 1e-6,
-            "same_order": same_order, "straight_rows": [r for r in rows if r["straight_s"] > 0],
-            "without": [{"controller": c, "zeroed": w["zeroed"], "e_theta_rad": w["e_theta_rad"],
-                         "error_m": w["error_m"], "straight_s": w["straight_s"],
-                         "lost_deviation": abs(w["error_m"] / stretches[0]["lost_m"] - 1.0)}
-                        for c in results["controllers"]
-                        if (w := first["by_controller"].get(c, {}).get("without_speed_terms")) is not None],
+            "same_order": same_order, "straight_rows": straight_rows, "without": without,
             "integral": integral}
 
 
