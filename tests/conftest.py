@@ -83,6 +83,12 @@ SLOW = (
     "tests/test_sweep.py::test_existing_dask_cluster_gets_the_fmus_shipped_and_cleans_up",
     "tests/test_usage.py::test_plot_checks_the_path_it_is_given_against_the_rows",
     "tests/test_user_build.py::test_the_controller_tracks_path_II_in_the_figure3_loop",
+    "tests/test_mechanisms_tight23.py::test_the_clipped_continuous_law_makes_the_first_stretch_and_its_catch_up[IntegralController]",
+    "tests/test_mechanisms_tight23.py::test_the_clipped_continuous_law_makes_the_first_stretch_and_its_catch_up[KanayamaController]",
+    "tests/test_mechanisms_tight23.py::test_the_clipped_continuous_law_makes_the_first_stretch_and_its_catch_up[PIDController]",
+    "tests/test_mechanisms_tight23.py::test_the_clipped_continuous_law_makes_the_first_stretch_and_its_catch_up[SlidingModeController]",
+    "tests/test_mechanisms_tight23.py::test_with_the_limit_above_the_need_the_error_stays_in_the_tube",
+    "tests/test_mechanisms_tight23.py::test_without_the_speed_terms_the_clipping_laws_keep_the_turn[PIDController-zeroed1]",
 )
 
 
