@@ -875,10 +875,14 @@ def _tight_stretches(results, scenario, facts):
     integral = None
     f, m = first["by_controller"].get("IntegralController"), _metrics_of(results, scenario, "IntegralController",
                                                                          paths[0])
-    if f and m and f.get("catch_up_s", {}).get("from_lost") is not None and m["tube_time_s"] is not None:
+    repeats = len(stretches) == 1 or (len(stretches) == 2 and abs(stretches[1]["start_s"] - stretches[0]["start_s"]
+                                                                   - lap / 2) < 1e-6)
+    # P2 is solved after the first stretch; the lap's tube time follows the last: the same when they repeat
+    if f and m and repeats and f.get("catch_up_s", {}).get("from_lost") is not None and m["tube_time_s"] is not None:
         lost, tube_after = stretches[0]["lost_m"], m["tube_time_s"] - stretches[-1]["end_s"]
         integral = {"lost_m": lost, "measured_m": m["settled_max_error_m"],
-                    "e_theta_rad": f["stretches"][0]["e_theta_rad"], "lost_deviation": abs(m["settled_max_error_m"] / lost - 1.0),
+                    "e_theta_rad": f["stretches"][0]["e_theta_rad"],
+                    "lost_deviation": abs(m["settled_max_error_m"] / lost - 1.0),
                     "catch_up_s": f["catch_up_s"]["from_lost"], "tube_after_s": tube_after,
                     "catch_up_deviation": abs(tube_after / f["catch_up_s"]["from_lost"] - 1.0)}
         integral["agree"] = max(integral["lost_deviation"], integral["catch_up_deviation"]) <= AGREE
@@ -892,6 +896,7 @@ def _tight_stretches(results, scenario, facts):
             "straight_from_into_s": min(r["straight_from_s"] for r in straight_rows) - stretches[0]["start_s"]
             if straight_rows else None,
             "without_lost_deviation": max(w["lost_deviation"] for w in without) if without else None,
+            "without_agree": bool(without) and max(w["lost_deviation"] for w in without) <= AGREE,
             "stretches": stretches, "lap_s": lap, "rows": rows, "deviation": dev, "agree": dev <= AGREE,
             "mirrored": len(paths) > 1 and all(r["mirrored"] for r in rows),
             "half_lap": len(stretches) == 2 and abs(stretches[1]["start_s"] - stretches[0]["start_s"] - lap / 2) < 1e-6

@@ -1,4 +1,4 @@
-"""Scenario tight on paths II and III: the stretches where the path needs more than v_max (rover_cosim.mechanisms.tight_paths).
+"""Scenario tight on paths II and III: stretches of the lap above v_max (rover_cosim.mechanisms.tight_paths).
 
 The stretches and the distance lost on them (no FMU); runs of the built FMUs on
 path II through the first stretch and the catch-up after it (to 31 s: the

@@ -37,9 +37,16 @@ into the tube.  The integral controller's guidance asks for k_p e of extra
 speed (c = p_d' + k_p (p_d - p)) and with its wheels free decays as
 exp(-k_p t); the clipping laws' extra speed is their along-track term
 (K_x e_x, Kp_x e_x, lambda_x e_x), and their heading and cross-track errors
-decay by their own loops.  The time at the limit after the stretch is what the
-saturation share adds to the stretch's, and the time to the tube is set by
-both.
+decay by their own loops.  The share of steps at the limit is then::
+
+    share = sum over the stretches of (stretch + time at the limit after it) / lap   (P3)
+
+and the time into the tube is the last stretch's end plus its catch-up.  For
+the integral controller the catch-up is a scalar equation of its lag,
+e' = -min(k_p e, v_max - v_r - b |omega_r| / 2) (:func:`catch_up`, P2); the
+clipping laws leave the stretch with a heading error as well, which they must
+turn away with the outer wheel near the limit, and catch up later the longer
+they drove straight.
 
 :func:`clipped_trace` integrates each law's continuous command with the
 wheels clipped (no sample-and-hold, no FMU): the clipping laws as
