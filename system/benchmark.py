@@ -555,6 +555,7 @@ def mechanism_facts(plan_, monitor=MONITOR):
     out.update(_nominal_mismatch_facts(plan_, gains, settle))
     out.update(_motor_speedup_facts(plan_, gains, settle))
     out.update(_noise_laws_facts(plan_, gains, settle))
+    out.update(_efforts_facts(plan_, gains, settle))
     return out
 
 
@@ -883,6 +884,53 @@ def _noise_laws_facts(plan_, gains, settle):
                                                                 NEAR_LIMIT_SIGMAS * found["jitter_m_s"])
             laws.setdefault(controller, {})[point.coords["path"]] = found
     return {"noise_laws": laws} if laws else {}
+
+
+def _efforts_facts(plan_, gains, settle):
+    """The wheel effort predicted per case of scenarios offset and noise (rover_cosim.mechanisms.efforts): offset, the
+    clipping laws' clipped continuous start over the settling window and the integral controller's pivot release;
+    noise, each clipping law's increments with the clip and without, the integral controller's with its states
+    free."""
+    from .mechanisms import efforts as ef
+    from .mechanisms.bias_start import step_effort, step_swing
+
+    found = {}
+    for point in _cases_of(plan_, "offset") + _cases_of(plan_, "noise"):
+        controller, case, scenario = point.coords["controller"], point.case, point.coords["scenario"]
+        if controller not in gains:
+            continue
+        law, g = MECHANISM_LAWS[controller][0], gains[controller]
+        params, plant = case.parameters["controller"], case.parameters["plant"]
+        b = params.get("b", plant["b"])
+        v_max = min(plant["v_max"], params.get("v_max", plant["v_max"]))
+        h = case.config.step
+        if scenario == "offset":
+            if case.config.offset is None:
+                continue
+            offset_y, offset_theta = case.config.offset
+            if law == "integral":
+                release = ef.pivot_release(case.trajectory, case.time_scale, offset_y, offset_theta, g["omega_n"],
+                                           g["zeta"], g["k_p"], g["b"], v_max, h)
+                total, steering, speed = ef.pivot_release_effort(release, g["omega_n"], g["zeta"], g["tau"], g["b"], h)
+                step = (g["omega_n"], g["zeta"], h, g["b"], release["start_delta_rad"], release["start_turn_rad_s"])
+                entry = {**release, "effort_m2_s3": total, "steering_m2_s3": steering, "speed_m2_s3": speed,
+                         "free_effort_m2_s3": step_effort(*step), "free_swing_m_s": step_swing(*step)}
+            else:
+                entry = ef.clipped_start_effort(case.trajectory, case.time_scale, law, g, b, v_max, offset_y,
+                                                offset_theta, h, min(settle, case.stop_time), case.stop_time)
+        else:
+            sensor = case.parameters.get("sensor", {})
+            sigma_xy = math.hypot(sensor.get("sigma_x", 0.0), sensor.get("sigma_y", 0.0)) / math.sqrt(2.0)
+            sigma_theta = sensor.get("sigma_theta", 0.0)
+            if law == "integral":
+                entry = {"unclipped_m2_s3": ef.integral_noise_effort(case.trajectory, case.time_scale, g["omega_n"],
+                                                                     g["zeta"], g["k_p"], g["b"], sigma_xy,
+                                                                     sigma_theta, h, case.stop_time)}
+            else:
+                entry = ef.noise_effort(case.trajectory, case.time_scale, law, g, sigma_xy, sigma_theta, h, b, v_max,
+                                        case.stop_time)
+        found.setdefault(scenario, {}).setdefault(controller, {})[point.coords["path"]] = entry
+    return {"efforts": found} if found else {}
 
 
 def _is_circle(trajectory, samples=64):

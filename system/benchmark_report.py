@@ -324,7 +324,8 @@ def mechanism_findings(results, scenario):
         return None
     kind, fn = kinds[scenario]
     found = fn(_ran_in(results, scenario), scenario, facts)
-    return None if found is None else {"kind": kind, **found}
+    return None if found is None else {"kind": kind, **found, "efforts": _efforts(_ran_in(results, scenario),
+                                                                                  scenario, facts)}
 
 
 def _metrics_of(results, scenario, controller, path):
@@ -647,6 +648,64 @@ def _noise_laws(results, scenario, facts):
         and by["SlidingModeController"][circle]["offset_rms_m"] < 0.01 * by["SlidingModeController"][circle]["rms_m"],
         "most_saturated": max(controllers, key=lambda c: by[c][circle]["measured_saturated"] or 0.0),
         "by": by}
+    return out
+
+
+#: The integral controller's lap under pose noise with the wheel limit out of reach spends its free prediction
+#: (rover_cosim.mechanisms.efforts.integral_noise_effort) within this (tests/test_mechanisms_efforts.py: seen 2.1 %
+#: on path I, 0.1 % on path II).
+EFFORT_FREE_AGREE = 0.03
+
+
+def _efforts(results, scenario, facts):
+    """The wheel effort predicted (``mechanisms["efforts"]``, rover_cosim.mechanisms.efforts) against the runs', per
+    controller and path, in scenarios offset and noise; None without the facts or a run.
+
+    ``deviation`` is the largest relative difference of the predictions that claim the measured effort (offset:
+    every controller; noise: the clipping laws with the clip), ``agree`` whether it is within AGREE; ``least``,
+    ``most`` the controllers the predictions summed over the paths put first and last (``same_ends``: as the runs
+    do).  Under noise the integral controller's prediction has its wheel states free: ``below`` is how much less
+    each run spends."""
+    f = (facts.get("efforts") or {}).get(scenario)
+    if not f:
+        return None
+    rows, pairs = [], []
+    for c in results["controllers"]:
+        if c not in f:
+            continue
+        per = []
+        for p in results["paths"]:
+            pred, m = f[c].get(p), _metrics_of(results, scenario, c, p)
+            if pred is None or m is None:
+                return None
+            row = {"path": p, **pred, "measured_m2_s3": m["effort_m2_s3"], "saturated": m["saturated_fraction"]}
+            if "effort_m2_s3" in pred:
+                pairs.append((pred["effort_m2_s3"], m["effort_m2_s3"]))
+                row["deviation"] = m["effort_m2_s3"] / pred["effort_m2_s3"] - 1.0
+            if "steering_m2_s3" in pred:
+                row["steering_share"] = pred["steering_m2_s3"] / pred["effort_m2_s3"]
+                row["free_ratio"] = pred["free_effort_m2_s3"] / m["effort_m2_s3"]
+            if "unclipped_m2_s3" in pred:
+                row["below"] = 1.0 - m["effort_m2_s3"] / pred["unclipped_m2_s3"]
+                row["clip_cut"] = 1.0 - pred.get("effort_m2_s3", pred["unclipped_m2_s3"]) / pred["unclipped_m2_s3"]
+            per.append(row)
+        rows.append({"controller": c, "paths": per, "law": MECHANISM_LAWS[c][0],
+                     "predicted_m2_s3": sum(q.get("effort_m2_s3", q.get("unclipped_m2_s3")) for q in per),
+                     "measured_m2_s3": sum(q["measured_m2_s3"] for q in per)})
+    if len(rows) < 2:
+        return None
+    dev = _agreement(pairs)
+    by = {r["controller"]: r for r in rows}
+    least = min(rows, key=lambda r: r["predicted_m2_s3"])["controller"]
+    most = max(rows, key=lambda r: r["predicted_m2_s3"])["controller"]
+    ends = (min(rows, key=lambda r: r["measured_m2_s3"])["controller"],
+            max(rows, key=lambda r: r["measured_m2_s3"])["controller"])
+    out = {"rows": rows, "clipping": [r for r in rows if r["law"] != "integral"], "integral": by.get("IntegralController"),
+           "deviation": dev, "agree": dev is not None and dev <= AGREE, "least": least, "most": most,
+           "same_ends": (least, most) == ends, "free_tolerance": EFFORT_FREE_AGREE}
+    if out["integral"] and scenario == "noise":
+        case = next(iter(cases_for(results, scenario, "IntegralController")))
+        out["omega_n_h"] = (facts.get("integral_steering") or {}).get("omega_n", 0.0) * case["step"]
     return out
 
 

@@ -183,7 +183,9 @@ def pivot_release(path, time_scale, offset_y, offset_theta, omega_n, zeta, k_p, 
     -------
     dict
         ``release_s`` t_k; ``delta_rad`` delta_k; ``w_c`` W_c; ``theta_des_dot_rad_s``, ``v_des_m_s`` the guidance's
-        turn rate and speed there; ``start_delta_rad`` delta_0.
+        turn rate and speed there; ``start_delta_rad`` delta_0; ``start_turn_rad_s`` omega_r - theta_des' at t0 with
+        the wheels at the path's speeds (the step's W_0 omega_n, for :func:`.bias_start.step_effort`: the loop's
+        answer with the limit out of reach).
     """
     from rover_models.control_law import guidance_tracking, wrap
 
@@ -192,6 +194,8 @@ def pivot_release(path, time_scale, offset_y, offset_theta, omega_n, zeta, k_p, 
     heading = math.atan2(yd, xd)
     x, y = x_d - math.sin(heading) * offset_y, y_d + math.cos(heading) * offset_y
     theta = heading + offset_theta
+    v_r, omega_r = trajectory.body_velocity(0.0)
+    start_turn = omega_r - guidance_tracking(x, y, theta, v_r, *trajectory.evaluate(0.0), k_p, v_max)[2]
     theta_des0 = None
     spin = None
     for k in range(int(round(limit_s / h)) + 1):
@@ -203,7 +207,7 @@ def pivot_release(path, time_scale, offset_y, offset_theta, omega_n, zeta, k_p, 
         w_c = (spin - theta_des_dot) / omega_n
         if k and abs(delta) <= abs(2.0 * zeta * w_c) or delta * theta_des0 <= 0.0:
             return {"release_s": t, "delta_rad": delta, "w_c": w_c, "theta_des_dot_rad_s": theta_des_dot,
-                    "v_des_m_s": v_des, "start_delta_rad": theta_des0}
+                    "v_des_m_s": v_des, "start_delta_rad": theta_des0, "start_turn_rad_s": start_turn}
         theta += spin * h
     raise RuntimeError(f"path {path}: the pivot turn did not end within {limit_s} s")
 
