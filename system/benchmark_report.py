@@ -702,7 +702,12 @@ def _efforts(results, scenario, facts):
             max(rows, key=lambda r: r["measured_m2_s3"])["controller"])
     out = {"rows": rows, "clipping": [r for r in rows if r["law"] != "integral"], "integral": by.get("IntegralController"),
            "deviation": dev, "agree": dev is not None and dev <= AGREE, "least": least, "most": most,
-           "same_ends": (least, most) == ends, "free_tolerance": EFFORT_FREE_AGREE}
+           "same_ends": (least, most) == ends, "free_tolerance": EFFORT_FREE_AGREE,
+           "most_cut": max((r for r in rows if r["law"] != "integral" and "clip_cut" in r["paths"][0]),
+                           key=lambda r: max(q["clip_cut"] for q in r["paths"]), default=None)}
+    jitters = {r["controller"]: max(q.get("jitter_m_s") or 0.0 for q in r["paths"]) for r in out["clipping"]}
+    out["most_cut_jitter_largest"] = bool(out["most_cut"] and jitters) and max(jitters, key=jitters.get) == \
+        out["most_cut"]["controller"]
     if out["integral"] and scenario == "noise":
         case = next(iter(cases_for(results, scenario, "IntegralController")))
         out["omega_n_h"] = (facts.get("integral_steering") or {}).get("omega_n", 0.0) * case["step"]

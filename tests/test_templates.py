@@ -77,6 +77,9 @@ ALLOWED = {
         (r"\(v_max [+−] v_R\)/2|\(v_max − v_R\)/b|1/b|b\|ω\|/2|2\(2 v_max\)²/h|1/h|1/\(ζω_n\)|\(b²ω_n²/\(2h\)\)",
          "formulas: the robot's motion with the outer wheel clipped, one reversal's effort, the steering loop's"),
         (r"= 0 for|re-initialised to 0", "a gain set to zero; the sliding surface reset to zero"),
+        # the mechanisms of rover_cosim.mechanisms.efforts (scenarios offset, noise)
+        (r"\(ω_n² b/2\) δ|2ζ\|W_c\||_\(k\+1\)", "formulas: the steering loop's gain on δ, the pivot's release, the "
+         "next step's index"),
     ],
 }
 #: A format spec passed to a filter (fmt(".5f"), pct(".2f"), ms(".0f")).
