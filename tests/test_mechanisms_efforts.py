@@ -138,7 +138,17 @@ def test_the_committed_efforts_are_the_predictions(committed):
     assert "`rover_cosim.mechanisms.efforts.clipped_start_effort`" in offset
     assert "The clamp is what keeps the integral controller's effort that small" in offset
     assert "Why Sliding mode spends the most and Integral the least" in noise
-    assert "how much of the lap's shortfall is the clamp is not modelled" in noise
+    assert "the shortfall is the limit's, but how much of it is the clamp's own" in noise
+
+    def slash(rows, key):
+        return " / ".join(format(rows[p][key], "#.3g") for p in ("I", "II", "III"))
+
+    integral = facts["offset"]["IntegralController"]
+    assert f"is {slash(integral, 'effort_m2_s3')} m²/s³ against" in offset
+    assert f"= {integral['I']['free_effort_m2_s3']:.3g} m²/s³ there" in offset
+    sliding = facts["noise"]["SlidingModeController"]
+    assert f"Sliding mode {slash(sliding, 'effort_m2_s3')} against" in noise
+    assert f"that gives {slash(facts['noise']['IntegralController'], 'unclipped_m2_s3')} m²/s³" in noise
 
 
 @pytest.mark.parametrize("path", ["I", "II"])
