@@ -700,7 +700,8 @@ def _efforts(results, scenario, facts):
     most = max(rows, key=lambda r: r["predicted_m2_s3"])["controller"]
     ends = (min(rows, key=lambda r: r["measured_m2_s3"])["controller"],
             max(rows, key=lambda r: r["measured_m2_s3"])["controller"])
-    out = {"rows": rows, "clipping": [r for r in rows if r["law"] != "integral"], "integral": by.get("IntegralController"),
+    out = {"rows": rows, "clipping": [r for r in rows if r["law"] != "integral"],
+           "integral": by.get("IntegralController"),
            "deviation": dev, "agree": dev is not None and dev <= AGREE, "least": least, "most": most,
            "same_ends": (least, most) == ends, "free_tolerance": EFFORT_FREE_AGREE,
            "most_cut": max((r for r in rows if r["law"] != "integral" and "clip_cut" in r["paths"][0]),

@@ -61,7 +61,8 @@ def test_the_integral_controller_spends_its_offset_effort_leaving_the_clamp_of_i
     assert step_swing(*step) < 5.0
     free = _run(fmus, "IntegralController", "I", "offset", 0.6, v_max=20.0)
     assert free["saturated_fraction"] == 0.0
-    assert free["effort_m2_s3"] == pytest.approx(step_effort(*step), rel=0.03), (free["effort_m2_s3"], step_effort(*step))
+    whole = step_effort(*step)
+    assert free["effort_m2_s3"] == pytest.approx(whole, rel=0.03), (free["effort_m2_s3"], whole)
     assert free["effort_m2_s3"] > 500 * clamped["effort_m2_s3"]
 
 
