@@ -655,6 +655,11 @@ def _noise_laws(results, scenario, facts):
 #: (rover_cosim.mechanisms.efforts.integral_noise_effort) within this (tests/test_mechanisms_efforts.py: seen 2.1 %
 #: on path I, 0.1 % on path II).
 EFFORT_FREE_AGREE = 0.03
+#: With the limit, its lap's effort is rover_cosim.mechanisms.efforts.integral_noise_effort_along at the run's own
+#: |c|, times 1 - (share of steps at the limit)/2, within this on the paths EFFORT_LAG_PATHS
+#: (tests/test_mechanisms_efforts.py: seen -0.5 % on I, +0.3 % on II).
+EFFORT_LAG_AGREE = 0.02
+EFFORT_LAG_PATHS = ("I", "II")
 
 
 def _efforts(results, scenario, facts):
@@ -703,7 +708,8 @@ def _efforts(results, scenario, facts):
     out = {"rows": rows, "clipping": [r for r in rows if r["law"] != "integral"],
            "integral": by.get("IntegralController"),
            "deviation": dev, "agree": dev is not None and dev <= AGREE, "least": least, "most": most,
-           "same_ends": (least, most) == ends, "free_tolerance": EFFORT_FREE_AGREE,
+           "same_ends": (least, most) == ends, "free_tolerance": EFFORT_FREE_AGREE, "lag_tolerance": EFFORT_LAG_AGREE,
+           "lag_paths": EFFORT_LAG_PATHS,
            "most_cut": max((r for r in rows if r["law"] != "integral" and "clip_cut" in r["paths"][0]),
                            key=lambda r: max(q["clip_cut"] for q in r["paths"]), default=None)}
     jitters = {r["controller"]: max(q.get("jitter_m_s") or 0.0 for q in r["paths"]) for r in out["clipping"]}

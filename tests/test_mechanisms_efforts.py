@@ -162,3 +162,35 @@ def test_a_lap_of_noise_with_the_limit_out_of_reach_spends_the_integral_controll
     m = _run(fmus, "IntegralController", path, "noise", None, v_max=1.0)
     predicted = ef.integral_noise_effort(path, _scale(path), OMEGA_N, ZETA, K_P, WHEEL_BASE, SIGMA_XY, SIGMA_THETA, H)
     assert m["effort_m2_s3"] == pytest.approx(predicted, rel=EFFORT_FREE_AGREE), (path, m["effort_m2_s3"], predicted)
+
+
+@pytest.mark.parametrize("path", ["I", "II"])
+def test_the_integral_controllers_noise_effort_with_the_limit_is_the_formula_at_its_own_lag(fmus, path):
+    """A whole lap of the noise scenario (slow), the rows at every step: the guidance's |c| = |p_d' + k_p (p_d - p)|
+    from the run's own pose; integral_noise_effort_along at it, times 1 - (share of steps at the limit)/2 (the
+    increments a state at the limit loses), is the run's effort within EFFORT_LAG_AGREE (seen -0.5 % on I, +0.3 % on
+    II), and the lag is most of the cut: at |c| = v_r (on the path) the formula is 20 % higher or more (seen 38 %,
+    23 %)."""
+    import numpy as np
+
+    from rover_cosim.benchmark_report import EFFORT_LAG_AGREE, EFFORT_LAG_PATHS
+
+    assert path in EFFORT_LAG_PATHS
+    config = RunConfig(path=path, plant=fmus["RoverPlant"], controller=fmus["IntegralController"],
+                       sensor_fmu=fmus["PoseSensor"], time_scale=_scale(path), output_interval=H,
+                       monitor=BenchmarkMonitor(settle_time=20.0, tube=0.01, bins=300))
+    result, metrics, _ = run_case(prepare(apply_scenario("noise", config)))
+    m = metrics.as_dict()
+    rows, columns = np.asarray(result.data), list(result.columns)
+
+    def col(name):
+        return rows[:, columns.index(name)]
+
+    c = np.hypot(col("xdot_d") + K_P * (col("x_d") - col("x")), col("ydot_d") + K_P * (col("y_d") - col("y")))
+    assert len(c) == m["samples"]
+    # the step j >= 2 of (E1) is the command computed from the pose at sample j - 1
+    along = ef.integral_noise_effort_along(c[1:-1], OMEGA_N, ZETA, K_P, WHEEL_BASE, SIGMA_XY, SIGMA_THETA, H)
+    predicted = along * (1.0 - 0.5 * m["saturated_fraction"])
+    assert m["effort_m2_s3"] == pytest.approx(predicted, rel=EFFORT_LAG_AGREE), (path, m["effort_m2_s3"], predicted)
+    on_path = ef.integral_noise_effort(path, _scale(path), OMEGA_N, ZETA, K_P, WHEEL_BASE, SIGMA_XY, SIGMA_THETA, H)
+    assert on_path > 1.2 * along, (path, on_path, along)

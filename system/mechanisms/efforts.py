@@ -75,9 +75,13 @@ variance a^2 sigma_eps^2 + r P r', r = (-a, -2 zeta a), P the discrete
 Lyapunov solution per unit sigma_eps^2, and each wheel moves by (b/2) omega_n
 of it: (E1) = sum over the steps of 2 ((b/2) omega_n)^2 Var(dW) / h
 (:func:`integral_noise_effort`; the speed loop's share, of order (h k_p sigma_xy
-/ tau)^2 a step, is left out).  That is the loop with its wheel states free;
-clamped at v_max, a state at the limit loses every increment that would push
-it further out, and the run spends less.
+/ tau)^2 a step, is left out).  That is the loop with its wheel states free and
+the robot on the path.  Clamped at v_max, the states leave the robot a lag e
+(:mod:`.noise`), which raises |c| = |p_d' + k_p (p_d - p)| to about v_r + k_p e:
+the guidance turns less of the position noise into heading noise, and the run
+spends less (:func:`integral_noise_effort_along` at the run's own |c|); and a
+state at the limit loses the increments that would push it further out, about
+half a step's variance at each step at the limit.
 """
 import math
 
@@ -309,19 +313,38 @@ def noise_effort(path, time_scale, law, gains, sigma_xy, sigma_theta, h, b, v_ma
             "jitter_m_s": jitter}
 
 
-def integral_noise_effort(path, time_scale, omega_n, zeta, k_p, b, sigma_xy, sigma_theta, h, stop_time=None,
-                          samples=4000):
-    """(E1) of the integral controller's steering loop under the pose noise, its wheel states free, m^2/s^3
-    (module docstring): sum over the steps of 2 ((b/2) omega_n)^2 (a^2 + r P r') sigma_eps(t)^2 / h."""
+def step_effort_per_sigma2(omega_n, zeta, h, b):
+    """2 ((b/2) omega_n)^2 (a^2 + r P r') / h: (E1) of one step of the integral controller's steering loop per unit
+    variance of the heading noise it sees, m^2/s^3/rad^2 (module docstring); ValueError for an unstable loop."""
     m, g = steering_matrix(omega_n, zeta, h)
     if max(abs(r) for r in np.linalg.eigvals(m)) >= 1.0:
         raise ValueError(f"omega_n h = {omega_n * h!r}: the steering loop is unstable, no stationary effort")
     p = np.linalg.solve(np.eye(4) - np.kron(m, m), np.outer(g, g).reshape(4)).reshape(2, 2)
     a = omega_n * h
     r = np.array([-a, -2.0 * zeta * a])
-    per_sigma2 = a * a + float(r @ p @ r)
+    return 2.0 * (0.5 * b * omega_n) ** 2 * (a * a + float(r @ p @ r)) / h
+
+
+def integral_noise_effort(path, time_scale, omega_n, zeta, k_p, b, sigma_xy, sigma_theta, h, stop_time=None,
+                          samples=4000):
+    """(E1) of the integral controller's steering loop under the pose noise, its wheel states free and the robot on
+    the path (|c| = v_r), m^2/s^3 (module docstring): sum over the steps of 2 ((b/2) omega_n)^2 (a^2 + r P r')
+    sigma_eps(t)^2 / h."""
     trajectory = trajectory_of(path, time_scale)
     stop = trajectory.period if stop_time is None else stop_time
     ts = (np.arange(samples) + 0.5) * stop / samples
-    s2 = float(np.mean([heading_noise(sigma_theta, sigma_xy, k_p, reference(trajectory, t)[0]) ** 2 for t in ts]))
-    return 2.0 * (0.5 * b * omega_n) ** 2 * per_sigma2 * s2 * round(stop / h) / h
+    return integral_noise_effort_along([reference(trajectory, t)[0] for t in ts], omega_n, zeta, k_p, b, sigma_xy,
+                                       sigma_theta, h) / samples * round(stop / h)
+
+
+def integral_noise_effort_along(speeds, omega_n, zeta, k_p, b, sigma_xy, sigma_theta, h):
+    """(E1) of the steps at which the guidance's velocity field has the lengths |c| = ``speeds`` (m/s), one per
+    step, m^2/s^3: as :func:`integral_noise_effort`, with sigma_eps^2 = sigma_theta^2 + (k_p sigma_xy / |c|)^2.
+
+    A lag e behind the desired point raises |c| = |p_d' + k_p (p_d - p)| to about v_r + k_p e, and the guidance
+    then turns less of the position noise into heading noise: a run whose clamp leaves a lag spends less
+    (tests/test_mechanisms_efforts.py evaluates this at a run's own |c|).
+    """
+    c = np.asarray(speeds, dtype=float)
+    s2 = sigma_theta ** 2 + (k_p * sigma_xy / c) ** 2
+    return step_effort_per_sigma2(omega_n, zeta, h, b) * float(np.sum(s2))
