@@ -139,7 +139,8 @@ def test_the_committed_efforts_are_the_predictions(committed):
     assert "`rover_cosim.mechanisms.efforts.clipped_start_effort`" in offset
     assert "The clamp is what keeps the integral controller's effort that small" in offset
     assert "Why Sliding mode spends the most and Integral the least" in noise
-    assert "the shortfall is the limit's, but how much of it is the clamp's own" in noise
+    assert "the shortfall is the limit's, and mostly the lag it leaves" in noise
+    assert "the runs on paths I and II spend the formula within 2 %" in noise
 
     def slash(rows, key):
         return " / ".join(format(rows[p][key], "#.3g") for p in ("I", "II", "III"))
