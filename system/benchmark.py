@@ -555,6 +555,7 @@ def mechanism_facts(plan_, monitor=MONITOR):
     out.update(_nominal_mismatch_facts(plan_, gains, settle))
     out.update(_motor_speedup_facts(plan_, gains, settle))
     out.update(_noise_laws_facts(plan_, gains, settle))
+    out.update(_noise_paths_facts(plan_, gains, settle))
     return out
 
 
@@ -883,6 +884,41 @@ def _noise_laws_facts(plan_, gains, settle):
                                                                 NEAR_LIMIT_SIGMAS * found["jitter_m_s"])
             laws.setdefault(controller, {})[point.coords["path"]] = found
     return {"noise_laws": laws} if laws else {}
+
+
+def _noise_paths_facts(plan_, gains, settle):
+    """The noise scenario's paths that are another's reflection in y = x, whether its noise's law is symmetric under
+    that reflection (``rover_cosim.mechanisms.noise_paths``), and the sliding mode's loop with its surfaces' integrals
+    removed on the circle (path I), with the wheel limit and without."""
+    from .mechanisms.noise_paths import reflection_deviation, reflection_symmetric_noise, without_surface_integrals
+
+    points = {p.coords["path"]: p for p in _cases_of(plan_, "noise")}
+    if not points:
+        return {}
+    cases = {path: p.case for path, p in points.items()}
+    pairs = [{"paths": [a, b], "deviation_m": reflection_deviation(cases[a].trajectory, cases[b].trajectory)}
+             for i, a in enumerate(cases) for b in list(cases)[i + 1:]]
+    sensors = [p.case.parameters.get("sensor", {}) for p in _cases_of(plan_, "noise")]
+    out = {"reflected": [q for q in pairs if q["deviation_m"] < REFLECTION_M],
+           "symmetric_noise": all(reflection_symmetric_noise(s) for s in sensors), "tolerance_m": REFLECTION_M}
+    sliding = gains.get("SlidingModeController")
+    circle = next((p for p in _cases_of(plan_, "noise") if p.coords["controller"] == "SlidingModeController"
+                   and _is_circle(p.case.trajectory)), None)
+    if sliding is not None and circle is not None:
+        case = circle.case
+        sensor, plant = case.parameters.get("sensor", {}), case.parameters["plant"]
+        v_max = min(plant["v_max"], case.parameters["controller"].get("v_max", plant["v_max"]))
+        found = without_surface_integrals(case.trajectory, case.time_scale, sliding,
+                                          math.hypot(sensor.get("sigma_x", 0.0), sensor.get("sigma_y", 0.0))
+                                          / math.sqrt(2.0), sensor.get("sigma_theta", 0.0), case.config.step,
+                                          plant["b"], v_max, settle, case.stop_time)
+        if found is not None:
+            out["sliding_without_integrals"] = {"path": circle.coords["path"], **found}
+    return {"noise_paths": out}
+
+
+#: Two paths are one reflected in y = x when their references, positions and velocities, are this close, m.
+REFLECTION_M = 1e-9
 
 
 def _is_circle(trajectory, samples=64):

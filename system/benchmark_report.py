@@ -546,8 +546,11 @@ def _noise(results, scenario, facts):
                 "saturated_fraction") or 0.0)
             sliding["most_saturated"] = {"fraction": sat[top], "path": q}
     laws = _noise_laws(results, scenario, facts)
+    if laws is not None and laws.get("circle"):
+        laws["circle"]["sliding_free"] = _sliding_without_integrals(facts, laws["circle"])
     tube_end = _tube_at_the_end(results, scenario, f, path)
     if tube_end is not None and drift is not None:
+        tube_end["reflection"] = _reflected_pair(results, scenario, facts, tube_end)
         drift["tube_end"] = tube_end
     return None if drift is None and sliding is None and laws is None else {"drift": drift, "sliding": sliding,
                                                                              "laws": laws}
@@ -581,6 +584,43 @@ def _tube_at_the_end(results, scenario, f, drift_path):
 
 #: The seeds tests/test_mechanisms_noise.py runs the integral controller with on paths II and III (beside seed 1).
 TUBE_END_SEEDS = (2, 3)
+#: The seeds tests/test_mechanisms_noise23.py runs the integral controller with on the reflected paths (beside seed 1).
+REFLECTION_SEEDS = tuple(range(2, 9))
+
+
+def _reflected_pair(results, scenario, facts, tube_end):
+    """The two paths whose laps end near the tube, when one is the other reflected in y = x and the noise's law is
+    symmetric under the reflection (``rover_cosim.mechanisms.noise_paths``): their errors then have one distribution,
+    and differ by the noise's realisation.  Their settled RMS errors' relative difference and final errors' ratio."""
+    f = facts.get("noise_paths")
+    rows = tube_end["entered"] + tube_end["outside"]
+    if not f or not f["symmetric_noise"] or len(rows) != 2:
+        return None
+    pair = next((q for q in f["reflected"] if sorted(q["paths"]) == sorted(r["path"] for r in rows)), None)
+    if pair is None:
+        return None
+    rms = [_metrics_of(results, scenario, "IntegralController", p)["settled_rms_error_m"] for p in pair["paths"]]
+    finals = [r["final_error_m"] for r in rows]
+    return {"paths": pair["paths"], "tolerance_m": f["tolerance_m"], "seeds": REFLECTION_SEEDS,
+            "rms": [{"path": p, "rms_m": x} for p, x in zip(pair["paths"], rms)],
+            "rms_difference": max(rms) / min(rms) - 1.0, "final_ratio": max(finals) / min(finals)}
+
+
+#: Runs of the sliding mode's law without its surfaces' integrals agree with the prediction within this
+#: (tests/test_mechanisms_noise23.py: seen 5 % with the limit, 1 % without, seed 1).
+SLIDING_FREE_AGREE = 0.1
+
+
+def _sliding_without_integrals(facts, circle):
+    """The sliding mode on the circle with its surfaces' integrals removed (s = sigma,
+    ``rover_cosim.mechanisms.noise_paths.without_surface_integrals``): the mean error and RMS error the clip's mean
+    then leaves, against the law's own prediction, and the linear loop's error with the limit out of reach."""
+    f = (facts.get("noise_paths") or {}).get("sliding_without_integrals")
+    if not f or f["path"] != circle["path"] or "SlidingModeController" not in circle["by"]:
+        return None
+    own = circle["by"]["SlidingModeController"][circle["path"]]["rms_m"]
+    return {**f, "ratio": f["clipped"]["rms_m"] / own, "tolerance": SLIDING_FREE_AGREE,
+            "raised_v_max_m_s": RAISED_V_MAX}
 #: One run's settled RMS error under pose noise "agrees" with its prediction within this: one seed is one sample
 #: of the noise: the settled RMS of Kanayama on path I was 12 % below, 2 % above, 16 % above, 8 % below and 1 % below
 #: the prediction for seeds 1 to 5 (the spread S1 of rover_cosim.mechanisms.noise_laws estimates half that).  The
@@ -646,8 +686,25 @@ def _noise_laws(results, scenario, facts):
         "ratios": worse, "integrals_free": "SlidingModeController" in by
         and by["SlidingModeController"][circle]["offset_rms_m"] < 0.01 * by["SlidingModeController"][circle]["rms_m"],
         "most_saturated": max(controllers, key=lambda c: by[c][circle]["measured_saturated"] or 0.0),
-        "by": by}
+        "by": by, "seed_ratios": None}
+    if SEED_RATIO_PATH in others:
+        out["circle"]["seed_ratios"] = {
+            "path": SEED_RATIO_PATH, "tolerance": SEED_RATIO_AGREE, "gap": SEED_RATIO_GAP,
+            "agreeing": [c for c in controllers if c in SEED_RATIO_AGREEING],
+            "apart": [c for c in controllers if c not in SEED_RATIO_AGREEING]}
     return out
+
+
+#: tests/test_mechanisms_noise23.py runs the laws over seeds 1 to NOISE_SEEDS on path I and on this path: the ratio of
+#: their settled RMS errors (each the root mean square over the seeds) against the predicted ratio.
+SEED_RATIO_PATH = "II"
+#: The laws whose ratio over the seeds, and path-II error, agree with the prediction within SEED_RATIO_AGREE (seen:
+#: Kanayama's ratio 1.5 % below, its path-II error 1.5 % above).
+SEED_RATIO_AGREEING = ("KanayamaController", "SlidingModeController")
+SEED_RATIO_AGREE = 0.05
+#: For the other laws (the PID) the measured ratio over the seeds lies above the predicted by this range (seen +12.5 %:
+#: its path-II error over the seeds 14 % below the prediction), a gap the model leaves.
+SEED_RATIO_GAP = (0.05, 0.2)
 
 
 def _bias_balance(results, scenario, facts):

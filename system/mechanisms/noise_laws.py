@@ -226,7 +226,7 @@ def _window_variance_rate(a, p, mean):
 
 
 def noise_prediction(path, time_scale, law, gains, sigma_xy, sigma_theta, h, b, v_max, settle_time, stop_time=None,
-                     clip=True):
+                     clip=True, integrals=True):
     """What the pose noise does to the law's loop over the lap: the settled RMS error, m, and how it comes about.
 
     Integrates, from the run's start (all zero), the covariance (L1) of the
@@ -237,7 +237,9 @@ def noise_prediction(path, time_scale, law, gains, sigma_xy, sigma_theta, h, b, 
 
     with each wheel's deficit E[(u - v_max)^+] - E[(-u - v_max)^+] (C1) for its
     command u ~ N(path's + c xbar, c (P + Sigma) c').  ``clip=False`` leaves
-    the clip out (the wheel limit out of reach).  Averaged over the samples
+    the clip out (the wheel limit out of reach); ``integrals=False`` the
+    law's integrals (its commands as if they stayed 0: for the sliding mode,
+    surfaces s = sigma, :mod:`.noise_paths`).  Averaged over the samples
     t_j = j h >= ``settle_time`` (every 10th) up to ``stop_time`` (default: a
     lap).
 
@@ -260,7 +262,7 @@ def noise_prediction(path, time_scale, law, gains, sigma_xy, sigma_theta, h, b, 
     if stop < settle_time:
         return None
     v0, w0 = reference(trajectory, 0.0)
-    size = linear_loop(law, gains, v0, w0)[0].shape[0]
+    size = linear_loop(law, gains, v0, w0)[0].shape[0] if integrals else 3
     q = _noise_intensity(sigma_xy, sigma_theta, h)
     sigma = _noise_of_states(size, sigma_xy, sigma_theta)
     m_map = np.zeros((size, 2))                     # how a (v, omega) taken off moves the errors: e_x' = -v, e_theta' = -omega
@@ -269,6 +271,8 @@ def noise_prediction(path, time_scale, law, gains, sigma_xy, sigma_theta, h, b, 
     def loop(t):
         v_r, omega_r = reference(trajectory, t)
         a, n, jac = linear_loop(law, gains, v_r, omega_r)
+        if not integrals:                           # the error states alone, the integrals' columns dropped
+            a, n, jac = a[:3, :3], n[:3], jac[:, :3]
         return a, n, jac, _wheel_rows(jac, b), np.array([v_r - 0.5 * b * omega_r, v_r + 0.5 * b * omega_r])
 
     def rhs(t, y):
