@@ -208,10 +208,11 @@ def test_the_pids_conditional_integration_is_what_costs_it_on_path_I(committed):
     assert math.sqrt(np.mean(free ** 2)) < 0.5 * m["settled_rms_error_m"]
 
 
-def test_the_integral_controller_ends_path_II_inside_and_path_III_just_outside_for_other_seeds(fmus, committed):
-    """Seeds TUBE_END_SEEDS: path II ends in the tube, path III just outside it (within NEAR_TIE), both with the error
-    shrinking over the last second, an along-track lag; after T_s the error grows on average (over 1 s) while the
-    path's outer wheel is within NEAR_LIMIT_SIGMAS of the jitter from v_max and shrinks while it is not."""
+def test_the_integral_controller_ends_paths_II_and_III_with_a_shrinking_lag_for_other_seeds(fmus, committed):
+    """Seeds TUBE_END_SEEDS: both paths end near the tube with the error shrinking over the last second, an
+    along-track lag; after T_s the error grows on average (over 1 s) while the path's outer wheel is within
+    NEAR_LIMIT_SIGMAS of the jitter from v_max and shrinks while it is not.  (Which side of the tube a lap ends on is
+    the seed's: tests/test_mechanisms_noise23.py.)"""
     for seed in br.TUBE_END_SEEDS:
         for path in ("II", "III"):
             result, m = _noise_run(fmus, "IntegralController", path=path, seed=seed, output_interval=0.01)
@@ -230,10 +231,7 @@ def test_the_integral_controller_ends_path_II_inside_and_path_III_just_outside_f
             last = t >= t[-1] - 1.0
             assert e[last][0] > 0.01 and np.polyfit(t[last], np.log(e[last]), 1)[0] < -0.3, (seed, path)
             assert along[last].mean() > 0.9 * e[last].mean(), f"seed {seed}, path {path}: a lag along the track"
-            if path == "II":
-                assert m["tube_time_s"] is not None and m["final_error_m"] < 0.01, (seed, m["final_error_m"])
-            else:
-                assert m["tube_time_s"] is None and 0.01 < m["final_error_m"] < 0.01 * (1 + br.NEAR_TIE), (seed, m)
+            assert abs(m["final_error_m"] / 0.01 - 1) < 3 * br.NEAR_TIE, (seed, path, m["final_error_m"])
 
 
 # -- the committed report -------------------------------------------------------------------------------------------
@@ -265,4 +263,4 @@ def test_the_committed_tube_at_the_end_is_a_near_tie(committed):
     assert ii["tube_time_s"] is not None and ii["final_error_m"] < 0.01 < iii["final_error_m"] < 0.011
     assert iii["tube_time_s"] is None
     assert (f"{ii['final_error_m']:.4f} m on path II, in the tube since {ii['tube_time_s']:.2f} s" in _section())
-    assert "That is a near tie, not a chance of the noise" in _section()
+    assert "The two paths differ in the noise's realisation alone" in _section()
