@@ -601,7 +601,8 @@ def _reflected_pair(results, scenario, facts, tube_end):
         return None
     rms = [_metrics_of(results, scenario, "IntegralController", p)["settled_rms_error_m"] for p in pair["paths"]]
     finals = [r["final_error_m"] for r in rows]
-    return {"paths": pair["paths"], "tolerance_m": f["tolerance_m"], "seeds": REFLECTION_SEEDS,
+    return {"path_a": pair["paths"][0], "path_b": pair["paths"][1], "tolerance_m": f["tolerance_m"],
+            "first_seed": REFLECTION_SEEDS[0], "last_seed": REFLECTION_SEEDS[-1],
             "rms": [{"path": p, "rms_m": x} for p, x in zip(pair["paths"], rms)],
             "rms_difference": max(rms) / min(rms) - 1.0, "final_ratio": max(finals) / min(finals)}
 
@@ -689,7 +690,8 @@ def _noise_laws(results, scenario, facts):
         "by": by, "seed_ratios": None}
     if SEED_RATIO_PATH in others:
         out["circle"]["seed_ratios"] = {
-            "path": SEED_RATIO_PATH, "tolerance": SEED_RATIO_AGREE, "gap": SEED_RATIO_GAP,
+            "path": SEED_RATIO_PATH, "tolerance": SEED_RATIO_AGREE, "gap_low": SEED_RATIO_GAP[0],
+            "gap_high": SEED_RATIO_GAP[1],
             "agreeing": [c for c in controllers if c in SEED_RATIO_AGREEING],
             "apart": [c for c in controllers if c not in SEED_RATIO_AGREEING]}
     return out
