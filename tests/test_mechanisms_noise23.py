@@ -165,8 +165,8 @@ def test_without_the_surfaces_integrals_the_clip_leaves_the_predicted_mean_error
 
 
 def test_over_seeds_path_Is_error_over_path_IIs_is_the_predicted_ratio(committed):
-    """Seeds 1 to NOISE_SEEDS (the page: "over NOISE_SEEDS seeds"): each law's settled RMS error over the seeds (root of the mean square) on path I and
-    on path II, and their ratio, against the predictions (rover_cosim.mechanisms.noise_laws): within
+    """Seeds 1 to NOISE_SEEDS (the page: "over NOISE_SEEDS seeds"): each law's settled RMS error over the seeds
+    (root of the mean square) on path I and on path II, and their ratio, against the predictions (rover_cosim.mechanisms.noise_laws): within
     SEED_RATIO_AGREE for the laws in SEED_RATIO_AGREEING; for the others the measured ratio is larger than the
     predicted by SEED_RATIO_GAP, path II's error below its prediction (the model's gap)."""
     facts = committed["mechanisms"]["noise_laws"]

@@ -84,7 +84,8 @@ def reflection_deviation(trajectory_a, trajectory_b, samples=4000):
 
 
 def reflection_symmetric_noise(sensor):
-    """Whether a PoseSensor's noise has the same law reflected (``sensor``: its parameters): sigma_x = sigma_y, no bias."""
+    """Whether a PoseSensor's noise has the same law reflected: sigma_x = sigma_y, no bias (``sensor``: its
+    parameters)."""
     return (sensor.get("sigma_x", 0.0) == sensor.get("sigma_y", 0.0)
             and all(sensor.get(f"bias_{c}", 0.0) == 0.0 for c in ("x", "y", "theta")))
 
