@@ -555,7 +555,48 @@ def mechanism_facts(plan_, monitor=MONITOR):
     out.update(_nominal_mismatch_facts(plan_, gains, settle))
     out.update(_motor_speedup_facts(plan_, gains, settle))
     out.update(_noise_laws_facts(plan_, gains, settle))
+    out.update(_odometry_rms_facts(plan_, gains, settle))
     return out
+
+
+#: The scenarios whose RMS errors rover_cosim.mechanisms.odometry_rms predicts: the odometry, with and without motors.
+ODOMETRY_RMS = ("odometry", "dynamic-odometry")
+
+
+def _odometry_rms_facts(plan_, gains, settle):
+    """What :mod:`rover_cosim.mechanisms.odometry_rms` predicts for the runs of :data:`ODOMETRY_RMS`:
+    ``{"odometry_rms": {"paths": {path: {"lead_m", "lead_rms_m", "uniform_rms_m", "speed_m_s"}}, "count_m",
+    "count_noise_m", "T_s", "step_s", "ripple": {label: {"gain_1_s", "ripple_m"}}}}``, from the cases' own
+    parameters (the odometry's, the controller's as it ran); {} when neither scenario is planned.  The paths'
+    predictions do not depend on the gains or the plant (eq. Q1, Q4 with uniform fractions); the ripple (Q2) is
+    each controller's at path I's first speed.  ``gains`` is unused (the cases carry their gains)."""
+    from .mechanisms import odometry_rms as orms
+
+    points = [p for s in ODOMETRY_RMS for p in _cases_of(plan_, s)]
+    if not points:
+        return {}
+    paths, ripple, common = {}, {}, None
+    for point in points:
+        case, path, label = point.case, point.coords["path"], point.coords["controller"]
+        sensor = case.parameters.get("sensor", {})
+        T_s, h = sensor["T_s"], case.config.step
+        count_m = sensor["r"] * 2.0 * math.pi / sensor["counts_per_rev"]
+        common = common or {"T_s": T_s, "step_s": h, "count_m": count_m, "count_noise_m": orms.count_noise(count_m),
+                            "b": sensor["b"]}
+        if path not in paths:
+            v0 = case.trajectory.body_velocity(0.0)[0]
+            paths[path] = {
+                "speed_m_s": v0, "lead_m": orms.lead_error(v0, T_s, h),
+                "lead_rms_m": orms.lead_rms(case.trajectory, case.time_scale, T_s, h, settle, case.stop_time),
+                "uniform_rms_m": orms.count_error_rms(case.trajectory, case.time_scale, T_s, h, count_m, sensor["b"],
+                                                      settle, case.stop_time)}
+        base = next((c for c in MECHANISM_LAWS if Path(case.config.controller).stem == c), None)
+        if base and label not in ripple and _is_circle(case.trajectory):
+            g = case.parameters["controller"]
+            gain = orms.along_track_gain(MECHANISM_LAWS[base][0], g)
+            ripple[label] = {"gain_1_s": gain,
+                             "ripple_m": orms.sawtooth_ripple(gain, case.trajectory.body_velocity(0.0)[0], T_s)}
+    return {"odometry_rms": {**common, "paths": paths, "ripple": ripple}}
 
 
 def _nominal_mismatch_facts(plan_, gains, settle):
