@@ -934,6 +934,7 @@ def rover5_findings(results, scenario):
     rule = facts.get("rule", {})
     f["odometry_rule"] = rule if retuned and odometry and rule.get("omega_star_with_odometry_rad_s") is not None \
         else None
+    f["odometry_rms"] = _odometry_rms(results, scenario, f) if odometry and chi == 1.0 and done else None
     return f
 
 
@@ -1083,6 +1084,87 @@ def _odometry_lag(results, scenario, facts, published):
         return None
     return {"path": lag["I"], "odometry": odo, "mean_age_s": (odo["T_s"] - odo["step_s"]) / 2,
             "least_m": min(values), "most_m": max(values)}
+
+
+# -- 8b. what sets the RMS errors with odometry (rover_cosim.mechanisms.odometry_rms) ---------------------
+
+#: The worst path's RMS error after T_s the lead and the counts at uniform fractions predict (eqs. Q1, Q4 of
+#: rover_cosim.mechanisms.odometry_rms) "agrees" with a run's within this relative difference: the size of what the
+#: tracks' mean count fractions, which the prediction leaves at 1/2, move it by (a difference of 0.05 between the
+#: tracks' moves path I's by 13 %).
+ODOMETRY_RMS_AGREE = 0.2
+#: tests/test_mechanisms_odometry_rms.py: Q4 with a run's own mean count fractions gives its RMS within this.
+ODOMETRY_RMS_FRACTIONS = 0.1
+#: tests/test_mechanisms_odometry_rms.py: with counts FINE_COUNTS times finer, a published controller's RMS error on
+#: path I is the lead (Q1-Q2) within this, with and without the motors, and the integral controller's retuned gains'
+#: the published gains' within it.
+ODOMETRY_RMS_EXACT = 0.04
+#: The scenarios of rover_cosim.mechanisms.odometry_rms (rover_cosim.benchmark.ODOMETRY_RMS).
+ODOMETRY_RMS_SCENARIOS = ("odometry", "dynamic-odometry")
+#: The runs on path I in which tests/test_mechanisms_odometry_rms.py checks Q4 with the run's own mean fractions (within
+#: ODOMETRY_RMS_FRACTIONS), by scenario: on the motors the integral controller's and the retuned Kanayama's are not
+#: within it (they are 16 % and 11 % below it), nor anywhere PID (retuned)'s, whose commands are clipped.
+ODOMETRY_RMS_FRACTIONS_CHECKED = {
+    "odometry": ("IntegralController", "KanayamaController", "PIDController", "SlidingModeController",
+                 "IntegralController" + RETUNED, "KanayamaController" + RETUNED, "SlidingModeController" + RETUNED),
+    "dynamic-odometry": ("KanayamaController", "PIDController", "SlidingModeController",
+                         "SlidingModeController" + RETUNED),
+}
+
+
+def _odometry_rms(results, scenario, f):
+    """What the odometry scenarios' RMS paragraph states from :mod:`rover_cosim.mechanisms.odometry_rms` (via
+    ``results["mechanisms"]["odometry_rms"]``, computed by :func:`rover_cosim.benchmark._odometry_rms_facts`): the
+    prediction per path and on the worst path (the same for every controller), each controller's worst path
+    measured against it (agreeing within :data:`ODOMETRY_RMS_AGREE` or not, with its largest share of commands at
+    the limit), and the ratios the paragraph's other sentences state (``f``'s ``retuned_ratios`` and
+    ``against_ratios``), which the model predicts to be 1.  None without the facts."""
+    m = (results.get("mechanisms") or {}).get("odometry_rms")
+    if not m or not m.get("paths"):
+        return None
+    paths = [p for p in results["paths"] if p in m["paths"]]
+    if not paths:
+        return None
+    worst_path = max(paths, key=lambda p: m["paths"][p]["uniform_rms_m"])
+    predicted = m["paths"][worst_path]["uniform_rms_m"]
+    rows = []
+    for c in results["controllers"]:
+        measured = _worst_settled(results, scenario, c)
+        if measured is None:
+            continue
+        cases = [x for x in cases_for(results, scenario, c) if x["status"] == "complete"]
+        saturated = max((x["metrics"]["saturated_fraction"] or 0.0) for x in cases)
+        off = measured / predicted - 1.0
+        rows.append({"controller": c, "measured_m": measured, "off": off, "agree": abs(off) <= ODOMETRY_RMS_AGREE,
+                     "saturated": saturated, "busy": saturated >= HELD_POSE_BUSY})
+    if not rows:
+        return None
+    ripple = max((r["ripple_m"] for r in m.get("ripple", {}).values()), default=None)
+    # the ratios Q1-Q4 predict to be 1: retuned over published, and with the motors over without (not over nominal)
+    against = f.get("against_ratios") or [] if f.get("against") in ODOMETRY_RMS_SCENARIOS else []
+    ratios = [r["ratio"] for r in (f.get("retuned_ratios") or []) + against]
+    checked = [c for c in ODOMETRY_RMS_FRACTIONS_CHECKED.get(scenario, ()) if c in results["controllers"]]
+    first = "I" if "I" in m["paths"] else worst_path
+    groups = []
+    for p in paths:
+        value = m["paths"][p]["uniform_rms_m"]
+        same = next((g for g in groups if format(g["m"], ".2e") == format(value, ".2e")), None)
+        if same:
+            same["paths"].append(p)
+        else:
+            groups.append({"paths": [p], "m": value})
+    return {"paths": {p: m["paths"][p] for p in paths}, "groups": groups, "worst_path": worst_path, "predicted_m": predicted,
+            "first": m["paths"][first], "first_path": first,
+            "count_m": m["count_m"], "count_noise_m": m["count_noise_m"], "T_s": m["T_s"],
+            "ripple_m": ripple, "ripple_share": math.hypot(m["paths"][first]["lead_m"], ripple or 0.0)
+            / m["paths"][first]["lead_m"] - 1.0,
+            "rows": rows, "agreeing": [r for r in rows if r["agree"]],
+            "disagreeing": [r for r in rows if not r["agree"]],
+            "least": min(rows, key=lambda r: r["measured_m"]), "most": max(rows, key=lambda r: r["measured_m"]),
+            "within": ODOMETRY_RMS_AGREE, "fractions_within": ODOMETRY_RMS_FRACTIONS, "fractions_checked": checked,
+            "exact_within": ODOMETRY_RMS_EXACT, "fine_counts": FINE_COUNTS,
+            "ratios_least": min(ratios) if ratios else None, "ratios_most": max(ratios) if ratios else None,
+            "motors": bool(scenario_entry(results, scenario).get("plant"))}
 
 
 # -- 9. a pose held while the reference moves on (the odometry: rover_cosim.mechanisms) -----------------

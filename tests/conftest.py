@@ -83,6 +83,12 @@ SLOW = (
     "tests/test_sweep.py::test_existing_dask_cluster_gets_the_fmus_shipped_and_cleans_up",
     "tests/test_usage.py::test_plot_checks_the_path_it_is_given_against_the_rows",
     "tests/test_user_build.py::test_the_controller_tracks_path_II_in_the_figure3_loop",
+    "tests/test_mechanisms_odometry_rms.py::test_fine_counts_full_lap",
+    "tests/test_mechanisms_odometry_rms.py::test_q4_with_the_runs_fractions[dynamic-odometry-",
+    "tests/test_mechanisms_odometry_rms.py::test_q4_with_the_runs_fractions[odometry-IntegralController ",
+    "tests/test_mechanisms_odometry_rms.py::test_q4_with_the_runs_fractions[odometry-K",
+    "tests/test_mechanisms_odometry_rms.py::test_q4_with_the_runs_fractions[odometry-P",
+    "tests/test_mechanisms_odometry_rms.py::test_q4_with_the_runs_fractions[odometry-S",
 )
 
 

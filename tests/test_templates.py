@@ -77,6 +77,8 @@ ALLOWED = {
         (r"\(v_max [+−] v_R\)/2|\(v_max − v_R\)/b|1/b|b\|ω\|/2|2\(2 v_max\)²/h|1/h|1/\(ζω_n\)|\(b²ω_n²/\(2h\)\)",
          "formulas: the robot's motion with the outer wheel clipped, one reversal's effort, the steering loop's"),
         (r"= 0 for|re-initialised to 0", "a gain set to zero; the sliding surface reset to zero"),
+        (r"K v T_s²/√720|r dφ/√12|to be 1\b", "the formulas of rover_cosim.mechanisms.odometry_rms: the sawtooth's "
+         "ripple, a uniform fraction's RMS; a ratio predicted to be 1"),
     ],
 }
 #: A format spec passed to a filter (fmt(".5f"), pct(".2f"), ms(".0f")).

@@ -1,0 +1,209 @@
+"""What sets the RMS errors with encoder odometry (scenarios odometry, dynamic-odometry):
+rover_cosim.mechanisms.odometry_rms against runs of the built FMUs and against the committed report.
+
+* (Q1) the lead L = v (T_s - h)/2: with the counts made fine (100 times finer) every published controller's error
+  on path I is the lead, with the motors as without, and the integral controller's retuned gains change nothing;
+* (Q2) the sawtooth's ripple K v T_s^2 / sqrt(720), against the parabola it comes from;
+* (Q4) the counts as an offset along the start's heading and a heading bias: with a run's own mean count
+  fractions the model gives the run's RMS error after 20 s; with uniform fractions the same for every controller
+  (the committed report's prediction).
+
+One full lap of path I (the integral controller, whose fractions move its error most) and three 10 s runs with
+fine counts run by default; the other laps are in tests/conftest.py's SLOW.
+"""
+import functools
+import math
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from rover_cosim import benchmark, benchmark_report, rover5
+from rover_cosim.mechanisms import odometry_rms as orms
+from rover_cosim.scenario import RunConfig, apply_scenario, prepare, run_case
+from rover_models import dynamics, odometry
+from rover_models.kinematics import V_MAX, WHEEL_BASE
+from rover_models.trajectories import Trajectory, auto_time_scale
+
+from mechanism_support import COMMITTED, committed   # noqa: F401 (fixtures)
+
+T_S, H = odometry.SAMPLE_PERIOD, 0.001
+COUNT = dynamics.SPROCKET_RADIUS * odometry.count_angle()
+B = dynamics.TRACK_WIDTH
+SETTLE = benchmark.MONITOR.settle_time
+#: The counts made fine: benchmark_report.FINE_COUNTS times finer than the Rover 5's.
+FINE = {"counts_per_rev": benchmark_report.FINE_COUNTS * odometry.COUNTS_PER_REV}
+
+
+def _scale(path="I"):
+    return auto_time_scale(path, WHEEL_BASE, V_MAX)
+
+
+@functools.lru_cache(maxsize=1)
+def _retuned_gains():
+    """rover5.retuned_gains()'s parameters by controller (a root search: computed once)."""
+    return {k: dict(v["parameters"]) for k, v in rover5.retuned_gains()["controllers"].items()}
+
+
+def _run(fmu_dir, label, scenario, stop_time, sensor=None):
+    """One run of ``label`` (a controller or its retuned variant) on path I in ``scenario``, as the benchmark runs
+    it but for ``stop_time`` s and the sensor's ``sensor`` parameters; every step recorded: columns as arrays."""
+    base = label.replace(benchmark.RETUNED, "")
+    params = {} if base == label else dict(_retuned_gains()[base])
+    fmus = {n: fmu_dir / f"{n}.fmu" for n in ("RoverPlant", "RoverPlantDynamic", "PoseSensor", "OdometrySensor", base)}
+    config = apply_scenario(scenario, RunConfig(path="I", plant=fmus["RoverPlant"], controller=fmus[base],
+                                                  sensor_fmu=fmus["PoseSensor"], stop_time=stop_time, step=H,
+                                                  output_interval=H,
+                                                  sets={f"controller.{k}": v for k, v in params.items()}), fmus=fmus)
+    if sensor:
+        config.sensor.update(sensor)
+    result, _, meta = run_case(prepare(config))
+    assert result.status == "complete", (label, scenario, sensor, result.reason)
+    assert all(meta["parameters"]["sensor"][k] == v for k, v in (sensor or {}).items()), "the sensor ran as set"
+    assert all(meta["parameters"]["controller"][k] == v for k, v in params.items()), "the retuned gains ran"
+    return {c: result.data[:, i] for i, c in enumerate(result.columns)}
+
+
+def _rms(r, start):
+    t = r["time"]
+    window = t >= start - 1e-9
+    return float(np.sqrt(np.mean(((r["x"] - r["x_d"]) ** 2 + (r["y"] - r["y_d"]) ** 2)[window])))
+
+
+def _fractions(r):
+    """The tracks' mean count fractions at the odometry's samples (t a multiple of T_s): (f_L, f_R)."""
+    k = np.round(r["time"] / H).astype(int)
+    samples = k % round(T_S / H) == 0
+    dphi = odometry.count_angle()
+    return tuple(float(np.mean(np.mod(r[c][samples], dphi) / dphi)) for c in ("phi_L", "phi_R"))
+
+
+# -- the mechanism's formulas ------------------------------------------------------------------------------
+
+def test_lead_and_ripple_formulas():
+    """Q1 on path I is 1.05 mm; Q2 is the RMS of the parabola a sawtooth integrated through a gain K leaves."""
+    v = Trajectory("I", _scale()).body_velocity(0.0)[0]
+    assert orms.lead_error(v, T_S, H) == pytest.approx(v * 0.0045, rel=1e-12)
+    assert orms.lead_error(v, T_S, H) == pytest.approx(1.0521e-3, rel=1e-4), "path I's lead"
+    assert orms.lead_rms("I", _scale(), T_S, H, SETTLE, _scale()) == pytest.approx(orms.lead_error(v, T_S, H),
+                                                                                    rel=1e-9), "a circle"
+    # the true error over a hold: e' = -K (saw), saw = v (tau - T_s/2): integrate finely and take the RMS about the mean
+    K = 81.5
+    tau = (np.arange(200000) + 0.5) * T_S / 200000
+    e = -K * np.cumsum(v * (tau - T_S / 2)) * (T_S / 200000)
+    assert orms.sawtooth_ripple(K, v, T_S) == pytest.approx(float(np.std(e)), rel=1e-3), "Q2 against the parabola"
+    assert orms.count_noise(COUNT) == pytest.approx(COUNT / math.sqrt(12.0))
+
+
+def test_uniform_fractions_on_a_circle():
+    """With uniform fractions Q4 on path I is |L t + (r dphi / 2) t_0|: its RMS over the window in closed form,
+    sqrt(L^2 + mu^2 + 2 L mu mean cos psi), psi the heading turned from the start's."""
+    traj = Trajectory("I", _scale())
+    v, omega = traj.body_velocity(0.0)
+    L, mu = orms.lead_error(v, T_S, H), COUNT / 2.0
+    a, b = omega * SETTLE, omega * _scale()
+    mean_cos = (math.sin(b) - math.sin(a)) / (b - a)
+    closed = math.sqrt(L * L + mu * mu + 2 * L * mu * mean_cos)
+    got = orms.count_error_rms("I", _scale(), T_S, H, COUNT, B, SETTLE, _scale())
+    assert got == pytest.approx(closed, rel=2e-3), "Q4 with uniform fractions on a circle"
+    # a heading bias moves it: beta R_s (t - t_0) adds along and across the start's heading
+    assert abs(orms.count_error_rms("I", _scale(), T_S, H, COUNT, B, SETTLE, _scale(), 0.5, 0.583) / got - 1) > 0.1
+
+
+# -- runs: the counts removed, the lead is left ----------------------------------------------------------------
+
+FINE_SHORT = [("odometry", "IntegralController"), ("odometry", "KanayamaController"),
+              ("dynamic-odometry", "KanayamaController")]
+
+
+@pytest.mark.parametrize("scenario,label", FINE_SHORT)
+def test_fine_counts_leave_the_lead(fmu_dir, scenario, label):
+    """With counts 100 times finer the error on path I is the lead L = v (T_s - h)/2 within ODOMETRY_RMS_EXACT
+    (10 s, the window 5..10 s: with fine counts the error is constant once the start has settled)."""
+    r = _run(fmu_dir, label, scenario, 10.0, sensor=FINE)
+    lead = orms.lead_error(Trajectory("I", _scale()).body_velocity(0.0)[0], T_S, H)
+    got = _rms(r, 5.0)
+    assert got == pytest.approx(lead, rel=benchmark_report.ODOMETRY_RMS_EXACT), (scenario, label, got, lead)
+
+
+FINE_LAPS = [(s, c) for s in ("odometry", "dynamic-odometry")
+             for c in ("IntegralController", "KanayamaController", "PIDController", "SlidingModeController",
+                       "IntegralController" + benchmark.RETUNED)]
+
+
+@pytest.fixture(scope="module")
+def fine_laps(fmu_dir):
+    return {}
+
+
+@pytest.mark.parametrize("scenario,label", FINE_LAPS)
+def test_fine_counts_full_lap(fmu_dir, fine_laps, scenario, label):
+    """A lap of path I with counts 100 times finer: the RMS error after 20 s is the lead within ODOMETRY_RMS_EXACT for
+    every published controller and the integral controller's retuned gains; so the motors' ratio (dynamic-odometry
+    over odometry) and the retuned integral controller's over the published are 1 within it, where the Rover 5's
+    counts make them 1.03 to 1.18 and 1.16 (slow: a lap each)."""
+    r = _run(fmu_dir, label, scenario, _scale(), sensor=FINE)
+    got = _rms(r, SETTLE)
+    fine_laps[(scenario, label)] = got
+    lead = orms.lead_rms("I", _scale(), T_S, H, SETTLE, _scale())
+    assert got == pytest.approx(lead, rel=benchmark_report.ODOMETRY_RMS_EXACT), (scenario, label, got, lead)
+    if scenario == "dynamic-odometry" and ("odometry", label) in fine_laps:
+        assert got / fine_laps[("odometry", label)] == pytest.approx(1.0, abs=benchmark_report.ODOMETRY_RMS_EXACT), \
+            ("the motors' ratio with fine counts", label)
+    base = label.replace(benchmark.RETUNED, "")
+    if base != label and (scenario, base) in fine_laps:
+        assert got / fine_laps[(scenario, base)] == pytest.approx(1.0, abs=benchmark_report.ODOMETRY_RMS_EXACT), \
+            ("the retuned ratio with fine counts", scenario, label)
+
+
+# -- runs: Q4 with the run's own fractions --------------------------------------------------------------------
+
+FRACTION_RUNS = [(s, c) for s, cs in benchmark_report.ODOMETRY_RMS_FRACTIONS_CHECKED.items() for c in cs]
+
+
+@pytest.mark.parametrize("scenario,label", FRACTION_RUNS)
+def test_q4_with_the_runs_fractions(fmu_dir, committed, scenario, label):
+    """A lap of path I as the benchmark runs it: Q4 with the run's own mean count fractions at the samples gives its
+    RMS error after 20 s within ODOMETRY_RMS_FRACTIONS (the committed value is the run's)."""
+    r = _run(fmu_dir, label, scenario, _scale())
+    got = _rms(r, SETTLE)
+    case = next(c for c in committed["cases"] if c["scenario"] == scenario and c["controller"] == label
+                and c["path"] == "I")
+    assert got == pytest.approx(case["metrics"]["settled_rms_error_m"], rel=1e-6), ("the benchmark's run", label)
+    f_L, f_R = _fractions(r)
+    predicted = orms.count_error_rms("I", _scale(), T_S, H, COUNT, B, SETTLE, _scale(), f_L, f_R)
+    assert got == pytest.approx(predicted, rel=benchmark_report.ODOMETRY_RMS_FRACTIONS), \
+        (scenario, label, got, predicted, f_L, f_R)
+    if (scenario, label) == ("odometry", "IntegralController"):
+        # its fractions are far from uniform: the uniform prediction is off by more than the run's own
+        uniform = orms.count_error_rms("I", _scale(), T_S, H, COUNT, B, SETTLE, _scale())
+        assert abs(got / uniform - 1) > 0.1 > abs(got / predicted - 1), (got, uniform, predicted, f_L, f_R)
+
+
+# -- the committed report ---------------------------------------------------------------------------------------
+
+def test_committed_facts_and_sentences(committed):
+    """The committed facts are the mechanism's for the benchmark's paths, and each scenario's paragraph states them
+    and the measured worst paths, the agreement as benchmark_report._odometry_rms computes it."""
+    facts = committed["mechanisms"]["odometry_rms"]
+    for path, f in facts["paths"].items():
+        traj = Trajectory(path, _scale(path))
+        stop = committed["path_facts"][path]["period_s"]
+        assert f["uniform_rms_m"] == pytest.approx(
+            orms.count_error_rms(traj, None, T_S, H, COUNT, B, SETTLE, stop), rel=1e-9), path
+    assert facts["paths"]["I"]["uniform_rms_m"] == pytest.approx(1.0385e-3, rel=1e-3), "path I: 1.04 mm"
+    text = (COMMITTED / "BENCHMARK.md").read_text()
+    for scenario in benchmark_report.ODOMETRY_RMS_SCENARIOS:
+        o = benchmark_report.rover5_findings(committed, scenario)["odometry_rms"]
+        section = text.split(f"\n## {scenario}\n", 1)[1].split("\n## ", 1)[0]
+        assert f"the worst path's {o['predicted_m']:.2e} m;" in section, scenario
+        assert o["predicted_m"] == facts["paths"]["I"]["uniform_rms_m"], "path I is the worst predicted"
+        for row in o["rows"]:
+            measured = max(c["metrics"]["settled_rms_error_m"] for c in committed["cases"]
+                           if c["scenario"] == scenario and c["controller"] == row["controller"])
+            assert row["measured_m"] == measured
+            assert row["agree"] == (abs(measured / o["predicted_m"] - 1) <= benchmark_report.ODOMETRY_RMS_AGREE)
+        # every controller but PID (retuned), whose commands are clipped on most of path I's steps, agrees
+        assert [r["controller"] for r in o["disagreeing"]] == ["PIDController" + benchmark.RETUNED], scenario
+        assert "not for PID (retuned) (off by" in section, scenario
+        assert f"the measured {o['ratios_least']:.3g}× to" in section, scenario
