@@ -45,8 +45,8 @@ it trails the track's by the count's fraction f, between 0 and 1 count
 (r dphi).  Were f a fresh uniform draw at each sample, it would be a white
 noise of RMS r dphi / sqrt(12) on each track (0.163 mm for the Rover 5,
 eq. Q3), which the loop, tens of rad/s against a sample rate of 628 rad/s,
-would average away: the runs' error moves less than 0.06 mm from step to
-step.  What the counts leave is slow.  With q = r dphi (f_L + f_R)/2 the
+would average away: in the odometry runs on path I the error's part
+faster than the lap is under 0.06 mm RMS.  What the counts leave is slow.  With q = r dphi (f_L + f_R)/2 the
 distance's lag and its mean mu = r dphi (f_L' + f_R')/2 over the samples
 (f' the mean fraction), the dead-reckoned position, p_o = integral of t dp
 with the counted distance s - q, is p - q t + integral q dt, and with q
@@ -72,10 +72,13 @@ controller, path I) biases the heading by 0.17 mrad, which over path I's
 it does not predict the fractions, which depend on the gains, the plant and
 the start, so the counts, not the gains, order controllers whose errors
 differ by less than this.  With counts 100 times finer the fractions' part
-is 100 times smaller and every controller's error is the lead (Q1-Q2).  A
-controller whose commands are clipped most of the time (PID (retuned), at
-the limit on 47 % of path I's steps: ``held_pose``) is left out: the
-clipping changes the mean its loop drives to zero.
+is 100 times smaller and every published controller's error is the lead
+(Q1-Q2), with the motors as without.  Q1 needs the commands unclipped: a
+controller whose commands are at the limit on a large share of the steps
+(PID (retuned), on 47 % of path I's: ``held_pose``; its integrators are
+frozen there by conditional integration) keeps its proportional terms off
+zero to raise the clipped ramp, so the mean error it sees is not zero and
+its lead is smaller, with fine counts too: the model leaves it out.
 """
 import math
 
