@@ -1099,6 +1099,11 @@ ODOMETRY_RMS_FRACTIONS = 0.1
 #: path I is the lead (Q1-Q2) within this, with and without the motors, and the integral controller's retuned gains'
 #: the published gains' within it.
 ODOMETRY_RMS_EXACT = 0.04
+#: tests/test_mechanisms_odometry_rms.py: the controllers whose RMS error after 20 s on path I, with counts FINE_COUNTS
+#: times finer, stays off the lead by more than ODOMETRY_RMS_AGREE, by scenario (their commands clipped, and on the
+#: motors the battery's limit besides); the test checks PID (retuned) in both: in odometry it has the lead within
+#: ODOMETRY_RMS_EXACT with fine counts.
+ODOMETRY_RMS_FINE_OFF = {"odometry": (), "dynamic-odometry": ("PIDController" + RETUNED,)}
 #: The scenarios of rover_cosim.mechanisms.odometry_rms (rover_cosim.benchmark.ODOMETRY_RMS).
 ODOMETRY_RMS_SCENARIOS = ("odometry", "dynamic-odometry")
 #: The runs on path I in which tests/test_mechanisms_odometry_rms.py checks Q4 with the run's own mean fractions (within
@@ -1136,7 +1141,8 @@ def _odometry_rms(results, scenario, f):
         saturated = max((x["metrics"]["saturated_fraction"] or 0.0) for x in cases)
         off = measured / predicted - 1.0
         rows.append({"controller": c, "measured_m": measured, "off": off, "agree": abs(off) <= ODOMETRY_RMS_AGREE,
-                     "saturated": saturated, "busy": saturated >= HELD_POSE_BUSY})
+                     "saturated": saturated, "busy": saturated >= HELD_POSE_BUSY,
+                     "fine_off": c in ODOMETRY_RMS_FINE_OFF.get(scenario, ())})
     if not rows:
         return None
     ripple = max((r["ripple_m"] for r in m.get("ripple", {}).values()), default=None)
@@ -1162,6 +1168,7 @@ def _odometry_rms(results, scenario, f):
             "disagreeing": [r for r in rows if not r["agree"]],
             "least": min(rows, key=lambda r: r["measured_m"]), "most": max(rows, key=lambda r: r["measured_m"]),
             "within": ODOMETRY_RMS_AGREE, "fractions_within": ODOMETRY_RMS_FRACTIONS, "fractions_checked": checked,
+            "fractions_unchecked": [r["controller"] for r in rows if r["controller"] not in checked],
             "exact_within": ODOMETRY_RMS_EXACT, "fine_counts": FINE_COUNTS,
             "ratios_least": min(ratios) if ratios else None, "ratios_most": max(ratios) if ratios else None,
             "motors": bool(scenario_entry(results, scenario).get("plant"))}

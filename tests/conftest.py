@@ -89,6 +89,7 @@ SLOW = (
     "tests/test_mechanisms_odometry_rms.py::test_q4_with_the_runs_fractions[odometry-K",
     "tests/test_mechanisms_odometry_rms.py::test_q4_with_the_runs_fractions[odometry-P",
     "tests/test_mechanisms_odometry_rms.py::test_q4_with_the_runs_fractions[odometry-S",
+    "tests/test_mechanisms_odometry_rms.py::test_q4_misses_pid_retuned_where_fine_counts_give_the_lead",
 )
 
 

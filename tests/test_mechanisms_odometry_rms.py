@@ -128,7 +128,7 @@ def test_fine_counts_leave_the_lead(fmu_dir, scenario, label):
 
 FINE_LAPS = [(s, c) for s in ("odometry", "dynamic-odometry")
              for c in ("IntegralController", "KanayamaController", "PIDController", "SlidingModeController",
-                       "IntegralController" + benchmark.RETUNED)]
+                       "IntegralController" + benchmark.RETUNED, "PIDController" + benchmark.RETUNED)]
 
 
 @pytest.fixture(scope="module")
@@ -141,11 +141,16 @@ def test_fine_counts_full_lap(fmu_dir, fine_laps, scenario, label):
     """A lap of path I with counts 100 times finer: the RMS error after 20 s is the lead within ODOMETRY_RMS_EXACT for
     every published controller and the integral controller's retuned gains; so the motors' ratio (dynamic-odometry
     over odometry) and the retuned integral controller's over the published are 1 within it, where the Rover 5's
-    counts make them 1.03 to 1.18 and 1.16 (slow: a lap each)."""
+    counts make them 1.03 to 1.18 and 1.16.  PID (retuned), its commands clipped, has the lead too in odometry,
+    and on the motors (ODOMETRY_RMS_FINE_OFF) stays below it by more than ODOMETRY_RMS_AGREE (slow: a lap each)."""
     r = _run(fmu_dir, label, scenario, _scale(), sensor=FINE)
     got = _rms(r, SETTLE)
     fine_laps[(scenario, label)] = got
     lead = orms.lead_rms("I", _scale(), T_S, H, SETTLE, _scale())
+    if label in benchmark_report.ODOMETRY_RMS_FINE_OFF[scenario]:
+        # its commands clipped on most steps: the lead is not Q1's, with fine counts too (the report says so)
+        assert got < lead * (1.0 - benchmark_report.ODOMETRY_RMS_AGREE), (scenario, label, got, lead)
+        return
     assert got == pytest.approx(lead, rel=benchmark_report.ODOMETRY_RMS_EXACT), (scenario, label, got, lead)
     if scenario == "dynamic-odometry" and ("odometry", label) in fine_laps:
         assert got / fine_laps[("odometry", label)] == pytest.approx(1.0, abs=benchmark_report.ODOMETRY_RMS_EXACT), \
@@ -178,6 +183,20 @@ def test_q4_with_the_runs_fractions(fmu_dir, committed, scenario, label):
         # its fractions are far from uniform: the uniform prediction is off by more than the run's own
         uniform = orms.count_error_rms("I", _scale(), T_S, H, COUNT, B, SETTLE, _scale())
         assert abs(got / uniform - 1) > 0.1 > abs(got / predicted - 1), (got, uniform, predicted, f_L, f_R)
+
+
+@pytest.mark.parametrize("scenario", [s for s, cs in benchmark_report.ODOMETRY_RMS_FINE_OFF.items()
+                                      if "PIDController" + benchmark.RETUNED not in cs])
+def test_q4_misses_pid_retuned_where_fine_counts_give_the_lead(fmu_dir, committed, scenario):
+    """PID (retuned), its commands clipped on most steps: where fine counts give it the lead, the Rover 5's counts move
+    its error by more than Q4 with its own fractions gives (its RMS is below Q4's by more than
+    ODOMETRY_RMS_FRACTIONS; slow: a lap)."""
+    label = "PIDController" + benchmark.RETUNED
+    r = _run(fmu_dir, label, scenario, _scale())
+    got = _rms(r, SETTLE)
+    f_L, f_R = _fractions(r)
+    predicted = orms.count_error_rms("I", _scale(), T_S, H, COUNT, B, SETTLE, _scale(), f_L, f_R)
+    assert got < predicted * (1.0 - benchmark_report.ODOMETRY_RMS_FRACTIONS), (scenario, got, predicted, f_L, f_R)
 
 
 # -- the committed report ---------------------------------------------------------------------------------------
