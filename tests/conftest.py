@@ -101,6 +101,13 @@ SLOW = (
     "tests/test_mechanisms_tight23.py::test_the_clipped_continuous_law_makes_the_first_stretch_and_its_catch_up[SlidingModeController]",
     "tests/test_mechanisms_tight23.py::test_with_the_limit_above_the_need_the_error_stays_in_the_tube",
     "tests/test_mechanisms_tight23.py::test_without_the_speed_terms_the_clipping_laws_keep_the_turn[PIDController-zeroed1]",
+    "tests/test_mechanisms_odometry_rms.py::test_fine_counts_full_lap",
+    "tests/test_mechanisms_odometry_rms.py::test_q4_with_the_runs_fractions[dynamic-odometry-",
+    "tests/test_mechanisms_odometry_rms.py::test_q4_with_the_runs_fractions[odometry-IntegralController ",
+    "tests/test_mechanisms_odometry_rms.py::test_q4_with_the_runs_fractions[odometry-K",
+    "tests/test_mechanisms_odometry_rms.py::test_q4_with_the_runs_fractions[odometry-P",
+    "tests/test_mechanisms_odometry_rms.py::test_q4_with_the_runs_fractions[odometry-S",
+    "tests/test_mechanisms_odometry_rms.py::test_q4_misses_pid_retuned_where_fine_counts_give_the_lead",
 )
 
 

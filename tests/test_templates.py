@@ -80,6 +80,8 @@ ALLOWED = {
         # the mechanisms of rover_cosim.mechanisms.efforts (scenarios offset, noise)
         (r"\(ω_n² b/2\) δ|2ζ\|W_c\||_\(k\+1\)", "formulas: the steering loop's gain on δ, the pivot's release, the "
          "next step's index"),
+        (r"K v T_s²/√720|r dφ/√12|to be 1\b", "the formulas of rover_cosim.mechanisms.odometry_rms: the sawtooth's "
+         "ripple, a uniform fraction's RMS; a ratio predicted to be 1"),
     ],
 }
 #: A format spec passed to a filter (fmt(".5f"), pct(".2f"), ms(".0f")).
