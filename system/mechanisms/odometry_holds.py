@@ -1,0 +1,203 @@
+"""The holds where a track reverses, with the Rover 5's odometry (scenario dynamic-odometry): one reversal closed loop.
+
+Where a track's demand passes through zero, the track decelerates to rest and
+static friction holds it (the deadband, R2 of ``rover_cosim.rover5``).  It
+comes to rest with the voltage u ~ R i_c, i_c = tau_c / (eta N k_m), and
+static friction holds no more than that (tau_s = tau_c), so at rest::
+
+    held while  |u| <= U_s = R tau_s / (eta N k_m),    u = K_p v_c + K_i xi   (w = 0)   (H1)
+
+and the held voltage falls, du/dt = K_p dv_c/dt + K_i v_c, at the command's
+trend through zero: with a smooth command the track is held once, until u
+reaches -U_s (R2).  Any *rise* of u while it is still near +U_s frees the
+track forward again, and the next fall stops it again: a new hold.  On the
+true pose (scenario dynamic) nothing makes u rise there, and each reversal is
+one hold (or two, where a law's own reaction does).  With the odometry the
+command has two kinds of rises (``rover_models.odometry``):
+
+* the held pose: the law sees a pose sampled every T_s = N h and held, so its
+  command ramps at S between samples and falls back by S T_s at each
+  (``held_pose_ramp``), a rise of K_p |S| h every step while S is the rise's
+  sign (eq. M3 of ``odometry_motors``, open loop);
+* the counts: each track's count n_j = floor(phi_j / dphi) steps by one at
+  each r dphi = 0.565 mm of track, and each step of either track's count
+  moves the pose the law sees by r dphi / 2 along the track and turns it by
+  r dphi / b; the law answers at once with a step of its wheel command, which
+  the driver's K_p puts on the voltage.  The moving track (at 2 v ~ 0.1 m/s)
+  steps its count about twice a sample period, the held one not at all, so
+  the pose the law sees turns by r dphi / b at one sample in two or so.
+
+How many holds a reversal makes is then the number of sample periods in
+which one of these rises, while u is still within its reach of +U_s, is big
+enough, and that depends on the law's answer to a step of the pose (its
+gains), on where the samples and the counts' steps fall against the
+crossing, and on the controller's reaction to the hold itself (the held
+track falls behind; the law pushes its command on, which shortens the dwell
+near +U_s).  No closed form counts that; :func:`reversal_holds_closed_loop`
+integrates it: the loop of one reversal as the runs have it, without FMUs,
+
+* the plant's own equations (``rover_models.dynamics.DriveModel``, the
+  FMU's), both tracks;
+* the odometry's counts and sample-and-hold (``rover_models.odometry``: O1-O3,
+  sampled at the steps k with floor(k h / T_s) new, as OdometrySensor does);
+* the law's own discrete step (``rover_models.kanayama / pid / sliding_mode
+  / control_law``: the functions the controller FMUs call), with the gains the
+  case ran with, under the master's Gauss-Seidel order (sensor, controller,
+  plant: the commands over [t_k, t_k+1] are the law's of the pose at t_k),
+
+started ``lead`` s before the crossing on the reference (the true pose and
+the odometry's pose at the reference's, the tracks in steady state at its
+demands, the laws' integrators empty, each count at a fraction f of a count)
+and run to ``tail`` s after it.  The sample grid's phase against the crossing
+is the run's own (samples at the multiples of T_s from t = 0); the counts'
+fractions at the start are not known without the run from t = 0 (the
+tracking errors move them by a few tenths of a count), so the count is made
+for ``phases`` fractions f = j / phases, j = 0 .. phases - 1, of both counts,
+and the prediction is their mean, with its least and most.  Removing the
+counts (counts 100 times finer) or the held pose (sampled every step) in
+the same model shows which of the two makes each law's holds
+(:func:`reversal_holds_closed_loop`, ``counts_per_rev`` and ``T_s``).
+"""
+import math
+
+from rover_models import control_law, dynamics, kanayama, odometry, pid, sliding_mode
+from rover_models.kinematics import saturate
+
+#: The laws the window model steps, by their name in ``benchmark.MECHANISM_LAWS``.
+LAWS = ("kanayama", "pid", "sliding_mode", "integral")
+#: The window (s): started this long before the crossing (the PID's cross-track loop, per metre travelled, settles in
+#: about 2 s at the 0.053 m/s there), run this long after it (R2's hold is about 0.4 s); holds are counted from
+#: BEFORE s before the crossing (the first of them come 50 ms before it).
+LEAD, TAIL, BEFORE = 2.0, 0.8, 0.3
+
+
+def law_stepper(law, params):
+    """The law's own discrete step as the controller FMU calls it, with the case's parameters ``params``.
+
+    Returns ``(start, step)``: ``start(v_L, v_R)`` resets the law's states (integrators empty; the integral
+    controller's commands z4, z5 at the wheel speeds), ``step(pose, ref, h)`` returns the wheel commands for the
+    pose the law sees and the reference ``(x_d, y_d, xdot_d, ydot_d, xddot_d, yddot_d)`` at t_k, and advances the
+    states to t_k+1.
+    """
+    g = dict(params)
+    b, v_max = g["b"], g["v_max"]
+    state = {}
+
+    if law == "kanayama":
+        def start(v_L, v_R):
+            return None
+
+        def step(pose, ref, h):
+            return kanayama.wheel_commands(*pose, *ref, g["K_x"], g["K_y"], g["K_theta"], b, v_max)[:2]
+    elif law == "pid":
+        def start(v_L, v_R):
+            state["xi"] = (0.0, 0.0)
+
+        def step(pose, ref, h):
+            v_L, v_R, xi_x, xi_y = pid.controller_step(*pose, *ref, *state["xi"], h, g["Kp_x"], g["Ki_x"],
+                                                       g["Kp_y"], g["Ki_y"], g["Kd_y"], b, v_max)
+            state["xi"] = (xi_x, xi_y)
+            return v_L, v_R
+    elif law == "sliding_mode":
+        def start(v_L, v_R):
+            state["s"] = None
+
+        def step(pose, ref, h):
+            v_L, v_R, state["s"] = sliding_mode.controller_step(
+                *pose, *ref, state["s"], h, g["lambda_x"], g["k_x"], g["phi_x"], g["k_y"], g["lambda_theta"],
+                g["k_theta"], g["phi_theta"], b, v_max, g.get("anti_windup", sliding_mode.ANTI_WINDUP_REINIT))
+            return v_L, v_R
+    elif law == "integral":
+        def start(v_L, v_R):
+            state["z"] = (saturate(v_R, v_max), saturate(v_L, v_max))      # z4 = v_R, z5 = v_L
+
+        def step(pose, ref, h):
+            z4, z5 = state["z"]
+            u1, u2, _, _ = control_law.controller_rates(z4, z5, *pose, *ref, g["guidance"], g["law"], g["omega_n"],
+                                                        g["zeta"], g["tau"], g["v_des"], g["k_p"], b, v_max)
+            state["z"] = control_law.integrator_step(z4, z5, u1, u2, h, v_max)
+            return z5, z4                                                  # the commands are the states at t_k
+    else:
+        raise ValueError(f"law must be one of {', '.join(LAWS)}, got {law!r}")
+    return start, step
+
+
+def window_holds(p, trajectory, t_cross, law, params, T_s, h, counts_per_rev, odometry_r, odometry_b,
+                 fractions=(0.0, 0.0), lead=LEAD, tail=TAIL, sampled=True, side=None, before=BEFORE):
+    """Holds (both tracks) from ``lead`` s before ``t_cross`` to ``tail`` s after it, in the loop of one reversal.
+
+    Parameters
+    ----------
+    p : dict
+        The plant's parameters (``rover_models.dynamics``: the case's).
+    trajectory : rover_models.trajectories.Trajectory
+        The path at its time scale.
+    t_cross : float
+        Where the track's demand passes through zero (s: ``rover5.track_reversals``).
+    law, params
+        The law (:data:`LAWS`) and the controller's parameters as the case ran them.
+    T_s, h : float
+        The odometry's sample period and the communication step (s); ``sampled=False`` samples every step.
+    counts_per_rev, odometry_r, odometry_b : float
+        The odometry's counts per sprocket revolution and its nominal r and b (m).
+    fractions : (float, float)
+        Each track's count's fraction of a count at the start.
+    lead, tail : float
+        The window, s.
+
+    Returns
+    -------
+    list of (float, int, str)
+        (t s, steps held, side "L"/"R") of each hold, a hold being a step at whose end a track is at rest
+        after one at which it was not, as ``monitors.MotorBenchmarkMetrics`` counts them.
+    """
+    n_levels = max(1, round(T_s / h)) if sampled else 1
+    k0 = n_levels * math.floor((t_cross - lead) / (n_levels * h))    # a sample instant: the run's grid
+    k1 = round((t_cross + tail) / h)
+    dphi = odometry.count_angle(counts_per_rev)
+    b = p["b"]
+    t0 = k0 * h
+    x_d, y_d, heading = trajectory.pose(t0)
+    v, omega = trajectory.body_velocity(t0)
+    demand = (v - 0.5 * b * omega, v + 0.5 * b * omega)
+    model = dynamics.DriveModel(p)
+    model.start(x_d, y_d, heading, *demand)
+    for j, f in enumerate(fractions):
+        model.x[dynamics.P_ + j] = (1000.0 + f) * dphi            # any whole count, and the fraction f
+    start, step = law_stepper(law, params)
+    start(*demand)
+    # the odometry's pose at its sample at t0: the true pose less the counts' fractions (O1: floor)
+    pose_seen = odometry.dead_reckon((x_d, y_d, heading), -fractions[0], -fractions[1], odometry_r, odometry_b,
+                                     counts_per_rev)
+    counts = [odometry.count(model.x[dynamics.P_ + j], counts_per_rev) for j in (0, 1)]
+    sample = odometry.sample_index(t0, T_s) if sampled else k0
+    holds, current = [], [None, None]
+    for k in range(k0, k1):
+        t = k * h
+        index = odometry.sample_index(t, T_s) if sampled else k
+        if index > sample:                                     # OdometrySensor.step at t_k: counts of t_k
+            sample = index
+            now = [odometry.count(model.x[dynamics.P_ + j], counts_per_rev) for j in (0, 1)]
+            pose_seen = odometry.dead_reckon(pose_seen, now[0] - counts[0], now[1] - counts[1], odometry_r,
+                                             odometry_b, counts_per_rev)
+            counts = now
+        commands = step(pose_seen, trajectory.evaluate(t), h)
+        model.step(commands, h)
+        for j, name in enumerate("LR"):
+            if model.x[dynamics.W_ + j] == 0.0:
+                if current[j] is None:
+                    current[j] = len(holds)
+                    holds.append([t + h, 0, name])
+                holds[current[j]][1] += 1
+            else:
+                current[j] = None
+    return [tuple(x) for x in holds if x[0] >= t_cross - before and (side is None or x[2] == side)]
+
+
+def reversal_holds_closed_loop(p, trajectory, t_cross, law, params, T_s, h, counts_per_rev, odometry_r,
+                               odometry_b, side=None, phases=4, lead=LEAD, tail=TAIL, sampled=True):
+    """The holds one reversal makes, closed loop (:func:`window_holds`), for ``phases`` fractions j / phases of
+    both counts at the window's start: the list of counts, one per fraction."""
+    return [len(window_holds(p, trajectory, t_cross, law, params, T_s, h, counts_per_rev, odometry_r, odometry_b,
+                             (j / phases, j / phases), lead, tail, sampled, side))
+            for j in range(phases)]
