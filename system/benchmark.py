@@ -555,6 +555,7 @@ def mechanism_facts(plan_, monitor=MONITOR):
     out.update(_nominal_mismatch_facts(plan_, gains, settle))
     out.update(_motor_speedup_facts(plan_, gains, settle))
     out.update(_noise_laws_facts(plan_, gains, settle))
+    out.update(_odometry_holds_facts(plan_, gains, settle))
     return out
 
 
@@ -801,6 +802,35 @@ def _odometry_motors_facts(plan_, gains, settle):
             entry["holds"][path] = {"phases": HOLD_PHASES, "mean": sum(sum(c) / len(c) for c in counts),
                                     "least": sum(min(c) for c in counts), "most": sum(max(c) for c in counts)}
     return {"odometry_motors": {"paths": paths, "controllers": controllers}}
+
+
+#: The counts' fractions per track at which each reversal's loop is started (odometry_holds.lap_holds: HOLD_GRID^2).
+HOLD_GRID = 3
+
+
+def _odometry_holds_facts(plan_, gains, settle):
+    """``{"odometry_holds": {label: {path: rover_cosim.mechanisms.odometry_holds.lap_holds}}}``: for the runs of
+    :data:`ODOMETRY_MOTORS` on the paths where a track reverses, the holds a lap each reversal's loop, closed
+    (the plant's equations, the odometry, the law's own step, the case's parameters), predicts; {} without the
+    scenario.  ``gains`` and ``settle`` are :func:`mechanism_facts`'s (unused: the cases carry their gains)."""
+    from rover_models import dynamics
+
+    from .mechanisms.odometry_holds import lap_holds
+    from .rover5 import track_reversals
+
+    out = {}
+    for point in _cases_of(plan_, ODOMETRY_MOTORS):
+        case, label = point.case, point.coords["controller"]
+        base = next((c for c in MECHANISM_LAWS if Path(case.config.controller).stem == c), None)
+        plant, sensor = case.parameters["plant"], case.parameters.get("sensor", {})
+        reversals = track_reversals(case.trajectory, plant["b"])
+        if base is None or not reversals:
+            continue
+        p = {k: plant.get(k, v) for k, v in dynamics.DEFAULTS.items()}
+        out.setdefault(label, {})[point.coords["path"]] = lap_holds(
+            p, case.trajectory, reversals, MECHANISM_LAWS[base][0], case.parameters["controller"], sensor["T_s"],
+            case.config.step, sensor["counts_per_rev"], sensor["r"], sensor["b"], phases=HOLD_GRID)
+    return {"odometry_holds": out} if out else {}
 
 
 def _motor_speedup_facts(plan_, gains, settle):

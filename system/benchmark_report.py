@@ -1296,7 +1296,43 @@ def _odometry_motors(results, scenario, done):
                                     for p in paths} - {None})
             out["holds"] = {"rows": hrows, "agree": [r for r in hrows if r["within"]], "phases": hrows[0]["phases"],
                             "disagree": [r for r in hrows if not r["within"]], "dynamic_holds": dynamic_holds}
+    out["holds_loop"] = _odometry_holds(results, scenario, paths)
     return out
+
+
+#: The closed loop of a reversal (rover_cosim.mechanisms.odometry_holds) "predicts" a lap's holds when the measured
+#: count is within this many of its standard deviations over the counts' fractions at the windows' starts.
+HOLDS_LOOP_SDS = 2.0
+#: tests/test_mechanisms_dynodo_holds.py: with only the held pose (counts EXACT_COUNTS times finer) the loop's holds at
+#: path II's first reversal are the run's within this relative difference (PID (retuned), Kanayama (retuned)).
+HOLDS_HELD_POSE_WITHIN = 0.2
+
+
+def _odometry_holds(results, scenario, paths):
+    """The holds a lap each reversal's loop, closed, predicts (``results["mechanisms"]["odometry_holds"]``, computed by
+    :func:`rover_cosim.benchmark._odometry_holds_facts`) against the runs' on the first path where a track reverses,
+    per controller: ``rows`` (mean, sd, least, most, measured, ``within``: |measured - mean| <= HOLDS_LOOP_SDS sd),
+    ``agree``, ``disagree``; None without those facts."""
+    facts = (results.get("mechanisms") or {}).get("odometry_holds")
+    if not facts or not paths:
+        return None
+    rows = []
+    for label in results["controllers"]:
+        path = next((p for p in paths if p in facts.get(label, {})), None)
+        got = _motor(results, scenario, label, path, "holds") if path else None
+        if got is None:
+            continue
+        f = facts[label][path]
+        rows.append({"controller": label, "path": path, "mean": f["mean"], "sd": f["sd"], "least": f["least"],
+                     "most": f["most"], "phases": f["phases"], "measured": got,
+                     "within": abs(got - f["mean"]) <= HOLDS_LOOP_SDS * f["sd"] or got == f["mean"]})
+    if not rows:
+        return None
+    return {"rows": rows, "agree": [r for r in rows if r["within"]], "disagree": [r for r in rows if not r["within"]],
+            "sds": HOLDS_LOOP_SDS, "grid": rows[0]["phases"] ** 2, "paths": paths,
+            "lead_s": facts[rows[0]["controller"]][rows[0]["path"]]["lead_s"], "held_pose_within": HOLDS_HELD_POSE_WITHIN,
+            "held_pose_tested": [k for k in ("PIDController (retuned)", "KanayamaController (retuned)")
+                                 if k in results["controllers"]]}
 
 
 def _slip(facts, paths, done, chi):

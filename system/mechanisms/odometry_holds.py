@@ -201,3 +201,27 @@ def reversal_holds_closed_loop(p, trajectory, t_cross, law, params, T_s, h, coun
     return [len(window_holds(p, trajectory, t_cross, law, params, T_s, h, counts_per_rev, odometry_r, odometry_b,
                              (j / phases, j / phases), lead, tail, sampled, side))
             for j in range(phases)]
+
+
+def lap_holds(p, trajectory, reversals, law, params, T_s, h, counts_per_rev, odometry_r, odometry_b, phases=3,
+              lead=LEAD, tail=TAIL, sampled=True):
+    """The holds a lap makes, predicted: each reversal's loop (:func:`window_holds`) for the phases x phases
+    fractions (i / phases, j / phases) of the two counts at its window's start, summed over the ``reversals``
+    (``rover5.track_reversals``: (t, side, rate)).
+
+    Returns
+    -------
+    dict
+        ``mean`` (the sum of each reversal's mean over the fractions), ``sd`` (the lap's standard deviation over
+        the fractions, the reversals' counts taken as independent), ``least``, ``most`` (the sums of each
+        reversal's least and most), ``per_reversal`` (each reversal's counts), ``phases``, ``lead_s``, ``tail_s``.
+    """
+    grid = [(i / phases, j / phases) for i in range(phases) for j in range(phases)]
+    per = []
+    for t, side, _ in reversals:
+        per.append([len(window_holds(p, trajectory, t, law, params, T_s, h, counts_per_rev, odometry_r, odometry_b,
+                                     f, lead, tail, sampled, side)) for f in grid])
+    means = [sum(c) / len(c) for c in per]
+    var = sum(sum((x - m) ** 2 for x in c) / len(c) for c, m in zip(per, means))
+    return {"mean": sum(means), "sd": math.sqrt(var), "least": sum(min(c) for c in per),
+            "most": sum(max(c) for c in per), "per_reversal": per, "phases": phases, "lead_s": lead, "tail_s": tail}

@@ -1,0 +1,165 @@
+"""The holds where a track reverses with the Rover 5's odometry: rover_cosim.mechanisms.odometry_holds against runs.
+
+The loop of one reversal, closed and solved without FMUs (the plant's DriveModel, the odometry's counts and
+sample-and-hold, the law's own step), against a run of the built FMUs around the first reversal of path II
+(5.33 s: the first 6 s of the lap); with the odometry made exact in the model the extra holds go; the spacing of
+the holds is the sample period; and the committed report's sentence against the committed numbers.
+"""
+import copy
+import statistics
+
+import numpy as np
+import pytest
+
+from rover_cosim import benchmark, benchmark_report, rover5
+from rover_cosim.mechanisms import odometry_holds as oh
+from rover_cosim.scenario import RunConfig, apply_scenario, prepare, run_case
+from rover_models import dynamics, odometry
+
+from mechanism_support import COMMITTED, committed   # noqa: F401 (fixtures)
+
+H = 0.001
+#: The first reversal of path II (the left track, 5.33 s) is over, its last hold ended, by this time (s).
+FIRST_REVERSAL_DONE = 6.0
+
+
+def _case(fmu_dir, label, path="II", stop_time=FIRST_REVERSAL_DONE):
+    """The prepared case of ``label`` (a controller or its retuned variant) in dynamic-odometry."""
+    base = label.replace(benchmark.RETUNED, "")
+    params = {} if base == label else dict(rover5.retuned_gains()["controllers"][base]["parameters"])
+    fmus = {n: fmu_dir / f"{n}.fmu" for n in ("RoverPlant", "RoverPlantDynamic", "PoseSensor", "OdometrySensor", base)}
+    config = apply_scenario("dynamic-odometry", RunConfig(
+        path=path, plant=fmus["RoverPlant"], controller=fmus[base], sensor_fmu=fmus["PoseSensor"],
+        stop_time=stop_time, step=H, output_interval=H, sets={f"controller.{k}": v for k, v in params.items()}),
+        fmus=fmus)
+    return base, prepare(config)
+
+
+def _window(case, base, fractions, **kw):
+    plant, sensor = case.parameters["plant"], case.parameters["sensor"]
+    p = {k: plant.get(k, v) for k, v in dynamics.DEFAULTS.items()}
+    t, side, _ = rover5.track_reversals(case.trajectory, plant["b"])[0]
+    kw.setdefault("counts_per_rev", sensor["counts_per_rev"])
+    kw.setdefault("T_s", sensor["T_s"])
+    return oh.window_holds(p, case.trajectory, t, benchmark.MECHANISM_LAWS[base][0], case.parameters["controller"],
+                           kw.pop("T_s"), case.config.step, kw.pop("counts_per_rev"), sensor["r"], sensor["b"],
+                           fractions, side=side, **kw)
+
+
+def _run_holds(case):
+    """The run's holds of the left track: [(t of its first held step, steps held)]."""
+    result, _, _ = run_case(case)
+    assert result.status == "complete", result.reason
+    r = {c: result.data[:, i] for i, c in enumerate(result.columns)}
+    held = r["v_L"] == 0.0
+    held[0] = False
+    out = []
+    for s in np.flatnonzero(held[1:] & ~held[:-1]) + 1:
+        e = s
+        while e < len(held) and held[e]:
+            e += 1
+        out.append((float(r["time"][s]), int(e - s)))
+    return out
+
+
+def test_the_loop_of_a_reversal_holds_the_track_as_the_run_does(fmu_dir):
+    """PID, path II's first reversal (5.33 s), the first 6 s run through the FMUs: the run's holds (seen 4: three
+    of 6-7 steps one sample period apart, then 341 steps from 5.361 s) against the model's at the 3 x 3 counts'
+    fractions (seen 1 to 4, mean 2.3): the run's count within the model's range, and the last, long hold (R2's,
+    shortened by the loop) starting within 25 ms of the model's mean start and as long within 10 %."""
+    base, case = _case(fmu_dir, "PIDController")
+    seen = _run_holds(case)
+    grid = [(i / 3, j / 3) for i in range(3) for j in range(3)]
+    model = [_window(case, base, f) for f in grid]
+    counts = [len(m) for m in model]
+    assert min(counts) <= len(seen) <= max(counts), (seen, counts)
+    last_start = statistics.mean(m[-1][0] for m in model)
+    last_length = statistics.mean(m[-1][1] for m in model)
+    assert seen[-1][0] == pytest.approx(last_start, abs=0.025), (seen[-1], last_start)
+    assert seen[-1][1] == pytest.approx(last_length, rel=0.10), (seen[-1], last_length)
+
+
+def test_with_the_odometry_exact_the_loop_holds_the_track_once(fmu_dir):
+    """PID (retuned), the model alone (no FMU run), at three counts' fractions (0, 1/3, 2/3 of a count on both
+    tracks): with the odometry exact (counts 100 times finer, sampled every step) the reversal is one hold at
+    each, as on the true pose; with the Rover 5's odometry more than three on average (seen 7, 9, 14); with only
+    the held pose (finer counts) or only the counts (sampled every step) more than one at each: both make holds of
+    their own."""
+    base, case = _case(fmu_dir, "PIDController (retuned)")
+    cpr = benchmark_report.EXACT_COUNTS * case.parameters["sensor"]["counts_per_rev"]
+    fractions = [(f, f) for f in (0.0, 1 / 3, 2 / 3)]
+    assert [len(_window(case, base, f, counts_per_rev=cpr, sampled=False)) for f in fractions] == [1, 1, 1]
+    full = [len(_window(case, base, f)) for f in fractions]
+    assert statistics.mean(full) > 3, full
+    held_pose = [len(_window(case, base, f, counts_per_rev=cpr)) for f in fractions]
+    counts = [len(_window(case, base, f, sampled=False)) for f in fractions]
+    assert min(held_pose) > 1 and min(counts) > 1, (held_pose, counts)
+
+
+@pytest.mark.parametrize("label", ["PIDController (retuned)", "KanayamaController (retuned)"])
+def test_with_only_the_held_pose_the_loop_makes_the_runs_holds(fmu_dir, label):
+    """Path II's first reversal, counts 100 times finer in the run (6 s through the FMUs) and in the model: the
+    held pose's holds do not depend on the counts' fractions (the model's the same at three) and are the run's
+    within HOLDS_HELD_POSE_WITHIN (seen 7 against 7 for Kanayama (retuned))."""
+    base, case = _case(fmu_dir, label)
+    cpr = benchmark_report.EXACT_COUNTS * case.parameters["sensor"]["counts_per_rev"]
+    model = [len(_window(case, base, (f, f), counts_per_rev=cpr)) for f in (0.0, 1 / 3, 2 / 3)]
+    assert max(model) - min(model) <= 1, (label, model)
+    case.config.sensor.update(counts_per_rev=cpr)
+    seen = len(_run_holds(prepare(case.config)))
+    assert seen == pytest.approx(statistics.mean(model), rel=benchmark_report.HOLDS_HELD_POSE_WITHIN), (label, model, seen)
+
+
+def test_the_extra_holds_come_once_a_sample_period(fmu_dir):
+    """Kanayama (retuned), the model: the holds before the last start one sample period apart, 10 ms, within
+    2 ms (median of the spacings at three counts' fractions); the held pose's sample makes each."""
+    base, case = _case(fmu_dir, "KanayamaController (retuned)")
+    gaps = []
+    for f in [(i / 3, i / 3) for i in range(3)]:
+        starts = [t for t, _, _ in _window(case, base, f)]
+        gaps += [b - a for a, b in zip(starts, starts[1:])]
+    assert len(gaps) > 5, gaps
+    assert statistics.median(gaps) == pytest.approx(odometry.SAMPLE_PERIOD, abs=0.002), sorted(gaps)
+
+
+# -- the committed report ------------------------------------------------------------------------------------
+
+
+def _section(text, scenario):
+    return text.split(f"\n## {scenario}\n", 1)[1].split("\n## ", 1)[0]
+
+
+def test_the_committed_facts_are_the_models(committed, fmu_dir):
+    """The committed prediction for the sliding mode's first reversal on path II is what the model computes now."""
+    base, case = _case(fmu_dir, "SlidingModeController")
+    committed_ = committed["mechanisms"]["odometry_holds"]["SlidingModeController"]["II"]
+    n = committed_["phases"]
+    assert n == benchmark.HOLD_GRID
+    got = [len(_window(case, base, (i / n, j / n))) for i in range(n) for j in range(n)]
+    assert got == committed_["per_reversal"][0]
+
+
+def test_the_committed_holds_sentence_says_what_the_loop_predicts(committed):
+    f = benchmark_report.rover5_findings(committed, "dynamic-odometry")["odometry_motors"]["holds_loop"]
+    assert len(f["rows"]) == len(committed["controllers"]), "every controller, the integral one too"
+    for r in f["rows"]:
+        case = benchmark.cases_for(committed, "dynamic-odometry", r["controller"], r["path"])[0]
+        assert r["measured"] == case["motors"]["holds"], r
+        assert r["within"] == (abs(r["measured"] - r["mean"]) <= benchmark_report.HOLDS_LOOP_SDS * r["sd"]), r
+        assert r["least"] <= r["mean"] <= r["most"], r
+    text = _section((COMMITTED / benchmark.REPORT_NAME).read_text(), "dynamic-odometry")
+    for r in f["agree"]:
+        assert f"{r['mean']:.0f} ± {r['sd']:.0f} ({benchmark.short_name(r['controller'])}, measured {r['measured']})" \
+            in text.split("it predicts", 1)[1].split("; for", 1)[0], r
+    if f["disagree"]:
+        assert "does not explain" in text.split("Closed, the loop of each reversal", 1)[1].split("\n", 1)[0]
+
+
+def test_the_holds_sentence_follows_the_numbers(committed):
+    """A measured count moved far beyond the model's spread is said not to be explained."""
+    results = copy.deepcopy(committed)
+    for c in benchmark.cases_for(results, "dynamic-odometry", "SlidingModeController"):
+        c["motors"]["holds"] = 40
+    text = _section(benchmark.render_markdown(results), "dynamic-odometry")
+    para = text.split("Closed, the loop of each reversal", 1)[1].split("\n", 1)[0]
+    assert "for" in para and "(Sliding mode, measured 40)" in para.split("it does not")[0].rsplit("; for", 1)[1]
