@@ -810,7 +810,7 @@ HOLD_GRID = 3
 
 def _odometry_holds_facts(plan_, gains, settle):
     """``{"odometry_holds": {label: {path: rover_cosim.mechanisms.odometry_holds.lap_holds}}}``: for the runs of
-    :data:`ODOMETRY_MOTORS` on the paths where a track reverses, the holds a lap each reversal's loop, closed
+    :data:`ODOMETRY_MOTORS` on the first path where a track reverses, the holds a lap each reversal's loop, closed
     (the plant's equations, the odometry, the law's own step, the case's parameters), predicts; {} without the
     scenario.  ``gains`` and ``settle`` are :func:`mechanism_facts`'s (unused: the cases carry their gains)."""
     from rover_models import dynamics
@@ -824,8 +824,8 @@ def _odometry_holds_facts(plan_, gains, settle):
         base = next((c for c in MECHANISM_LAWS if Path(case.config.controller).stem == c), None)
         plant, sensor = case.parameters["plant"], case.parameters.get("sensor", {})
         reversals = track_reversals(case.trajectory, plant["b"])
-        if base is None or not reversals:
-            continue
+        if base is None or not reversals or label in out:
+            continue    # the first path that reverses a track only (the model gives paths II and III alike, as the runs)
         p = {k: plant.get(k, v) for k, v in dynamics.DEFAULTS.items()}
         out.setdefault(label, {})[point.coords["path"]] = lap_holds(
             p, case.trajectory, reversals, MECHANISM_LAWS[base][0], case.parameters["controller"], sensor["T_s"],

@@ -1325,11 +1325,12 @@ def _odometry_holds(results, scenario, paths):
         f = facts[label][path]
         rows.append({"controller": label, "path": path, "mean": f["mean"], "sd": f["sd"], "least": f["least"],
                      "most": f["most"], "phases": f["phases"], "measured": got,
-                     "within": abs(got - f["mean"]) <= HOLDS_LOOP_SDS * f["sd"] or got == f["mean"]})
+                     "within": abs(got - f["mean"]) <= HOLDS_LOOP_SDS * f["sd"]})
     if not rows:
         return None
-    return {"rows": rows, "agree": [r for r in rows if r["within"]], "disagree": [r for r in rows if not r["within"]],
-            "sds": HOLDS_LOOP_SDS, "grid": rows[0]["phases"] ** 2, "paths": paths,
+    disagree = [r for r in rows if not r["within"]]
+    return {"rows": rows, "agree": [r for r in rows if r["within"]], "disagree": disagree,
+            "disagree_several": len(disagree) > 1, "sds": HOLDS_LOOP_SDS, "grid": rows[0]["phases"] ** 2, "paths": paths,
             "lead_s": facts[rows[0]["controller"]][rows[0]["path"]]["lead_s"], "held_pose_within": HOLDS_HELD_POSE_WITHIN,
             "held_pose_tested": [k for k in ("PIDController (retuned)", "KanayamaController (retuned)")
                                  if k in results["controllers"]]}

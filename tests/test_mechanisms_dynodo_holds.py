@@ -82,9 +82,9 @@ def test_the_loop_of_a_reversal_holds_the_track_as_the_run_does(fmu_dir):
 def test_with_the_odometry_exact_the_loop_holds_the_track_once(fmu_dir):
     """PID (retuned), the model alone (no FMU run), at three counts' fractions (0, 1/3, 2/3 of a count on both
     tracks): with the odometry exact (counts 100 times finer, sampled every step) the reversal is one hold at
-    each, as on the true pose; with the Rover 5's odometry more than three on average (seen 7, 9, 14); with only
-    the held pose (finer counts) or only the counts (sampled every step) more than one at each: both make holds of
-    their own."""
+    each, as on the true pose; with the Rover 5's odometry more than three on average; with only the held pose
+    (finer counts) more than one at each (seen 8, 9, 8), with only the counts (sampled every step) more than one on
+    average (seen 6, 1, 9: where the counts' steps fall against the stop decides): both make holds of their own."""
     base, case = _case(fmu_dir, "PIDController (retuned)")
     cpr = benchmark_report.EXACT_COUNTS * case.parameters["sensor"]["counts_per_rev"]
     fractions = [(f, f) for f in (0.0, 1 / 3, 2 / 3)]
@@ -93,7 +93,8 @@ def test_with_the_odometry_exact_the_loop_holds_the_track_once(fmu_dir):
     assert statistics.mean(full) > 3, full
     held_pose = [len(_window(case, base, f, counts_per_rev=cpr)) for f in fractions]
     counts = [len(_window(case, base, f, sampled=False)) for f in fractions]
-    assert min(held_pose) > 1 and min(counts) > 1, (held_pose, counts)
+    assert min(held_pose) > 1, held_pose
+    assert statistics.mean(counts) > 1, counts
 
 
 @pytest.mark.parametrize("label", ["PIDController (retuned)", "KanayamaController (retuned)"])

@@ -56,7 +56,32 @@ for ``phases`` fractions f = j / phases, j = 0 .. phases - 1, of both counts,
 and the prediction is their mean, with its least and most.  Removing the
 counts (counts 100 times finer) or the held pose (sampled every step) in
 the same model shows which of the two makes each law's holds
-(:func:`reversal_holds_closed_loop`, ``counts_per_rev`` and ``T_s``).
+(:func:`window_holds`, ``counts_per_rev`` and ``sampled``).
+
+What it finds (tests/test_mechanisms_dynodo_holds.py)
+------------------------------------------------------
+* With the odometry exact (counts 100 times finer, sampled every step) the
+  loop holds the track once a reversal, at every counts' fraction, as the
+  true pose does; with only the held pose or only the counts it holds it
+  more often: both make holds.
+* The holds before the last one start one sample period apart: each sample
+  of the held pose is a rise that frees the track (H1) while the voltage is
+  within reach of U_s; the last, long one is R2's, shortened by the loop.
+* With only the held pose the count does not depend on the counts'
+  fractions, and it is the runs' (with counts 100 times finer) within 20 %
+  at path II's first reversal for PID (retuned) and Kanayama (retuned): the
+  held pose's part, with the controller's reaction, is predicted.
+* With the Rover 5's counts the count of one reversal ranges widely over
+  the counts' fractions at the window's start (PID (retuned): 5 to 24 at one
+  reversal): where the counts' steps fall against the stop decides how many
+  of the sample periods near the stop free the track.  A lap's measured count
+  is one draw of that; the prediction is the mean over the fractions with
+  its standard deviation (the reversals taken as independent).  Where a
+  run's count lies far above the mean at every reversal (Kanayama (retuned):
+  about 12 a reversal in the run, 6 in the model, whatever the lead, 0.5 to
+  2 s), the window, started on the reference, misses what sets the counts'
+  phase in a run that has dead-reckoned since the lap's start: that is not
+  explained.
 """
 import math
 
@@ -192,15 +217,6 @@ def window_holds(p, trajectory, t_cross, law, params, T_s, h, counts_per_rev, od
             else:
                 current[j] = None
     return [tuple(x) for x in holds if x[0] >= t_cross - before and (side is None or x[2] == side)]
-
-
-def reversal_holds_closed_loop(p, trajectory, t_cross, law, params, T_s, h, counts_per_rev, odometry_r,
-                               odometry_b, side=None, phases=4, lead=LEAD, tail=TAIL, sampled=True):
-    """The holds one reversal makes, closed loop (:func:`window_holds`), for ``phases`` fractions j / phases of
-    both counts at the window's start: the list of counts, one per fraction."""
-    return [len(window_holds(p, trajectory, t_cross, law, params, T_s, h, counts_per_rev, odometry_r, odometry_b,
-                             (j / phases, j / phases), lead, tail, sampled, side))
-            for j in range(phases)]
 
 
 def lap_holds(p, trajectory, reversals, law, params, T_s, h, counts_per_rev, odometry_r, odometry_b, phases=3,
