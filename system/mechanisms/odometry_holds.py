@@ -24,8 +24,9 @@ command has two kinds of rises (``rover_models.odometry``):
   moves the pose the law sees by r dphi / 2 along the track and turns it by
   r dphi / b; the law answers at once with a step of its wheel command, which
   the driver's K_p puts on the voltage.  The moving track (at 2 v ~ 0.1 m/s)
-  steps its count about twice a sample period, the held one not at all, so
-  the pose the law sees turns by r dphi / b at one sample in two or so.
+  steps its count by one or two in each sample period (1.9 on average at
+  0.106 m/s), the held one not at all, so the pose the law sees turns by one
+  or two counts' r dphi / b, unevenly, at each sample.
 
 How many holds a reversal makes is then the number of sample periods in
 which one of these rises, while u is still within its reach of +U_s, is big
@@ -33,8 +34,8 @@ enough, and that depends on the law's answer to a step of the pose (its
 gains), on where the samples and the counts' steps fall against the
 crossing, and on the controller's reaction to the hold itself (the held
 track falls behind; the law pushes its command on, which shortens the dwell
-near +U_s).  No closed form counts that; :func:`reversal_holds_closed_loop`
-integrates it: the loop of one reversal as the runs have it, without FMUs,
+near +U_s).  No closed form counts that; :func:`window_holds` (one reversal)
+and :func:`lap_holds` (a lap) integrate it: the loop of one reversal as the runs have it, without FMUs,
 
 * the plant's own equations (``rover_models.dynamics.DriveModel``, the
   FMU's), both tracks;
@@ -52,8 +53,9 @@ and run to ``tail`` s after it.  The sample grid's phase against the crossing
 is the run's own (samples at the multiples of T_s from t = 0); the counts'
 fractions at the start are not known without the run from t = 0 (the
 tracking errors move them by a few tenths of a count), so the count is made
-for ``phases`` fractions f = j / phases, j = 0 .. phases - 1, of both counts,
-and the prediction is their mean, with its least and most.  Removing the
+at the phases x phases fractions (i / phases, j / phases) of the two counts
+(:func:`lap_holds`), and the prediction is the mean over them, with its
+standard deviation, least and most.  Removing the
 counts (counts 100 times finer) or the held pose (sampled every step) in
 the same model shows which of the two makes each law's holds
 (:func:`window_holds`, ``counts_per_rev`` and ``sampled``).
@@ -90,9 +92,10 @@ from rover_models.kinematics import saturate
 
 #: The laws the window model steps, by their name in ``benchmark.MECHANISM_LAWS``.
 LAWS = ("kanayama", "pid", "sliding_mode", "integral")
-#: The window (s): started this long before the crossing (the PID's cross-track loop, per metre travelled, settles in
-#: about 2 s at the 0.053 m/s there), run this long after it (R2's hold is about 0.4 s); holds are counted from
-#: BEFORE s before the crossing (the first of them come 50 ms before it).
+#: The window (s): started this long before the crossing, as long as the reversals 2.5 s apart on paths II and III
+#: allow (the PID's cross-track loop, -8 1/m x 0.053 m/s there, is slower still: its start is not wholly forgotten),
+#: run this long after it (R2's hold is about 0.4 s); holds are counted from BEFORE s before the crossing (the
+#: first of them come up to about 0.15 s before it).
 LEAD, TAIL, BEFORE = 2.0, 0.8, 0.3
 
 
