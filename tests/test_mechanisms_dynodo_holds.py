@@ -149,9 +149,12 @@ def test_the_committed_holds_sentence_says_what_the_loop_predicts(committed):
         assert r["within"] == (abs(r["measured"] - r["mean"]) <= benchmark_report.HOLDS_LOOP_SDS * r["sd"]), r
         assert r["least"] <= r["mean"] <= r["most"], r
     text = _section((COMMITTED / benchmark.REPORT_NAME).read_text(), "dynamic-odometry")
+    said = text.split("Closed, the loop of each reversal", 1)[1].split("it predicts", 1)[1].split("; for", 1)[0]
     for r in f["agree"]:
-        assert f"{r['mean']:.0f} ± {r['sd']:.0f} ({benchmark.short_name(r['controller'])}, measured {r['measured']})" \
-            in text.split("it predicts", 1)[1].split("; for", 1)[0], r
+        name = benchmark.short_name(r["controller"])
+        row = (f"{r['mean']:.0f} ± {r['sd']:.0f} ({name}, measured {r['measured']})" if r["sd"] else
+               f"{r['mean']:.0f} ({name}, measured {r['measured']}, at every fraction)")
+        assert row in said, (r, row)
     if f["disagree"]:
         assert "does not explain" in text.split("Closed, the loop of each reversal", 1)[1].split("\n", 1)[0]
 
@@ -163,4 +166,5 @@ def test_the_holds_sentence_follows_the_numbers(committed):
         c["motors"]["holds"] = 40
     text = _section(benchmark.render_markdown(results), "dynamic-odometry")
     para = text.split("Closed, the loop of each reversal", 1)[1].split("\n", 1)[0]
-    assert "for" in para and "(Sliding mode, measured 40)" in para.split("it does not")[0].rsplit("; for", 1)[1]
+    assert "(Sliding mode, measured 40" in para.split("it does not")[0].rsplit("; for", 1)[1], para
+    assert "does not explain them" in para, "two now disagree"
