@@ -60,6 +60,7 @@ SLOW = (
     "tests/test_mechanisms_dynamic.py::test_without_the_friction_the_worst_paths_error_is_the_predicted_lag_alone",
     "tests/test_mechanisms_efforts.py::test_a_lap_of_noise_with_the_limit_out_of_reach_spends_the_integral_controllers_free_prediction",
     "tests/test_mechanisms_efforts.py::test_the_integral_controllers_noise_effort_with_the_limit_is_the_formula_at",
+    "tests/test_mechanisms_dynodo_holds.py::test_with_only_the_held_pose_the_loop_makes_the_runs_holds[KanayamaController",
     "tests/test_mechanisms.py::test_the_noise_lag_is_a_drift_the_same_for_another_seed",
     "tests/test_mechanisms.py::test_the_old_sliding_mode_anti_windup_holds_e_x_at_k_x_over_lambda_x",
     "tests/test_mechanisms_dynamic.py::test_the_integral_controllers_error_moves_with_k_p_not_with_omega_n",
