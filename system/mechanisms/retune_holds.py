@@ -1,0 +1,247 @@
+"""The holds freed by the loop: the retuned laws' errors on the motors, their holds and the longest hold
+(scenario dynamic).
+
+:mod:`.motors` takes each hold as R2's: the track stands still for R2's time tau while its command ramps through
+zero at the path's own rate (M1).  In the loop the command does not keep the path's rate: the held track leaves
+the robot behind and turns it, the law answers with a command that runs away from zero much faster, and the PI
+driver's current reaches static friction the other way sooner (0.16 to 0.38 s in the runs against R2's 0.49 s);
+released, the track accelerates toward a command the law is already pulling back, and a fast enough law (the
+retuned sliding mode) brings the command through zero a second time, so that the track comes to rest and is held
+again.  None of that is in (M1).  Here the tracks are the plant's own equations (``rover_models.dynamics``, D1-D4)
+with the static friction as events, driven by each law's continuous command::
+
+    L di_j/dt = u_j - R i_j - k_m N w_j,   u_j = K_p (v_j* - r w_j) + K_i xi_j,   dxi_j/dt = v_j* - r w_j   (H1)
+    [M] dw/dt = tau,  tau_j = eta N k_m i_j - c_v w_j - tau_c sgn(w_j)    (a moving track)
+    w_j = 0, dw_j/dt = 0    while |f_j| <= tau_s, f_j = eta N k_m i_j - M_jk dw_k/dt   (a held track)    (H2)
+
+with (v_L*, v_R*) = (v_c - b omega_c / 2, v_c + b omega_c / 2), (v_c, omega_c) the law's continuous command
+(:func:`.laws.law_command`; the integral law's z5, z4) on the robot's errors (:func:`.laws.error_rates`) at the
+tracks' own v = r (w_R + w_L)/2, omega = r (w_R - w_L)/b.  A moving track whose w_j reaches 0 is held (H2) unless
+f_j already exceeds tau_s; a held one is released, moving with the sign of f_j, when |f_j| reaches tau_s: both
+are located as events of the ODE solver (LSODA, which takes the electrical time constant L/R = 0.35 ms in its
+stride).  The driver never reaches the battery's limit on these paths (the benchmark's voltage paragraph), so
+the clamp and its anti-windup are left out; :func:`hold_lap` raises when a voltage would pass it.
+
+What is left out against the runs is the controller's and the plant's sampling (the command is held for h = 1 ms
+in the runs, continuous here) and the plant's own event search (within a nanosecond): :func:`hold_lap` is the
+loop in continuous time, not a co-simulation.  The holds a lap it counts are the times a track comes to rest and
+stays there past a communication point (the benchmark counts a hold when a track's speed output is exactly 0 at
+one); the longest hold is in those steps, as the benchmark measures it.
+"""
+import math
+
+import numpy as np
+
+from .laws import error_rates, law_command, reference, trajectory_of
+
+#: The ODE solver's longest step, s.
+MAX_STEP = 0.02
+
+
+def _mass_matrix(p):
+    """[M] of eq. (D4): a = m r^2 / 4, c = J r^2 / (chi b)^2, J_d = eta N^2 J_m."""
+    r, chi_b = p["r"], p["chi"] * p["b"]
+    J_d = p["eta"] * p["N"] ** 2 * p["J_m"]
+    a, c = p["m"] * r * r / 4.0, p["J"] * r * r / (chi_b * chi_b)
+    return (a + c + J_d, a - c), (a - c, a + c + J_d)
+
+
+def hold_lap(path, time_scale, law, gains, p, settle_time, step=1e-3, stop_time=None):
+    """The loop of ``law`` with the tracks' motors, drivers and stick-slip (H1, H2), over a lap from the path's
+    start (errors zero, each track in steady state at the path's first speed, as the runs start).
+
+    Parameters
+    ----------
+    path, time_scale
+        The path (a name or a trajectory) and its time scale.
+    law : str
+        "kanayama", "pid", "sliding_mode" (:func:`.laws.law_command`) or "integral" (the paper's law with
+        tracking guidance, ``rover_models.control_law.controller_rates``).
+    gains : dict
+        The law's FMU parameters (for "integral": omega_n, zeta, tau, k_p, b).
+    p : dict
+        The plant's parameters (``rover_models.dynamics.DEFAULTS``).
+    settle_time : float
+        The RMS is over the samples t_j = j ``step`` >= settle_time.
+    step : float
+        The communication step the holds are counted at and the RMS is sampled at, s.
+    stop_time : float, optional
+        Default: one lap.
+
+    Returns
+    -------
+    dict
+        {"settled_rms_error_m", "max_error_m", "holds": holds a lap seen at the steps, "longest_hold_s": the
+        longest, in steps times ``step``, "hold_list": [(t_start s, side "L"/"R", duration s)] every hold (also
+        those too short to be seen at a step)}.
+
+    Raises
+    ------
+    RuntimeError
+        When the ODE solver fails, or a driver's voltage would reach the battery's (then (H1) is not the driver).
+    """
+    from scipy.integrate import solve_ivp
+
+    trajectory = trajectory_of(path, time_scale)
+    stop = trajectory.period if stop_time is None else stop_time
+    b, r = p["b"], p["r"]
+    (m11, m12), (m21, m22) = _mass_matrix(p)
+    det = m11 * m22 - m12 * m21
+    k_t = p["eta"] * p["N"] * p["k_m"]            # sprocket torque per ampere
+    L_, R_, kN = p["L"], p["R"], p["k_m"] * p["N"]
+    K_p, K_i, c_v, tau_c, tau_s = p["K_p"], p["K_i"], p["c_v"], p["tau_c"], p["tau_s"]
+    integral = law == "integral"
+    if integral:
+        from rover_models import control_law
+
+    v0, w0 = reference(trajectory, 0.0)
+    speeds0 = (v0 - 0.5 * b * w0, v0 + 0.5 * b * w0)
+    # law states: (e_x, e_y, e_theta, i_1, i_2), or the integral law's (x, y, theta, z4, z5)
+    if integral:
+        x0, y0, th0 = trajectory.pose(0.0)
+        law0 = [x0, y0, th0, speeds0[1], speeds0[0]]
+    else:
+        law0 = [0.0] * 5
+    plant0 = []
+    motion = [0, 0]
+    for j, v_j in enumerate(speeds0):
+        w = v_j / r
+        i = (tau_c * _sgn(w) + c_v * w) / k_t
+        u = R_ * i + kN * w
+        plant0 += [i, w, u / K_i]
+        motion[j] = _sgn(w)
+    # plant states: i_L, w_L, xi_L, i_R, w_R, xi_R at 5.. 10
+
+    def commands(t, s):
+        """(v_L*, v_R*, law rates (5))."""
+        w_L, w_R = s[6], s[9]
+        v, w = 0.5 * r * (w_R + w_L), r * (w_R - w_L) / b
+        if integral:
+            x, y, th, z4, z5 = s[:5]
+            x_d, y_d, xd, yd, xdd, ydd = trajectory.evaluate(t)
+            u1, u2, _, _ = control_law.controller_rates(
+                z4, z5, x, y, th, x_d, y_d, xd, yd, xdd, ydd, control_law.GUIDANCE_TRACKING, control_law.LAW_CORRECTED,
+                gains["omega_n"], gains["zeta"], gains["tau"], 0.0, gains["k_p"], gains["b"], p["v_max"])
+            return z5, z4, [v * math.cos(th), v * math.sin(th), w, u1, u2]
+        e_x, e_y, e_t, i_1, i_2 = s[:5]
+        v_r, w_r = reference(trajectory, t)
+        v_c, w_c, d_1, d_2 = law_command(law, gains, e_x, e_y, e_t, i_1, i_2, v_r, w_r)
+        return v_c - 0.5 * b * w_c, v_c + 0.5 * b * w_c, [*error_rates(v, w, e_x, e_y, e_t, v_r, w_r), d_1, d_2]
+
+    def torques(s, held):
+        """(tau_L, tau_R, dw_L/dt, dw_R/dt, f_L, f_R): eq. (D2)-(D4), the held sides' w fixed, f the holding torque."""
+        tq = [k_t * s[5 + 3 * j] - c_v * s[6 + 3 * j] - (0.0 if held[j] else tau_c * motion[j]) for j in (0, 1)]
+        if held[0] and held[1]:
+            acc = [0.0, 0.0]
+        elif held[0]:
+            acc = [0.0, tq[1] / m22]
+        elif held[1]:
+            acc = [tq[0] / m11, 0.0]
+        else:
+            acc = [(m22 * tq[0] - m12 * tq[1]) / det, (-m21 * tq[0] + m11 * tq[1]) / det]
+        f = [k_t * s[5] - m12 * acc[1], k_t * s[8] - m21 * acc[0]]
+        return acc, f
+
+    def make_rhs(held):
+        def rhs(t, s):
+            v_Lc, v_Rc, rates = commands(t, s)
+            acc, _ = torques(s, held)
+            out = rates
+            for j, vc in enumerate((v_Lc, v_Rc)):
+                i, w, xi = s[5 + 3 * j:8 + 3 * j]
+                e = vc - r * w
+                u = K_p * e + K_i * xi
+                out += [(u - R_ * i - kN * w) / L_, acc[j], e]
+            return out
+        return rhs
+
+    def make_events(held):
+        """The events that end the mode, and the side each is of (None: the battery)."""
+        events, sides = [], []
+        for j in (0, 1):
+            if held[j]:
+                for sign in (1.0, -1.0):
+                    def release(t, s, j=j, sign=sign):
+                        return sign * torques(s, held)[1][j] - tau_s
+                    release.terminal, release.direction = True, 1.0
+                    events.append(release)
+                    sides.append(j)
+            else:
+                def rest(t, s, j=j, m=motion[j]):
+                    return m * s[6 + 3 * j]
+                rest.terminal, rest.direction = True, -1.0
+                events.append(rest)
+                sides.append(j)
+
+        def battery(t, s):
+            v_Lc, v_Rc, _ = commands(t, s)
+            return max(abs(K_p * (vc - r * s[6 + 3 * j]) + K_i * s[7 + 3 * j]) for j, vc in
+                       enumerate((v_Lc, v_Rc))) - p["V_bat"]
+        battery.terminal, battery.direction = True, 1.0
+        events.append(battery)
+        sides.append(None)
+        return events, sides
+
+    samples = np.arange(0, round(stop / step) + 1) * step
+    state = np.array(law0 + plant0, dtype=float)
+    held = [False, False]
+    t = 0.0
+    rows, times = [], []
+    holds, started = [], [None, None]
+    while t < samples[-1] - 1e-12:
+        ev, sides = make_events(held)
+        t_eval = samples[(samples > t + 1e-12) | ((samples == 0.0) & (t == 0.0))]
+        sol = solve_ivp(make_rhs(tuple(held)), (t, samples[-1]), state, method="LSODA", max_step=MAX_STEP,
+                        rtol=1e-8, atol=1e-12, t_eval=t_eval, events=ev)
+        if sol.status == -1:
+            raise RuntimeError(f"path {getattr(path, 'name', path)}, {law}: the stick-slip loop did not solve: "
+                               f"{sol.message}")
+        rows.append(sol.y)
+        times.append(sol.t)
+        if sol.status != 1:
+            break
+        k = next(n for n, e in enumerate(sol.t_events) if len(e))
+        t = float(sol.t_events[k][0])
+        state = np.array(sol.y_events[k][0], dtype=float)
+        j = sides[k]
+        if j is None:
+            raise RuntimeError(f"path {getattr(path, 'name', path)}, {law}: a driver's voltage reaches the battery's "
+                               f"{p['V_bat']} V at t = {t:.3f} s: (H1) leaves the clamp out")
+        if held[j]:
+            motion[j] = _sgn(float(torques(state, held)[1][j]))      # the way the holding torque pushes it
+            held[j] = False
+            holds.append((started[j], "LR"[j], t - started[j]))
+        else:
+            state[6 + 3 * j] = 0.0
+            held[j] = True
+            motion[j] = 0
+            started[j] = t
+            _, f = torques(state, held)
+            if abs(float(f[j])) > tau_s:       # static friction cannot hold it: it turns on at once
+                held[j] = False
+                motion[j] = _sgn(float(f[j]))
+                holds.append((t, "LR"[j], 0.0))
+    for j in (0, 1):
+        if held[j]:
+            holds.append((started[j], "LR"[j], samples[-1] - started[j]))
+    t_all = np.concatenate(times)
+    y = np.concatenate(rows, axis=1)
+    if integral:
+        ref = np.array([trajectory.pose(tt)[:2] for tt in t_all])
+        e = np.hypot(y[0] - ref[:, 0], y[1] - ref[:, 1])
+    else:
+        e = np.hypot(y[0], y[1])
+    keep = t_all >= settle_time - 1e-9
+    seen = []
+    for t0, side, d in sorted(holds):
+        # the steps j h inside [t0, t0 + d]: the benchmark sees the track at rest at those
+        first, last = math.ceil(t0 / step - 1e-9), math.floor((t0 + d) / step + 1e-9)
+        if last >= first and last >= 1:
+            seen.append(last - max(first, 1) + 1)
+    return {"settled_rms_error_m": float(np.sqrt(np.mean(e[keep] ** 2))) if keep.any() else None,
+            "max_error_m": float(e.max()), "holds": len(seen), "longest_hold_s": max(seen, default=0) * step,
+            "hold_list": [(float(a), s_, float(d)) for a, s_, d in sorted(holds)]}
+
+
+def _sgn(x):
+    return (x > 0.0) - (x < 0.0)
