@@ -555,6 +555,7 @@ def mechanism_facts(plan_, monitor=MONITOR):
     out.update(_nominal_mismatch_facts(plan_, gains, settle))
     out.update(_motor_speedup_facts(plan_, gains, settle))
     out.update(_noise_laws_facts(plan_, gains, settle))
+    out.update(_retune_holds_facts(plan_, gains, settle))
     return out
 
 
@@ -850,6 +851,36 @@ def _motor_speedup_facts(plan_, gains, settle):
         found["odometry_steering"] = {"T_s": T_s, "delay_s": sample_hold_delay(T_s), "omega_n_rad_s": omega,
                                       "heading_overshoot": heading_overshoot(p, omega, delay=sample_hold_delay(T_s))}
     return found
+
+
+def _retune_holds_facts(plan_, gains, settle):
+    """{"retune_holds": {controller label: {path: rover_cosim.mechanisms.retune_holds.hold_lap}}}: on the motors (the
+    scenario dynamic, no slip), every controller the laws model, published and retuned, with the case's own gains,
+    on the paths where a track reverses: the loop with the tracks' stick-slip (H1, H2), its settled RMS error, its
+    holds and its longest hold (about 1.5 s of CPU a lap); {} without the scenario."""
+    from rover_models import dynamics
+
+    from .mechanisms.retune_holds import hold_lap
+    from .rover5 import track_reversals
+
+    out = {}
+    for point in _cases_of(plan_, "dynamic"):
+        label = point.coords["controller"]
+        base = label[:-len(RETUNED)] if label.endswith(RETUNED) else label
+        if base not in gains:
+            continue
+        law, names = MECHANISM_LAWS[base]
+        case = point.case
+        plant = case.parameters["plant"]
+        p = {k: plant.get(k, v) for k, v in dynamics.DEFAULTS.items()}
+        if p["chi"] != 1.0 or not track_reversals(case.trajectory, p["b"]):
+            continue
+        params = case.parameters["controller"]
+        own = {**gains[base], **{n: params[n] for n in names if n in params}}
+        found = hold_lap(case.trajectory, case.time_scale, law, own, p, settle, case.config.step, case.stop_time)
+        found["hold_list"] = [list(h) for h in found["hold_list"]]
+        out.setdefault(label, {})[point.coords["path"]] = found
+    return {"retune_holds": out} if out else {}
 
 
 #: The path's own wheel is "within the jitter" of v_max when within this many of its standard deviations (the clip

@@ -931,6 +931,7 @@ def rover5_findings(results, scenario):
         if here is not None and ref:
             f["retuned_ratios"].append({"controller": base, "ratio": here / ref})
     f["speedup"] = _motor_speedup(results, f["retuned_ratios"]) if motors and not odometry and chi == 1.0 else None
+    f["loop_holds"] = _retune_holds(results, scenario, f["retuned_ratios"]) if f["speedup"] else None
     rule = facts.get("rule", {})
     f["odometry_rule"] = rule if retuned and odometry and rule.get("omega_star_with_odometry_rad_s") is not None \
         else None
@@ -990,6 +991,92 @@ def _motor_speedup(results, measured):
     return {"laws": laws, "integral": integral, "within": MOTOR_SPEEDUP_AGREE,
             "agreeing": [r for r in laws if r["agree"]], "disagreeing": [r for r in laws if not r["agree"]],
             "disagreeing_several": sum(not r["agree"] for r in laws) > 1}
+
+
+#: The loop's longest hold (rover_cosim.mechanisms.retune_holds) "is" the run's within this, s: the runs' controller
+#: holds its command for h = 1 ms where the model's is continuous, and both are counted in steps of h.
+RETUNE_HOLD_TOL_S = 0.002
+#: tests/test_mechanisms_retune.py checks the loop against runs over this first part of this path (two reversals).
+RETUNE_TEST_WINDOW_S = 10.0
+#: A hold that starts within this of a track's reversal (rover_cosim.rover5.track_reversals) is that reversal's first, s.
+RELEASE_NEAR_S = 0.05
+RETUNE_TEST_PATH = "II"
+
+
+def _retune_holds(results, scenario, measured):
+    """What the loop with the tracks' stick-slip (eqs. H1, H2 of :mod:`rover_cosim.mechanisms.retune_holds`)
+    predicts on the motors against the runs; None without its facts.
+
+    * ``laws``: per retuned controller whose measured worst path the facts cover, the retuned-over-published ratio
+      of the worst path's settled RMS error predicted (over the modelled paths) beside the measured (``measured``:
+      the ``retuned_ratios``), ``off`` and ``agree`` (within :data:`AGREE`);
+    * ``holds``: per controller label and modelled path, the holds a lap and the longest hold, predicted and
+      measured; ``holds_agree``: every count equal and every longest hold within :data:`RETUNE_HOLD_TOL_S`;
+      ``shortest``, ``longest``: the rows with the shortest and the longest longest hold; ``stick_s``: R2's;
+    * ``again``: the controllers the loop holds more often than the path reverses a track, with the first hold of
+      a reversal, the hold again after it and the time between the release and it (the model's, path ``path``).
+    """
+    facts = (results.get("mechanisms") or {}).get("retune_holds")
+    if not facts:
+        return None
+    rover = results.get("rover5", {}).get("paths", {})
+    seen = {r["controller"]: r["ratio"] for r in measured}
+    laws = []
+    for label, info in results.get("retuned", {}).items():
+        base = info["controller"]
+        if base not in seen or label not in facts or base not in facts:
+            continue
+        worst = _worst_path(results, scenario, label), _worst_path(results, scenario, base)
+        if any(w not in facts[label] or w not in facts[base] for w in worst):
+            continue
+        predicted = max(f["settled_rms_error_m"] for f in facts[label].values()) / max(
+            f["settled_rms_error_m"] for f in facts[base].values())
+        laws.append({"controller": base, "predicted": predicted, "measured": seen[base],
+                     "off": abs(seen[base] / predicted - 1.0)})
+    laws.sort(key=lambda r: results["controllers"].index(r["controller"]))
+    texts = {key: iter(times_all([r[key] for r in laws])) for key in ("predicted", "measured")}
+    for r in laws:
+        r.update(predicted_text=next(texts["predicted"]), measured_text=next(texts["measured"]),
+                 agree=r["off"] <= AGREE)
+    holds, again = [], []
+    for label in results["controllers"]:
+        for path, f in sorted(facts.get(label, {}).items()):
+            run = _motor(results, scenario, label, path, "holds"), _motor(results, scenario, label, path,
+                                                                          "longest_hold_s")
+            if run[0] is None:
+                continue
+            holds.append({"controller": label, "path": path, "holds": f["holds"], "longest_s": f["longest_hold_s"],
+                          "measured_holds": run[0], "measured_longest_s": run[1],
+                          "agree": f["holds"] == run[0] and abs(f["longest_hold_s"] - run[1]) <= RETUNE_HOLD_TOL_S})
+            reversals = len(rover.get(path, {}).get("reversals", []))
+            if label not in {a["controller"] for a in again} and f["holds"] > reversals:
+                listed_ = [h for h in f["hold_list"] if h[2] > 0.0]
+                first, second = listed_[0], next(h for h in listed_[1:] if h[1] == listed_[0][1])
+                again.append({"controller": label, "path": path, "holds": f["holds"], "measured": run[0],
+                              "twice": f["holds"] == 2 * reversals,
+                              "reversals": reversals, "first_s": first[2], "again_s": second[2],
+                              "after_s": second[0] - (first[0] + first[2])})
+    if not holds:
+        return None
+    # the first hold of each reversal: the track's command when it is released against the path's own demand then
+    releases = []
+    for label in results["controllers"]:
+        for path, f in sorted(facts.get(label, {}).items()):
+            starts = [r["t_s"] for r in rover.get(path, {}).get("reversals", [])]
+            for t0, _, d, command, demand in f["hold_list"]:
+                if d > 0.0 and command is not None and demand and any(abs(t0 - t) < RELEASE_NEAR_S for t in starts):
+                    releases.append({"controller": label, "path": path, "ratio": abs(command / demand)})
+    stick = [r["stick_s"] for f in rover.values() for r in f.get("reversals", [])]
+    return {"laws": laws, "within": AGREE, "all_agree": bool(laws) and all(r["agree"] for r in laws),
+            "disagreeing": [r for r in laws if not r["agree"]], "holds": holds,
+            "holds_agree": all(h["agree"] for h in holds), "hold_tol_s": RETUNE_HOLD_TOL_S,
+            "paths": sorted({h["path"] for h in holds}), "controllers": len({h["controller"] for h in holds}),
+            "shortest": min(holds, key=lambda h: h["measured_longest_s"]),
+            "longest": max(holds, key=lambda h: h["measured_longest_s"]),
+            "stick_s": max(stick) if stick else None, "again": again,
+            "release_least": min(releases, key=lambda r: r["ratio"]) if releases else None,
+            "release_most": max(releases, key=lambda r: r["ratio"]) if releases else None,
+            "test_window_s": RETUNE_TEST_WINDOW_S, "test_path": RETUNE_TEST_PATH}
 
 
 def _holds_of(results, label):

@@ -72,8 +72,9 @@ def hold_lap(path, time_scale, law, gains, p, settle_time, step=1e-3, stop_time=
     -------
     dict
         {"settled_rms_error_m", "max_error_m", "holds": holds a lap seen at the steps, "longest_hold_s": the
-        longest, in steps times ``step``, "hold_list": [(t_start s, side "L"/"R", duration s)] every hold (also
-        those too short to be seen at a step)}.
+        longest, in steps times ``step``, "hold_list": [(t_start s, side "L"/"R", duration s, the track's command
+        at the release m/s, the path's own demand of the track then m/s)] every hold (also those too short to be seen
+        at a step; a hold the lap ends in has None for the last two)}.
 
     Raises
     ------
@@ -210,7 +211,9 @@ def hold_lap(path, time_scale, law, gains, p, settle_time, step=1e-3, stop_time=
         if held[j]:
             motion[j] = _sgn(float(torques(state, held)[1][j]))      # the way the holding torque pushes it
             held[j] = False
-            holds.append((started[j], "LR"[j], t - started[j]))
+            v_r, w_r = reference(trajectory, t)
+            holds.append((started[j], "LR"[j], t - started[j], commands(t, state)[j],
+                          v_r + (0.5 if j else -0.5) * b * w_r))
         else:
             state[6 + 3 * j] = 0.0
             held[j] = True
@@ -220,10 +223,11 @@ def hold_lap(path, time_scale, law, gains, p, settle_time, step=1e-3, stop_time=
             if abs(float(f[j])) > tau_s:       # static friction cannot hold it: it turns on at once
                 held[j] = False
                 motion[j] = _sgn(float(f[j]))
-                holds.append((t, "LR"[j], 0.0))
+                v_r, w_r = reference(trajectory, t)
+                holds.append((t, "LR"[j], 0.0, commands(t, state)[j], v_r + (0.5 if j else -0.5) * b * w_r))
     for j in (0, 1):
         if held[j]:
-            holds.append((started[j], "LR"[j], samples[-1] - started[j]))
+            holds.append((started[j], "LR"[j], samples[-1] - started[j], None, None))
     t_all = np.concatenate(times)
     y = np.concatenate(rows, axis=1)
     if integral:
@@ -233,14 +237,15 @@ def hold_lap(path, time_scale, law, gains, p, settle_time, step=1e-3, stop_time=
         e = np.hypot(y[0], y[1])
     keep = t_all >= settle_time - 1e-9
     seen = []
-    for t0, side, d in sorted(holds):
+    for t0, _, d, _, _ in sorted(holds):
         # the steps j h inside [t0, t0 + d]: the benchmark sees the track at rest at those
         first, last = math.ceil(t0 / step - 1e-9), math.floor((t0 + d) / step + 1e-9)
         if last >= first and last >= 1:
             seen.append(last - max(first, 1) + 1)
     return {"settled_rms_error_m": float(np.sqrt(np.mean(e[keep] ** 2))) if keep.any() else None,
             "max_error_m": float(e.max()), "holds": len(seen), "longest_hold_s": max(seen, default=0) * step,
-            "hold_list": [(float(a), s_, float(d)) for a, s_, d in sorted(holds)]}
+            "hold_list": [(float(a), s_, float(d), None if c is None else float(c), None if q is None else float(q))
+                          for a, s_, d, c, q in sorted(holds)]}
 
 
 def _sgn(x):
