@@ -1063,7 +1063,8 @@ def _retune_holds(results, scenario, measured):
     for label in results["controllers"]:
         for path, f in sorted(facts.get(label, {}).items()):
             starts = [r["t_s"] for r in rover.get(path, {}).get("reversals", [])]
-            for t0, _, d, command, demand in f["hold_list"]:
+            for h in f["hold_list"]:
+                t0, _, d, command, demand = (tuple(h) + (None, None))[:5]
                 if d > 0.0 and command is not None and demand and any(abs(t0 - t) < RELEASE_NEAR_S for t in starts):
                     releases.append({"controller": label, "path": path, "ratio": abs(command / demand)})
     stick = [r["stick_s"] for f in rover.values() for r in f.get("reversals", [])]

@@ -102,7 +102,8 @@ def test_the_runs_holds_and_errors_are_the_loops(fmu_dir):
     have the loop's holds, the same number (sliding mode 4: each reversal held twice; PID 2), each first hold of a
     reversal as long within RETUNE_HOLD_TOL_S (seen: 0.162 s against 0.1616 s, 0.233 s against 0.2326 s), and the
     RMS error over the window within AGREE (seen: within 2 %), and the command the track is released at within
-    RELEASE_TOL, more than 3 times the path's own demand then.  The loop frees the track in less than 2/3 of R2's
+    RELEASE_TOL, more than 3 times the path's own demand then; over each first hold the command moves the driver's
+    voltage by the swing (H3) asks, within AGREE.  The loop frees the track in less than 2/3 of R2's
     time at the path's rate (0.49 s): R2 is not what sets the holds.  The sliding mode's second hold of a reversal
     comes where its left command has passed back through zero: the track was released moving the new way, and its
     command is back on the old side when it stops."""
@@ -130,6 +131,12 @@ def test_the_runs_holds_and_errors_are_the_loops(fmu_dir):
             at = cmd[int(round((s[0] + s[2]) / H)) - 1]
             assert at == pytest.approx(p[3], rel=RELEASE_TOL), (name, "the command at the release", at, p)
             assert abs(at) > 3.0 * abs(p[4]), (name, "the loop's command against the path's", at, p[4])
+            # (H3): over the hold the driver's voltage swings by du, from Coulomb friction one way to static
+            # friction the other (seen: within 1.5 %)
+            k0, k1 = int(round(s[0] / H)), int(round((s[0] + s[2]) / H))
+            swing = P["K_p"] * (cmd[k1 - 1] - cmd[k0 - 1]) + P["K_i"] * float(np.sum(cmd[k0:k1])) * H
+            du = P["R"] * (P["tau_c"] + P["tau_s"]) / (P["eta"] * P["N"] * P["k_m"])
+            assert abs(swing) == pytest.approx(du, rel=benchmark_report.AGREE), (name, "(H3)", swing, du)
         assert rms == pytest.approx(_rms(model), rel=benchmark_report.AGREE), (name, rms, _rms(model))
         if name == "SlidingModeController":
             assert len(seen) == 2 * len(firsts), ("sliding mode: each reversal held twice", seen)
@@ -152,6 +159,10 @@ def _text():
 
 def _section(text, heading):
     return text.split(f"\n## {heading}\n", 1)[1].split("\n## ", 1)[0]
+
+
+def short(row):
+    return benchmark.short_name(row["controller"])
 
 
 def test_the_committed_dynamic_paragraph_states_the_loops_ratios_and_holds(committed):
@@ -188,12 +199,19 @@ def test_the_committed_dynamic_paragraph_states_the_loops_ratios_and_holds(commi
         assert (f"The same loop gives each of the {loop['controllers']} controllers the holds a lap the runs count on "
                 f"paths II and III") in text
         assert f"{loop['shortest']['longest_s']:.3f} s" in text and f"{loop['longest']['longest_s']:.3f} s" in text
+    least, most = loop["release_least"], loop["release_most"]
+    ratios = [abs(h[3] / h[4]) for label, by_path in facts.items() for path, f in by_path.items() for h in f["hold_list"]
+              if h[2] > 0.0 and h[3] is not None and any(abs(h[0] - r["t_s"]) < benchmark_report.RELEASE_NEAR_S
+                                                        for r in committed["rover5"]["paths"][path]["reversals"])]
+    assert len(ratios) == 8 * 2 * 4, "each controller's first hold at each of the 4 reversals of paths II and III"
+    assert least["ratio"] == min(ratios) and most["ratio"] == max(ratios) and min(ratios) > 1.0, ratios
+    assert f"its command is {least['ratio']:.3g}× ({short(least)}) to {most['ratio']:.3g}× ({short(most)})" in text
     for a in loop["again"]:
         assert a["holds"] > a["reversals"] and a["measured"] == a["holds"], a
         assert a["holds"] == 2 * a["reversals"], ("each reversal held twice", a)
         assert (f"{a['holds']} holds a lap at {a['reversals']} reversals (the runs count {a['measured']}) are each "
                 f"reversal held twice") in text, a
-    assert "`tests/test_mechanisms_retune.py` checks the loop" in text
+    assert "`tests/test_mechanisms_retune.py` checks the loop, and H3, against runs" in text
 
 
 if __name__ == "__main__":

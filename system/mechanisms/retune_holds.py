@@ -3,11 +3,11 @@
 
 :mod:`.motors` takes each hold as R2's: the track stands still for R2's time tau while its command ramps through
 zero at the path's own rate (M1).  In the loop the command does not keep the path's rate: the held track leaves
-the robot behind and turns it, the law answers with a command that runs away from zero much faster, and the PI
-driver's current reaches static friction the other way sooner (0.16 to 0.38 s in the runs against R2's 0.49 s);
-released, the track accelerates toward a command the law is already pulling back, and a fast enough law (the
-retuned sliding mode) brings the command through zero a second time, so that the track comes to rest and is held
-again.  None of that is in (M1).  Here the tracks are the plant's own equations (``rover_models.dynamics``, D1-D4)
+the robot behind and turns it, the law answers with a command that runs away from zero faster, and the PI
+driver's current reaches static friction the other way sooner (H3, below; 0.16 to 0.38 s in the runs against R2's
+0.49 s); released, the track is driven toward a command the law is already pulling back, and a fast enough law
+(the retuned sliding mode) brings the command through zero a second time, so that the track comes to rest and is
+held again.  None of that is in (M1).  Here the tracks are the plant's own equations (``rover_models.dynamics``, D1-D4)
 with the static friction as events, driven by each law's continuous command::
 
     L di_j/dt = u_j - R i_j - k_m N w_j,   u_j = K_p (v_j* - r w_j) + K_i xi_j,   dxi_j/dt = v_j* - r w_j   (H1)
@@ -21,6 +21,21 @@ f_j already exceeds tau_s; a held one is released, moving with the sign of f_j, 
 are located as events of the ODE solver (LSODA, which takes the electrical time constant L/R = 0.35 ms in its
 stride).  The driver never reaches the battery's limit on these paths (the benchmark's voltage paragraph), so
 the clamp and its anti-windup are left out; :func:`hold_lap` raises when a voltage would pass it.
+
+Why the loop frees the track sooner than R2 says
+------------------------------------------------
+Held, w_j = 0 and i_j = u_j / R (L/R is short), so the track is released when the driver's voltage has swung by
+du = R (tau_c + tau_s) / (eta N k_m) from where it held the track against Coulomb friction (R2's argument); with
+the command v_j*(t) the loop makes, from the hold's start t_0::
+
+    K_p (v_j*(t_0 + tau) - v_j*(t_0)) + K_i integral_{t_0}^{t_0 + tau} v_j* dt = -/+ du                  (H3)
+
+R2 is (H3) with v_j* = a (t - t_c), the path's own demand.  The held track leaves the robot behind and turns it,
+and each law's answer adds to v_j* a term that grows with its error, the faster the law the more: so v_j* runs
+away from zero faster than a (t - t_c) and (H3) is met sooner.  :func:`hold_lap` records the command at each
+release beside the path's demand then: their ratio is how much faster.  Released, the track is driven the new
+way while the law, its error turning, already pulls the command back; a fast enough law (the retuned sliding
+mode) brings it back through zero, and the track comes to rest and is held again.
 
 What is left out against the runs is the controller's and the plant's sampling (the command is held for h = 1 ms
 in the runs, continuous here) and the plant's own event search (within a nanosecond): :func:`hold_lap` is the
