@@ -56,6 +56,7 @@ SLOW = (
     "tests/test_interop_fmus.py::test_comparison_table_rows_are_measured",
     "tests/test_mechanisms.py::test_the_clamp_on_the_wheel_states_is_what_turns_the_noise_into_a_lag",
     "tests/test_mechanisms_dynamic.py::test_without_the_friction_the_worst_paths_error_is_the_predicted_lag_alone",
+    "tests/test_mechanisms_retune.py::test_the_holds_length_alone_does_not_give_the_ratios",
     "tests/test_mechanisms.py::test_the_noise_lag_is_a_drift_the_same_for_another_seed",
     "tests/test_mechanisms.py::test_the_old_sliding_mode_anti_windup_holds_e_x_at_k_x_over_lambda_x",
     "tests/test_mechanisms_noise.py::test_over_seeds_the_mean_square_is_the_prediction",

@@ -153,6 +153,35 @@ def test_the_runs_holds_and_errors_are_the_loops(fmu_dir):
             assert len(seen) == len(firsts), (name, "each reversal held once", seen)
 
 
+def test_the_holds_length_alone_does_not_give_the_ratios(monkeypatch):
+    """The contrast: (M1) with each hold as long as the loop makes it (not R2's), over the first WINDOW s of PATH, gives
+    the retuned-over-published ratio further from the loop's than R2's holds do, and off by more than a factor 1.5, for
+    the PID and the sliding mode (seen over the window: the loop 0.0697 and 0.301, M1 with R2's holds 0.0585 and
+    0.180, M1 with the loop's lengths 0.0342 and 0.129): what the loop adds is not the shorter hold but the release, the track starting from rest toward a command
+    far from zero with its driver's integrator wound up by the hold, where (M1) puts it back on T_m(v_c) at once.
+    About 10 s of CPU: under -m slow."""
+    from rover_cosim.mechanisms import motors
+
+    for name in ("PIDController", "SlidingModeController"):
+        law = benchmark.MECHANISM_LAWS[name][0]
+        published, retuned = GAINS[name], RETUNED[name]
+        loop = {g: _model(name, gains) for g, gains in (("published", published), ("retuned", retuned))}
+        ratio_loop = loop["retuned"]["settled_rms_error_m"] / loop["published"]["settled_rms_error_m"]
+        m1 = {}
+        for lengths in ("R2", "loop"):
+            for g, gains in (("published", published), ("retuned", retuned)):
+                if lengths == "loop":
+                    firsts = [h[2] for h in loop[g]["hold_list"] if h[2] > 0.05]
+                    monkeypatch.setattr(motors, "hold_pulses", lambda trajectory, p, firsts=firsts: [
+                        (t, side, a, d) for (t, side, a), d in zip(rover5.track_reversals(trajectory, p["b"]), firsts)])
+                m1[lengths, g] = motor_error(PATH, SCALE, law, gains, P, 0.0, stop_time=WINDOW)[0]
+                monkeypatch.undo()
+        ratio_r2 = m1["R2", "retuned"] / m1["R2", "published"]
+        ratio_lengths = m1["loop", "retuned"] / m1["loop", "published"]
+        assert abs(math.log(ratio_lengths / ratio_loop)) > max(math.log(1.5), abs(math.log(ratio_r2 / ratio_loop))), \
+            (name, ratio_loop, ratio_r2, ratio_lengths)
+
+
 def _text():
     return (COMMITTED / benchmark.REPORT_NAME).read_text()
 
@@ -184,7 +213,7 @@ def test_the_committed_dynamic_paragraph_states_the_loops_ratios_and_holds(commi
         assert row["agree"] == (abs(measured[base] / predicted - 1) <= benchmark_report.AGREE), base
         assert row["predicted_text"] in text and row["measured_text"] in text, base
     if loop["all_agree"]:
-        assert "so it is the holds as the loop makes them that set the retuned errors" in text
+        assert "so it is the holds as the loop makes them that set the retuned errors. Not their length" in text
     else:
         assert "which it does not explain" in text
     for h in loop["holds"]:

@@ -37,6 +37,12 @@ release beside the path's demand then: their ratio is how much faster.  Released
 way while the law, its error turning, already pulls the command back; a fast enough law (the retuned sliding
 mode) brings it back through zero, and the track comes to rest and is held again.
 
+It is the release, not the hold's length, that (M1) misses: given the loop's own (shorter) hold lengths instead of
+R2's, (M1) puts the PID's and the sliding mode's retuned-over-published ratios further from the runs' than R2's
+do (``tests/test_mechanisms_retune.py``).  (M1) puts a freed track back on T_m(v_c) the instant it is freed; in
+(H1, H2) it starts from rest toward a command already far from zero, with its driver's integrator wound up by the
+hold (H3): the error it leaves after the release is what (M1) has no term for.
+
 What is left out against the runs is the controller's and the plant's sampling (the command is held for h = 1 ms
 in the runs, continuous here) and the plant's own event search (within a nanosecond): :func:`hold_lap` is the
 loop in continuous time, not a co-simulation.  The holds a lap it counts are the times a track comes to rest and
