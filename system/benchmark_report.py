@@ -998,7 +998,8 @@ def _motor_speedup(results, measured):
 RETUNE_HOLD_TOL_S = 0.002
 #: tests/test_mechanisms_retune.py checks the loop against runs over this first part of this path (two reversals).
 RETUNE_TEST_WINDOW_S = 10.0
-#: A hold that starts within this of a track's reversal (rover_cosim.rover5.track_reversals) is that reversal's first, s.
+#: A hold that starts within this of a track's reversal (rover_cosim.rover5.track_reversals) is that reversal's
+#: first, s.
 RELEASE_NEAR_S = 0.05
 RETUNE_TEST_PATH = "II"
 

@@ -12,7 +12,6 @@ them, against runs.
 """
 import dataclasses
 import math
-from pathlib import Path
 
 import numpy as np
 import pytest
@@ -84,7 +83,8 @@ def _rms(out):
 
 
 def test_without_the_friction_the_loop_is_the_speed_loop_of_m2():
-    """tau_s = tau_c = 0: no hold lasts, and the plant's own equations (H1) in the loop give the RMS error over the window
+    """tau_s = tau_c = 0: no hold lasts, and the plant's own equations (H1) in the loop give the RMS error over the
+    window
     that (M2) gives with the tracks as their closed-loop transfer T_m, to 1e-3 (the same linear system, two
     realisations; seen: 1e-6); for the retuned sliding mode and PID."""
     frictionless = {**P, "tau_s": 0.0, "tau_c": 0.0}
@@ -155,10 +155,11 @@ def test_the_runs_holds_and_errors_are_the_loops(fmu_dir):
 
 def test_the_holds_length_alone_does_not_give_the_ratios(monkeypatch):
     """The contrast: (M1) with each hold as long as the loop makes it (not R2's), over the first WINDOW s of PATH, gives
-    the retuned-over-published ratio further from the loop's than R2's holds do, and off by more than a factor 1.5, for
-    the PID and the sliding mode (seen over the window: the loop 0.0697 and 0.301, M1 with R2's holds 0.0585 and
-    0.180, M1 with the loop's lengths 0.0342 and 0.129): what the loop adds is not the shorter hold but the release, the track starting from rest toward a command
-    far from zero with its driver's integrator wound up by the hold, where (M1) puts it back on T_m(v_c) at once.
+    the retuned-over-published ratio further from the loop's (which is the runs', the test above) than R2's holds do,
+    and off by more than a factor 1.5, for the PID and the sliding mode (seen over the window: the loop 0.0697 and
+    0.301, M1 with R2's holds 0.0585 and 0.180, M1 with the loop's lengths 0.0342 and 0.129): what the loop adds is
+    not the shorter hold but the release, the track starting from rest toward a command far from zero with its
+    driver's integrator wound up by the hold, where (M1) puts it back on T_m(v_c) at once.
     About 10 s of CPU: under -m slow."""
     from rover_cosim.mechanisms import motors
 
@@ -229,7 +230,7 @@ def test_the_committed_dynamic_paragraph_states_the_loops_ratios_and_holds(commi
                 f"paths II and III") in text
         assert f"{loop['shortest']['longest_s']:.3f} s" in text and f"{loop['longest']['longest_s']:.3f} s" in text
     least, most = loop["release_least"], loop["release_most"]
-    ratios = [abs(h[3] / h[4]) for label, by_path in facts.items() for path, f in by_path.items() for h in f["hold_list"]
+    ratios = [abs(h[3] / h[4]) for by_path in facts.values() for path, f in by_path.items() for h in f["hold_list"]
               if h[2] > 0.0 and h[3] is not None and any(abs(h[0] - r["t_s"]) < benchmark_report.RELEASE_NEAR_S
                                                         for r in committed["rover5"]["paths"][path]["reversals"])]
     assert len(ratios) == 8 * 2 * 4, "each controller's first hold at each of the 4 reversals of paths II and III"
