@@ -895,7 +895,9 @@ def rover5_findings(results, scenario):
     held pose's share of steps at the limit (``held_pose``, :mod:`rover_cosim.mechanisms.held_pose`) by
     tests/test_mechanisms.py; with motors and odometry together, the odometry's lag added to the held track's
     error, its sawtooth on the motors' voltage and the holds it makes (``odometry_motors``,
-    :mod:`rover_cosim.mechanisms.odometry_motors`) by tests/test_mechanisms_dynodo.py.
+    :mod:`rover_cosim.mechanisms.odometry_motors`) by tests/test_mechanisms_dynodo.py; on the motors, the retuned
+    errors, the holds a lap and the longest holds from the loop with the tracks' stick-slip (``loop_holds``,
+    :mod:`rover_cosim.mechanisms.retune_holds`) by tests/test_mechanisms_retune.py.
     """
     s = scenario_entry(results, scenario)
     if not _is_rover5(s):
