@@ -1016,6 +1016,7 @@ def _retune_holds(results, scenario, measured):
     * ``holds``: per controller label and modelled path, the holds a lap and the longest hold, predicted and
       measured; ``holds_agree``: every count equal and every longest hold within :data:`RETUNE_HOLD_TOL_S`;
       ``shortest``, ``longest``: the rows with the shortest and the longest longest hold; ``stick_s``: R2's;
+      ``errors_off``: the largest |measured / predicted - 1| of the settled RMS errors themselves, over the rows;
     * ``again``: the controllers the loop holds more often than the path reverses a track, with the first hold of
       a reversal, the hold again after it and the time between the release and it (the model's, path ``path``).
     """
@@ -1041,13 +1042,16 @@ def _retune_holds(results, scenario, measured):
     for r in laws:
         r.update(predicted_text=next(texts["predicted"]), measured_text=next(texts["measured"]),
                  agree=r["off"] <= AGREE)
-    holds, again = [], []
+    holds, again, errors_off = [], [], []
     for label in results["controllers"]:
         for path, f in sorted(facts.get(label, {}).items()):
             run = _motor(results, scenario, label, path, "holds"), _motor(results, scenario, label, path,
                                                                           "longest_hold_s")
             if run[0] is None:
                 continue
+            settled = _settled(results, scenario, label, path)
+            if settled is not None and f["settled_rms_error_m"]:
+                errors_off.append(abs(settled / f["settled_rms_error_m"] - 1.0))
             holds.append({"controller": label, "path": path, "holds": f["holds"], "longest_s": f["longest_hold_s"],
                           "measured_holds": run[0], "measured_longest_s": run[1],
                           "agree": f["holds"] == run[0] and abs(f["longest_hold_s"] - run[1]) <= RETUNE_HOLD_TOL_S})
@@ -1080,7 +1084,8 @@ def _retune_holds(results, scenario, measured):
             "stick_s": max(stick) if stick else None, "again": again,
             "release_least": min(releases, key=lambda r: r["ratio"]) if releases else None,
             "release_most": max(releases, key=lambda r: r["ratio"]) if releases else None,
-            "test_window_s": RETUNE_TEST_WINDOW_S, "test_path": RETUNE_TEST_PATH}
+            "test_window_s": RETUNE_TEST_WINDOW_S, "test_path": RETUNE_TEST_PATH,
+            "errors_off": max(errors_off) if errors_off else None}
 
 
 def _holds_of(results, label):

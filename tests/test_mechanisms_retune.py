@@ -213,6 +213,10 @@ def test_the_committed_dynamic_paragraph_states_the_loops_ratios_and_holds(commi
         assert row["measured"] == measured[base], base
         assert row["agree"] == (abs(measured[base] / predicted - 1) <= benchmark_report.AGREE), base
         assert row["predicted_text"] in text and row["measured_text"] in text, base
+    off = max(abs(benchmark.cases_for(committed, "dynamic", label, path)[0]["metrics"]["settled_rms_error_m"]
+                  / f["settled_rms_error_m"] - 1) for label, by_path in facts.items() for path, f in by_path.items())
+    assert loop["errors_off"] == pytest.approx(off, rel=1e-12) and off <= benchmark_report.AGREE, off
+    assert f"settled RMS error itself on paths II and III within {100 * off:.1f} % of the table's" in text
     if loop["all_agree"]:
         assert "so it is the holds as the loop makes them that set the retuned errors. Not their length" in text
     else:
