@@ -21,6 +21,7 @@ module                     mechanism                                            
 :mod:`.hold_delay`         the sample-and-hold: the command h/2 late                      nominal
 :mod:`.noise`              pose noise through the integral controller's loop: the jitter  noise
 :mod:`.noise_laws`         pose noise through the other laws, with the clipped wheels     noise
+:mod:`.noise_paths`        paths II and III as one reflected; sliding mode's integrals    noise
 :mod:`.anti_windup`        the sliding mode's earlier anti-windup, stuck off its layer    noise
 :mod:`.bias`               a pose bias: where each law keeps the measured pose            bias
 :mod:`.bias_start`         the bias as a step at the first step: effort, tube times       bias
@@ -28,11 +29,16 @@ module                     mechanism                                            
 :mod:`.mismatch_laws`      the other laws on the mismatched plant                         mismatch
 :mod:`.tight`              a wheel limit below the path's need                            tight
 :mod:`.tight_laws`         the laws that clip each wheel: where the turn goes             tight
+:mod:`.tight_paths`        the limit on a stretch only: the lost distance, the catch-up   tight
 :mod:`.offset`             a start off the path: exp(-k_p t)                              offset
 :mod:`.offset_start`       the start with the wheel limit out of reach                    offset
+:mod:`.efforts`            the wheel effort of the offset start and of the pose noise     offset, noise
 :mod:`.held_pose`          a pose held while the reference moves on                       odometry
+:mod:`.odometry_rms`       the odometry's lead and counts: the RMS errors and ratios      odometry
 :mod:`.motors`             the tracks' holds as a disturbance: what retuning does         dynamic
+:mod:`.retune_holds`       the holds freed by the loop: retuned errors, holds a lap       dynamic
 :mod:`.odometry_motors`    the odometry on the motors: lag, voltage, holds                dynamic-odometry
+:mod:`.odometry_holds`     one reversal closed loop with the odometry: holds a lap        dynamic-odometry
 =========================  =============================================================  ================
 
 :mod:`.laws` holds what they share: the path's reference and the laws'
