@@ -555,6 +555,55 @@ def mechanism_facts(plan_, monitor=MONITOR):
     out.update(_nominal_mismatch_facts(plan_, gains, settle))
     out.update(_motor_speedup_facts(plan_, gains, settle))
     out.update(_noise_laws_facts(plan_, gains, settle))
+    out.update(_tube_current_facts(plan_, gains, monitor))
+    return out
+
+
+def _tube_current_facts(plan_, gains, monitor):
+    """Scenario mismatch: each run's time into the tube from the error equations that predict its settled error
+    (rover_cosim.mechanisms.mismatch_tube), per path and controller; scenario dynamic: the running and breakaway
+    currents and the peak after a hold at the path's own rate (rover_cosim.mechanisms.currents), with the plant's
+    parameters (the report puts each run's own hold into the same equations)."""
+    from rover_models import dynamics
+
+    from .mechanisms.currents import breakaway_current, peak_at_path_rate, running_current
+    from .mechanisms.mismatch_tube import integral_tube_time, law_tube_time
+
+    out = {}
+    tubes = {}
+    for point in _cases_of(plan_, "mismatch"):
+        controller = point.coords["controller"]
+        if controller not in gains:
+            continue
+        case, law = point.case, MECHANISM_LAWS[controller][0]
+        plant, params = case.parameters["plant"], case.parameters["controller"]
+        k_L, k_R = plant.get("k_L", 1.0), plant.get("k_R", 1.0)
+        if law == "integral":
+            found = integral_tube_time(case.trajectory, case.time_scale, gains[controller]["k_p"],
+                                       gains[controller]["tau"], k_L, k_R, plant["b"], monitor.tube, case.config.step,
+                                       case.stop_time)
+        else:
+            found = law_tube_time(case.trajectory, case.time_scale, law, gains[controller], k_L, k_R, params["b"],
+                                  plant["b"], monitor.tube, case.config.step, case.stop_time)
+        tubes.setdefault(controller, {})[point.coords["path"]] = found
+    if tubes:
+        out["mismatch_tube"] = {"tube_m": monitor.tube, "by_controller": tubes}
+    from .rover5 import track_reversals
+
+    dynamic = [p for p in _cases_of(plan_, "dynamic") if p.case.parameters.get("plant", {}).get("chi", 1.0) == 1.0]
+    if dynamic:
+        plant = dynamic[0].case.parameters["plant"]
+        p = {k: float(plant.get(k, v)) for k, v in dynamics.DEFAULTS.items()}
+        paths = {}
+        for point in dynamic:
+            path = point.coords["path"]
+            if path in paths:
+                continue
+            reversals = track_reversals(point.case.trajectory, p["b"])
+            paths[path] = {"reversals": len(reversals),
+                           "at_path_rate_A": max((peak_at_path_rate(p, a) for _, _, a in reversals), default=None)}
+        out["currents"] = {"running_A": running_current(p, p["v_max"]), "breakaway_A": breakaway_current(p),
+                           "c_v": p["c_v"], "plant": p, "paths": paths}
     return out
 
 
