@@ -756,7 +756,47 @@ def _mismatch(results, scenario, facts):
     return {"integral_last": results["rankings"][scenario][-1]["controller"] == "IntegralController",
             "deviation": dev, "agree": dev <= AGREE,
             "paths": [{"path": p, "predicted_m": pred, "measured_m": meas} for p, (pred, meas) in zip(f, pairs)],
-            "laws": _mismatch_laws(results, scenario, facts)}
+            "laws": _mismatch_laws(results, scenario, facts), "tube": _mismatch_tube(results, scenario, facts)}
+
+
+#: A predicted time into the tube "agrees" with the run's within this many seconds (stated in the sentence).
+TUBE_AGREE_S = 0.05
+
+
+def _mismatch_tube(results, scenario, facts):
+    """When each mismatch run last leaves the tube, from the same solutions as its settled error
+    (:mod:`rover_cosim.mechanisms.mismatch_tube`): the runs that leave it after t0 (predicted and measured times,
+    their largest errors over the lap) and the others' largest errors, predicted and measured; ``agree`` when every
+    time is within :data:`TUBE_AGREE_S` and every largest error within :data:`AGREE` (round-off aside)."""
+    f = facts.get("mismatch_tube")
+    if not f:
+        return None
+    late, inside, seconds, pairs = [], [], [], []
+    for controller, paths in f["by_controller"].items():
+        for path, pred in paths.items():
+            m = _metrics_of(results, scenario, controller, path)
+            if m is None:
+                return None
+            row = {"controller": controller, "path": path, "predicted_s": pred["tube_time_s"],
+                   "measured_s": m["tube_time_s"], "predicted_max_m": pred["max_error_m"],
+                   "measured_max_m": m["max_error_m"]}
+            if (pred["tube_time_s"] is None) != (m["tube_time_s"] is None):
+                seconds.append(math.inf)
+            elif pred["tube_time_s"] is not None:
+                seconds.append(abs(pred["tube_time_s"] - m["tube_time_s"]))
+            if not (pred["max_error_m"] < ROUND_OFF_M and m["max_error_m"] < ROUND_OFF_M):
+                pairs.append((pred["max_error_m"], m["max_error_m"]))
+            (late if pred["tube_time_s"] or m["tube_time_s"] else inside).append(row)
+    dev = _agreement(pairs)
+    off = max(seconds, default=0.0)
+    # the runs that stay inside all lap: the largest of each controller's errors, predicted beside measured
+    worst = {}
+    for row in inside:
+        if row["controller"] not in worst or row["measured_max_m"] > worst[row["controller"]]["measured_max_m"]:
+            worst[row["controller"]] = row
+    return {"tube_m": f["tube_m"], "late": late, "inside": sorted(worst.values(), key=lambda r: -r["measured_max_m"]),
+            "seconds_off": off, "deviation": dev, "within_s": TUBE_AGREE_S,
+            "agree": dev is not None and dev <= AGREE and off <= TUBE_AGREE_S}
 
 
 def _mismatch_laws(results, scenario, facts):
@@ -931,6 +971,8 @@ def rover5_findings(results, scenario):
         if here is not None and ref:
             f["retuned_ratios"].append({"controller": base, "ratio": here / ref})
     f["speedup"] = _motor_speedup(results, f["retuned_ratios"]) if motors and not odometry and chi == 1.0 else None
+    f["currents"] = _peak_currents(results, scenario, done) if motors and not odometry and chi == 1.0 and done \
+        else None
     rule = facts.get("rule", {})
     f["odometry_rule"] = rule if retuned and odometry and rule.get("omega_star_with_odometry_rad_s") is not None \
         else None
@@ -990,6 +1032,51 @@ def _motor_speedup(results, measured):
     return {"laws": laws, "integral": integral, "within": MOTOR_SPEEDUP_AGREE,
             "agreeing": [r for r in laws if r["agree"]], "disagreeing": [r for r in laws if not r["agree"]],
             "disagreeing_several": sum(not r["agree"] for r in laws) > 1}
+
+
+def _peak_currents(results, scenario, done):
+    """The peak motor currents (:mod:`rover_cosim.mechanisms.currents`): on the paths where no track is held, every
+    run's peak against the running current (C1); where tracks are held, each run's peak against (C4) with the ramp
+    (C5) of its own longest hold, a lower bound; ``agree`` (per run) within :data:`AGREE` of it.  None without the
+    facts."""
+    from .mechanisms.currents import peak_after_hold
+
+    f = (results.get("mechanisms") or {}).get("currents")
+    if not f:
+        return None
+    quiet, held = [], []
+    for c in done:
+        m = c.get("motors")
+        if m is None:
+            continue
+        if not m["holds"]:
+            quiet.append({"controller": c["controller"], "path": c["path"], "measured_A": m["max_current_A"]})
+            continue
+        predicted = peak_after_hold(f["plant"], m["longest_hold_s"])
+        held.append({"controller": c["controller"], "path": c["path"], "hold_s": m["longest_hold_s"],
+                     "predicted_A": predicted, "measured_A": m["max_current_A"],
+                     "off": m["max_current_A"] / predicted - 1.0})
+    out = {"running_A": f["running_A"], "breakaway_A": f["breakaway_A"], "c_v": f["c_v"], "within": AGREE}
+    if quiet:
+        dev = _agreement([(f["running_A"], q["measured_A"]) for q in quiet])
+        out["quiet"] = {"paths": sorted({q["path"] for q in quiet}), "deviation": dev,
+                        "highest_A": max(q["measured_A"] for q in quiet), "agree": dev is not None and dev <= AGREE}
+    if held:
+        # one row per controller (the paths a track reverses on give each run the same figures to the digits shown)
+        rows = {}
+        for r in held:
+            if r["controller"] not in rows or r["measured_A"] > rows[r["controller"]]["measured_A"]:
+                rows[r["controller"]] = r
+        rows = sorted(rows.values(), key=lambda r: r["measured_A"])
+        rates = [x["at_path_rate_A"] for x in f["paths"].values() if x["at_path_rate_A"] is not None]
+        out["held"] = {"paths": sorted({r["path"] for r in held}), "rows": rows,
+                       "bound_holds": all(r["off"] >= -1e-3 for r in held),
+                       "agreeing": [r for r in rows if abs(r["off"]) <= AGREE],
+                       "disagreeing": [r for r in rows if abs(r["off"]) > AGREE],
+                       "largest_off": max(abs(r["off"]) for r in held),
+                       "at_path_rate_A": max(rates) if rates else None,
+                       "below_every_run": bool(rates) and max(rates) < min(r["measured_A"] for r in held)}
+    return out
 
 
 def _holds_of(results, label):
