@@ -566,7 +566,7 @@ def _tube_current_facts(plan_, gains, monitor):
     parameters (the report puts each run's own hold into the same equations)."""
     from rover_models import dynamics
 
-    from .mechanisms.currents import breakaway_current, peak_at_path_rate, running_current
+    from .mechanisms.currents import breakaway_current, loop_peak, peak_at_path_rate, running_current
     from .mechanisms.mismatch_tube import integral_tube_time, law_tube_time
 
     out = {}
@@ -594,16 +594,24 @@ def _tube_current_facts(plan_, gains, monitor):
     if dynamic:
         plant = dynamic[0].case.parameters["plant"]
         p = {k: float(plant.get(k, v)) for k, v in dynamics.DEFAULTS.items()}
-        paths = {}
+        paths, loop = {}, {}
         for point in dynamic:
-            path = point.coords["path"]
-            if path in paths:
+            path, label = point.coords["path"], point.coords["controller"]
+            if path not in paths:
+                reversals = track_reversals(point.case.trajectory, p["b"])
+                paths[path] = {"reversals": len(reversals),
+                               "at_path_rate_A": max((peak_at_path_rate(p, a) for _, _, a in reversals),
+                                                     default=None)}
+            base = label[:-len(RETUNED)] if label.endswith(RETUNED) else label
+            params = point.case.parameters["controller"]
+            if base not in MECHANISM_LAWS or not paths[path]["reversals"] \
+                    or not all(n in params for n in MECHANISM_LAWS[base][1]):
                 continue
-            reversals = track_reversals(point.case.trajectory, p["b"])
-            paths[path] = {"reversals": len(reversals),
-                           "at_path_rate_A": max((peak_at_path_rate(p, a) for _, _, a in reversals), default=None)}
+            law, names = MECHANISM_LAWS[base]
+            loop.setdefault(label, {})[path] = loop_peak(point.case.trajectory, point.case.time_scale, law,
+                                                         {n: params[n] for n in names}, p)
         out["currents"] = {"running_A": running_current(p, p["v_max"]), "breakaway_A": breakaway_current(p),
-                           "c_v": p["c_v"], "plant": p, "paths": paths}
+                           "c_v": p["c_v"], "plant": p, "paths": paths, "loop": loop}
     return out
 
 

@@ -1034,48 +1034,65 @@ def _motor_speedup(results, measured):
             "disagreeing_several": sum(not r["agree"] for r in laws) > 1}
 
 
+#: A peak current (or a longest hold, in seconds) the loop predicts "agrees" with the run's within this relative
+#: difference (within HOLD_AGREE_S).
+LOOP_CURRENT_AGREE = 0.01
+HOLD_AGREE_S = 0.005
+#: A track held again within this many seconds of its release is "held again at once" (a re-hold, s).
+REHOLD_S = 0.5
+
+
 def _peak_currents(results, scenario, done):
     """The peak motor currents (:mod:`rover_cosim.mechanisms.currents`): on the paths where no track is held, every
-    run's peak against the running current (C1); where tracks are held, each run's peak against (C4) with the ramp
-    (C5) of its own longest hold, a lower bound; ``agree`` (per run) within :data:`AGREE` of it.  None without the
-    facts."""
-    from .mechanisms.currents import peak_after_hold
-
+    run's peak against the running current (C1); where tracks are held, each controller's peak and longest hold
+    against the loop's (``loop_peak``: the law, the tracks and the holds solved together through the lap's first
+    two reversals; the lap's second half mirrors them, so it holds twice as often a lap), the worst path's; ``agree``
+    within :data:`LOOP_CURRENT_AGREE` and :data:`HOLD_AGREE_S`.  None without the facts."""
     f = (results.get("mechanisms") or {}).get("currents")
     if not f:
         return None
-    quiet, held = [], []
+    quiet, held = [], {}
     for c in done:
         m = c.get("motors")
         if m is None:
             continue
         if not m["holds"]:
-            quiet.append({"controller": c["controller"], "path": c["path"], "measured_A": m["max_current_A"]})
+            quiet.append(m["max_current_A"])
             continue
-        predicted = peak_after_hold(f["plant"], m["longest_hold_s"])
-        held.append({"controller": c["controller"], "path": c["path"], "hold_s": m["longest_hold_s"],
-                     "predicted_A": predicted, "measured_A": m["max_current_A"],
-                     "off": m["max_current_A"] / predicted - 1.0})
-    out = {"running_A": f["running_A"], "breakaway_A": f["breakaway_A"], "c_v": f["c_v"], "within": AGREE}
+        loop = f.get("loop", {}).get(c["controller"], {}).get(c["path"])
+        if loop is None:
+            continue
+        row = {"controller": c["controller"], "path": c["path"], "predicted_A": loop["peak_A"],
+               "measured_A": m["max_current_A"], "predicted_hold_s": max(loop["holds_s"], default=0.0),
+               "measured_hold_s": m["longest_hold_s"], "predicted_holds": 2 * len(loop["holds_s"]),
+               "measured_holds": m["holds"]}
+        row["off"] = row["measured_A"] / row["predicted_A"] - 1.0
+        # a track freed that comes to rest again soon after (REHOLD_S): when, and for how long
+        pairs = list(zip(loop.get("holds", []), loop.get("holds", [])[1:]))
+        row["rehold"] = next(({"after_s": b["start_s"] - a["start_s"] - a["length_s"], "length_s": b["length_s"]}
+                              for a, b in pairs if a["side"] == b["side"]
+                              and b["start_s"] - a["start_s"] - a["length_s"] < REHOLD_S), None)
+        row["hold_off_s"] = abs(row["measured_hold_s"] - row["predicted_hold_s"])
+        if c["controller"] not in held or row["measured_A"] > held[c["controller"]]["measured_A"]:
+            held[c["controller"]] = row
+    out = {"running_A": f["running_A"], "breakaway_A": f["breakaway_A"], "c_v": f["c_v"]}
     if quiet:
-        dev = _agreement([(f["running_A"], q["measured_A"]) for q in quiet])
-        out["quiet"] = {"paths": sorted({q["path"] for q in quiet}), "deviation": dev,
-                        "highest_A": max(q["measured_A"] for q in quiet), "agree": dev is not None and dev <= AGREE}
+        dev = _agreement([(f["running_A"], q) for q in quiet])
+        out["quiet"] = {"paths": sorted({c["path"] for c in done if "motors" in c and not c["motors"]["holds"]}),
+                        "deviation": dev, "highest_A": max(quiet), "agree": dev is not None and dev <= AGREE}
     if held:
-        # one row per controller (the paths a track reverses on give each run the same figures to the digits shown)
-        rows = {}
-        for r in held:
-            if r["controller"] not in rows or r["measured_A"] > rows[r["controller"]]["measured_A"]:
-                rows[r["controller"]] = r
-        rows = sorted(rows.values(), key=lambda r: r["measured_A"])
+        rows = sorted(held.values(), key=lambda r: r["measured_A"])
         rates = [x["at_path_rate_A"] for x in f["paths"].values() if x["at_path_rate_A"] is not None]
-        out["held"] = {"paths": sorted({r["path"] for r in held}), "rows": rows,
-                       "bound_holds": all(r["off"] >= -1e-3 for r in held),
-                       "agreeing": [r for r in rows if abs(r["off"]) <= AGREE],
-                       "disagreeing": [r for r in rows if abs(r["off"]) > AGREE],
-                       "largest_off": max(abs(r["off"]) for r in held),
-                       "at_path_rate_A": max(rates) if rates else None,
-                       "below_every_run": bool(rates) and max(rates) < min(r["measured_A"] for r in held)}
+        counts = sorted({r["measured_holds"] for r in rows})
+        out["held"] = {
+            "paths": sorted({c["path"] for c in done if "motors" in c and c["motors"]["holds"]}), "rows": rows,
+            "deviation": max(abs(r["off"]) for r in rows), "hold_off_s": max(r["hold_off_s"] for r in rows),
+            "agree": all(abs(r["off"]) <= LOOP_CURRENT_AGREE and r["hold_off_s"] <= HOLD_AGREE_S for r in rows),
+            "within": LOOP_CURRENT_AGREE, "within_s": HOLD_AGREE_S,
+            "counts_agree": all(r["predicted_holds"] == r["measured_holds"] for r in rows),
+            "usual_holds": min(counts), "more_held": [r for r in rows if r["measured_holds"] != min(counts)],
+            "at_path_rate_A": max(rates) if rates else None,
+            "below_every_run": bool(rates) and max(rates) < min(r["measured_A"] for r in rows)}
     return out
 
 

@@ -44,12 +44,30 @@ command at a constant rate a held for a measured tau has (R2 inverted, :func:`ho
 and a command whose rate grows through the hold (as the loop's does) has int v_c dt <= v_b tau / 2,
 so v_b >= du / (K_p + K_i tau / 2), the ramp's: (C4) with (C5), :func:`peak_after_hold`, is then a
 lower bound of the peak, from the run's hold.
+
+The loop.  What the controller does to the held track's command is its law's answer to the hold,
+so :func:`loop_peak` solves the law and the tracks together, the law's continuous command (no
+sample-and-hold) driving both tracks' PI drivers and motors (D1-D4 with L/R -> 0: i = (u - k_m N w)/R,
+0.35 ms against the loop's 20 ms and slower), from the reference start through the lap's first two
+reversals and a second beyond.  A track that comes to rest is held (w = 0) while the torque that
+holds it, K i_j - [M]_jk w_k', is within tau_s, as the plant does, and the other side's acceleration
+is then tau_k / [M]_kk.  The laws are Kanayama, the PID and sliding mode in the robot frame
+(:func:`.laws.law_command`, :func:`.laws.error_rates`) and the integral controller in the world frame
+(``rover_models.control_law.controller_rates``, tracking guidance, corrected law: z4 = v_R, z5 = v_L
+are its commands).  Classical RK4 at :data:`LOOP_STEP_S`.  Paths II and III reverse a track twice in
+their first half and mirror that in the second (the same reversals half a lap later on the other
+track), so the first two holds stand for the lap's four.
 """
+import math
+
 import numpy as np
 
 #: The grid (s) on which (C3) is stepped, and how long after the breakaway (s) the peak is looked for.
 STEP_S = 1.0e-4
 WINDOW_S = 0.3
+#: :func:`loop_peak`'s RK4 step (s), and how long after the lap's second reversal (s) it runs.
+LOOP_STEP_S = 1.0e-3
+AFTER_S = 1.0
 
 
 def torque_per_amp(p):
@@ -129,3 +147,131 @@ def acceleration_current(p, accel):
     """J accel / (r K), A: what accelerating a track at ``accel`` (m/s^2) adds to (C1)."""
     return track_inertia(p) * abs(accel) / (p["r"] * torque_per_amp(p))
 
+
+
+def loop_peak(path, time_scale, law, gains, p, step=LOOP_STEP_S, after=AFTER_S):
+    """The peak motor current (A) of ``law`` on the motors through the lap's first two track reversals, with the
+    holds as the plant makes them (module docstring, "The loop").
+
+    Parameters
+    ----------
+    path, time_scale
+        The path (a name or a trajectory) and its time scale.
+    law : {"kanayama", "pid", "sliding_mode", "integral"}
+    gains : dict
+        The law's FMU parameters (for "integral": omega_n, zeta, tau, k_p, b).
+    p : dict
+        The plant's parameters (``rover_models.dynamics.DEFAULTS``).
+
+    Returns
+    -------
+    dict or None
+        {"peak_A", "peak_at_s", "holds_s": each hold's length, in order, "holds": [{"side", "start_s",
+        "length_s"}] the same holds, "stop_s": the window's end}; None on a path that never reverses a track.
+    """
+    from ..rover5 import track_reversals
+    from .laws import error_rates, law_command, reference, trajectory_of
+
+    trajectory = trajectory_of(path, time_scale)
+    reversals = sorted(t for t, _, _ in track_reversals(trajectory, p["b"]))
+    if not reversals:
+        return None
+    n = math.ceil((reversals[min(1, len(reversals) - 1)] + after) / step - 1e-9)
+    stop = round(n * step, 9)                                  # a whole number of steps
+    K, R, r, b, kN = torque_per_amp(p), p["R"], p["r"], p["chi"] * p["b"], p["k_m"] * p["N"]
+    K_p, K_i, tau_c, tau_s = p["K_p"], p["K_i"], p["tau_c"], p["tau_s"]
+    J_d = p["eta"] * p["N"] ** 2 * p["J_m"]
+    m11 = J_d + p["m"] * r * r / 4.0 + p["J"] * r * r / (b * b)
+    m12 = p["m"] * r * r / 4.0 - p["J"] * r * r / (b * b)
+    det = m11 * m11 - m12 * m12
+    b_c = gains.get("b", p["b"]) if law == "integral" else p["b"]
+    v0, w0 = reference(trajectory, 0.0)
+    w_L, w_R = (v0 - 0.5 * b_c * w0) / r, (v0 + 0.5 * b_c * w0) / r
+    motion = [_sgn(w_L), _sgn(w_R)]
+    xi = [(R * tau_c * _sgn(w) / K + kN * w) / K_i for w in (w_L, w_R)]       # each driver's steady voltage
+    if law == "integral":
+        from rover_models import control_law
+
+        x0, y0, th0 = trajectory.pose(0.0)
+        first = [x0, y0, th0, v0 + 0.5 * b_c * w0, v0 - 0.5 * b_c * w0]
+
+        def controller(t, s):
+            x, y, th, z4, z5 = s
+            x_d, y_d, xd, yd, xdd, ydd = trajectory.evaluate(t)
+            u1, u2, _, _ = control_law.controller_rates(
+                z4, z5, x, y, th, x_d, y_d, xd, yd, xdd, ydd, control_law.GUIDANCE_TRACKING,
+                control_law.LAW_CORRECTED, gains["omega_n"], gains["zeta"], gains["tau"], 0.0, gains["k_p"],
+                gains["b"], p["v_max"])
+            return z5, z4, [u1, u2]
+
+        def pose(t, s, v, omega):
+            th = s[2]
+            return [v * math.cos(th), v * math.sin(th), omega]
+    else:
+        first = [0.0] * 5
+
+        def controller(t, s):
+            v_r, omega_r = reference(trajectory, t)
+            v, omega, d_1, d_2 = law_command(law, gains, *s, v_r, omega_r)
+            return v - 0.5 * b_c * omega, v + 0.5 * b_c * omega, [d_1, d_2]
+
+        def pose(t, s, v, omega):
+            v_r, omega_r = reference(trajectory, t)
+            return error_rates(v, omega, s[0], s[1], s[2], v_r, omega_r)
+
+    def rates(t, state, held):
+        """(state', (i_L, i_R), (f_L, f_R): the torque static friction must supply to a held side)."""
+        s, (wl, wr, xl, xr) = state[:5], state[5:]
+        c_L, c_R, ds = controller(t, s)
+        c_L, c_R = _clamp(c_L, p["v_max"]), _clamp(c_R, p["v_max"])
+        i_L = (K_p * (c_L - r * wl) + K_i * xl - kN * wl) / R
+        i_R = (K_p * (c_R - r * wr) + K_i * xr - kN * wr) / R
+        t_L, t_R = K * i_L - tau_c * motion[0], K * i_R - tau_c * motion[1]
+        if held[0] and held[1]:
+            a_L = a_R = 0.0
+        elif held[0]:
+            a_L, a_R = 0.0, t_R / m11
+        elif held[1]:
+            a_L, a_R = t_L / m11, 0.0
+        else:
+            a_L, a_R = (m11 * t_L - m12 * t_R) / det, (m11 * t_R - m12 * t_L) / det
+        v, omega = 0.5 * r * (wl + wr), r * (wr - wl) / b
+        return (np.array([*pose(t, s, v, omega), *ds, a_L, a_R, c_L - r * wl, c_R - r * wr]), (i_L, i_R),
+                (K * i_L - m12 * a_R, K * i_R - m12 * a_L))
+
+    state = np.array([*first, w_L, w_R, *xi], dtype=float)
+    held, since, holds, starts = [False, False], [0.0, 0.0], [], []
+    peak, peak_at = 0.0, 0.0
+    for k in range(n + 1):
+        t = k * step
+        k1, amps, holding = rates(t, state, held)
+        released = False
+        for j in (0, 1):
+            if abs(amps[j]) > peak:
+                peak, peak_at = abs(amps[j]), t
+            if held[j] and abs(holding[j]) > tau_s:          # static friction lets go
+                held[j], motion[j], released = False, _sgn(holding[j]), True
+                holds.append(t - since[j])
+                starts.append(("LR"[j], since[j]))
+        if k == n:
+            break
+        if released:
+            k1 = rates(t, state, held)[0]
+        k2 = rates(t + 0.5 * step, state + 0.5 * step * k1, held)[0]
+        k3 = rates(t + 0.5 * step, state + 0.5 * step * k2, held)[0]
+        k4 = rates(t + step, state + step * k3, held)[0]
+        new = state + (step / 6.0) * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
+        for j in (0, 1):
+            if not held[j] and motion[j] * new[5 + j] <= 0.0:     # came to rest: held from here
+                new[5 + j], held[j], motion[j], since[j] = 0.0, True, 0, t + step
+        state = new
+    return {"peak_A": peak, "peak_at_s": peak_at, "holds_s": holds, "stop_s": stop,
+            "holds": [{"side": side, "start_s": t0, "length_s": d} for (side, t0), d in zip(starts, holds)]}
+
+
+def _sgn(x):
+    return int(x > 0.0) - int(x < 0.0)
+
+
+def _clamp(u, limit):
+    return limit if u > limit else (-limit if u < -limit else u)
