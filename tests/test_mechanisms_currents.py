@@ -81,8 +81,9 @@ def _holds(t, v):
 
 def test_the_breakaway_peak_is_the_runs(faster_run):
     """The first hold of the left track (5.3 s): (C3)-(C4) from the run's command at the breakaway, v_b, and its
-    rate there (over the last 5 ms of the hold) predict the run's peak current after it within 1 % (its excess
-    over the breakaway current within 10 %), some 20 ms after the breakaway."""
+    rate there (over the last 5 ms of the hold) predict the run's peak current after it within 1 % (seen 1.0993 A
+    against 1.0945 A; its excess over the breakaway current within 10 %, seen 5 %), some 20 ms after the breakaway
+    (seen 21 ms against 23 ms)."""
     t, v, cmd, i = faster_run["time"], faster_run["v_L"], faster_run["v_L_cmd"], faster_run["i_L"]
     (first, j), *_ = _holds(t, v)
     v_b, a = -cmd[j], -(cmd[j] - cmd[j - 5]) / (t[j] - t[j - 5])
@@ -99,7 +100,7 @@ def test_the_breakaway_peak_is_the_runs(faster_run):
 
 def test_the_loop_predicts_a_new_runs_peak_and_holds(faster_run):
     """loop_peak for gains the benchmark never ran: the run's peak current within LOOP_CURRENT_AGREE, each hold's
-    length within HOLD_AGREE_S, as many holds."""
+    length within HOLD_AGREE_S, as many holds (seen 1.0952 A against 1.0966 A; holds 0.345 s and 0.340 s in both)."""
     loop = currents.loop_peak("II", S_II, "kanayama", KANAYAMA_2, P)
     measured = max(np.abs(faster_run["i_L"]).max(), np.abs(faster_run["i_R"]).max())
     assert measured == pytest.approx(loop["peak_A"], rel=benchmark_report.LOOP_CURRENT_AGREE), \
@@ -138,8 +139,8 @@ def test_the_committed_sentence_states_it(committed):
     assert "τ_c/(η N k_m) = 1.000 A at any speed" in text
     assert "that would be 1.063 A for every controller, below every run" in text
     assert "predicts each controller's peak within 1 % and its longest hold within 5 ms" in text
-    assert "Kanayama 1.086 A against 1.087 A (held up to 0.380 s against 0.380 s)" in text
-    assert "Sliding mode (retuned) 1.248 A against 1.256 A (held up to 0.162 s against 0.162 s)" in text
+    assert "Kanayama 1.086 A against 1.087 A (held up to 0.379 s against 0.380 s)" in text
+    assert "Sliding mode (retuned) 1.248 A against 1.256 A (held up to 0.161 s against 0.162 s)" in text
     assert "and the holds a lap: 4 (Sliding mode (retuned)'s 8: the freed track comes to rest once more" in text
 
 

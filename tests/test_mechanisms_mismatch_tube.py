@@ -3,8 +3,8 @@
 * the committed facts against the committed runs: every predicted time into the tube within
   benchmark_report.TUBE_AGREE_S of the run's, every largest error over the lap within AGREE;
 * the mismatch is the cause: over the first 12 s of path III a run of the built Kanayama FMU on the mismatched
-  plant leaves the tube last at the time the error equations predict (10.82 s against the lap's 10.81 s), and
-  with the plant the controller assumes (scenario nominal) its error stays 30 times inside the tube;
+  plant leaves the tube last at the time the error equations predict (seen 10.815 s against 10.818 s), and
+  with the plant the controller assumes (scenario nominal) its error stays far inside the tube (seen 1.08e-05 m);
 * the committed report's sentence states it, and follows the numbers.
 """
 import copy
@@ -79,7 +79,8 @@ def _run(fmu_dir, scenario, stop):
 
 def test_the_mismatch_takes_kanayama_out_of_the_tube_when_the_equations_say(fmu_dir):
     """Path III, the first 12 s: with the mismatch the run's error last leaves the tube at the predicted time
-    (within TUBE_AGREE_S); without it (scenario nominal) it stays inside by a factor of more than 10."""
+    (within TUBE_AGREE_S; seen 3 ms); without it (scenario nominal) it stays inside by a factor of more than 10
+    (seen 900)."""
     stop = 12.0
     mismatched = _run(fmu_dir, "mismatch", stop)
     nominal = _run(fmu_dir, "nominal", stop)

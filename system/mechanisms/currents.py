@@ -56,7 +56,7 @@ is then tau_k / [M]_kk.  The laws are Kanayama, the PID and sliding mode in the 
 (``rover_models.control_law.controller_rates``, tracking guidance, corrected law: z4 = v_R, z5 = v_L
 are its commands).  Classical RK4 at :data:`LOOP_STEP_S`.  Paths II and III reverse a track twice in
 their first half and mirror that in the second (the same reversals half a lap later on the other
-track), so the first two holds stand for the lap's four.
+track), so the holds of the first half, twice over, stand for the lap's.
 """
 import math
 
