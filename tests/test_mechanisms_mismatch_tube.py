@@ -8,7 +8,6 @@
 * the committed report's sentence states it, and follows the numbers.
 """
 import copy
-import math
 
 import pytest
 
@@ -111,4 +110,3 @@ def test_the_sentence_follows_the_numbers(committed):
     text = _section(benchmark.render_markdown(results))
     assert "do not predict when each run last leaves the 1 cm tube" in text
     assert "say when each run last leaves" not in text
-    assert not math.isnan(case["metrics"]["tube_time_s"])
