@@ -567,7 +567,7 @@ def _tube_current_facts(plan_, gains, monitor):
     from rover_models import dynamics
 
     from .mechanisms.currents import breakaway_current, loop_peak, peak_at_path_rate, running_current
-    from .mechanisms.mismatch_tube import integral_tube_time, law_tube_time
+    from .mechanisms.mismatch_tube import integral_tube_time, law_tube_time, reversal_disturbances
 
     out = {}
     tubes = {}
@@ -587,7 +587,14 @@ def _tube_current_facts(plan_, gains, monitor):
                                   plant["b"], monitor.tube, case.config.step, case.stop_time)
         tubes.setdefault(controller, {})[point.coords["path"]] = found
     if tubes:
-        out["mismatch_tube"] = {"tube_m": monitor.tube, "by_controller": tubes}
+        out["mismatch_tube"] = {"tube_m": monitor.tube, "by_controller": tubes, "reversals": {}}
+        for point in _cases_of(plan_, "mismatch"):
+            path, case = point.coords["path"], point.case
+            if path not in out["mismatch_tube"]["reversals"]:
+                plant, params = case.parameters["plant"], case.parameters["controller"]
+                out["mismatch_tube"]["reversals"][path] = reversal_disturbances(
+                    case.trajectory, case.time_scale, plant.get("k_L", 1.0), plant.get("k_R", 1.0), params["b"],
+                    plant["b"])
     from .rover5 import track_reversals
 
     dynamic = [p for p in _cases_of(plan_, "dynamic") if p.case.parameters.get("plant", {}).get("chi", 1.0) == 1.0]

@@ -789,6 +789,25 @@ def _mismatch_tube(results, scenario, facts):
             (late if pred["tube_time_s"] or m["tube_time_s"] else inside).append(row)
     dev = _agreement(pairs)
     off = max(seconds, default=0.0)
+    # where a late run's error peaks: after which track's reversal, and the turn-rate disturbance there against the
+    # other track's reversals' (mismatch_tube.reversal_disturbances)
+    for row in late:
+        at = f["by_controller"][row["controller"]][row["path"]]["max_at_s"]
+        reversals = f.get("reversals", {}).get(row["path"], [])
+        before = [r for r in reversals if r["t_s"] <= at]
+        if before:
+            last = before[-1]
+            other = [abs(r["rad_s"]) for r in reversals if r["side"] != last["side"]]
+            row["after_reversal"] = {"side": last["side"], "t_s": last["t_s"], "max_at_s": at,
+                                     "rad_s": abs(last["rad_s"]), "other_rad_s": max(other) if other else None}
+    # paths whose reversals are another's with the tracks swapped (at the same times)
+    revs = f.get("reversals", {})
+    mirrored = next(([p, q] for p in revs for q in revs if p < q and revs[p] and len(revs[p]) == len(revs[q]) and all(
+        abs(a["t_s"] - b["t_s"]) < 1e-6 and a["side"] != b["side"] for a, b in zip(revs[p], revs[q]))), None)
+    sides = {r["after_reversal"]["side"] for r in late if "after_reversal" in r}
+    same_side = len(sides) == 1 and all("after_reversal" in r and r["after_reversal"]["other_rad_s"] is not None
+                                        and r["after_reversal"]["rad_s"] > r["after_reversal"]["other_rad_s"]
+                                        for r in late)
     # the runs that stay inside all lap: the largest of each controller's errors, predicted beside measured
     worst = {}
     for row in inside:
@@ -796,6 +815,7 @@ def _mismatch_tube(results, scenario, facts):
             worst[row["controller"]] = row
     return {"tube_m": f["tube_m"], "late": late, "inside": sorted(worst.values(), key=lambda r: -r["measured_max_m"]),
             "seconds_off": off, "deviation": dev, "within_s": TUBE_AGREE_S,
+            "after_side": sides.pop() if same_side else None, "mirrored": mirrored,
             "agree": dev is not None and dev <= AGREE and off <= TUBE_AGREE_S}
 
 

@@ -110,3 +110,30 @@ def test_the_sentence_follows_the_numbers(committed):
     text = _section(benchmark.render_markdown(results))
     assert "do not predict when each run last leaves the 1 cm tube" in text
     assert "say when each run last leaves" not in text
+
+
+def test_kanayama_leaves_the_tube_after_the_clockwise_reversals(committed):
+    """Where the right track reverses the path turns clockwise, and both terms of the turn-rate disturbance are
+    positive (they add: 0.047 rad/s); where the left one does they have opposite signs (0.029 rad/s).  Kanayama's
+    largest error, on paths II and III, comes 1.6 s after a right-track reversal in both (the model's and, within
+    the tube time's agreement, the run's)."""
+    from rover_cosim.mechanisms.mismatch_laws import mismatch_coefficients
+    from rover_cosim.mechanisms.laws import reference, trajectory_of
+
+    f = committed["mechanisms"]["mismatch_tube"]
+    c = mismatch_coefficients(K_L, K_R, WHEEL_BASE, B_PLANT)
+    for path in ("II", "III"):
+        trajectory = trajectory_of(path, auto_time_scale(path, WHEEL_BASE, V_MAX))
+        for r in f["reversals"][path]:
+            v_r, omega_r = reference(trajectory, r["t_s"])
+            parts = ((c["a_w"] - 1.0) * omega_r, c["c_w"] * v_r)
+            assert (omega_r < 0) == (r["side"] == "R"), (path, r)
+            assert (parts[0] > 0) == (r["side"] == "R") and parts[1] > 0, (path, r, parts)
+        at = f["by_controller"]["KanayamaController"][path]["max_at_s"]
+        last = [r for r in f["reversals"][path] if r["t_s"] <= at][-1]
+        assert last["side"] == "R" and 0.0 < at - last["t_s"] < 2.0, (path, at, last)
+        assert abs(last["rad_s"]) > 1.5 * max(abs(r["rad_s"]) for r in f["reversals"][path] if r["side"] == "L")
+    text = _section()
+    assert ("Kanayama's error peaks after the right track's reversals (at 65.20 s on path II, 1.61 s after the one "
+            "at 63.59 s") in text
+    assert "add, to 0.047 rad/s, against 0.029 rad/s where the other track reverses" in text

@@ -93,3 +93,24 @@ def integral_tube_time(path, time_scale, k_p, tau, k_L, k_R, b_plant, tube, h, s
     k = int(np.argmax(errors))
     return {"tube_time_s": entry_time(errors, tube, h), "max_error_m": float(errors[k]), "max_at_s": k * h}
 
+
+
+def reversal_disturbances(path, time_scale, k_L, k_R, b_controller, b_plant):
+    """Where the path reverses a track, the mismatch's turn-rate disturbance there: [{"t_s", "side", "rad_s"}].
+
+    On the path the law commands the feed-forward, so the plant turns at a_w omega_r + c_w v_r, off by
+    d_omega = (a_w - 1) omega_r + c_w v_r (:mod:`.mismatch_laws`).  Where track j's demand v_r -/+ b omega_r / 2
+    passes zero, omega_r = +/- 2 v_r / b: the path turns hard, counter-clockwise where the left track reverses and
+    clockwise where the right one does.  With the left wheel slow (k_L < k_R: c_w > 0, a_w < 1) the two terms of
+    d_omega add where it turns clockwise and partly cancel where it turns counter-clockwise.
+    """
+    from ..rover5 import track_reversals
+    from .mismatch_laws import mismatch_coefficients
+
+    trajectory = trajectory_of(path, time_scale)
+    c = mismatch_coefficients(k_L, k_R, b_controller, b_plant)
+    out = []
+    for t, side, _ in track_reversals(trajectory, b_controller):
+        v_r, omega_r = reference(trajectory, t)
+        out.append({"t_s": t, "side": side, "rad_s": (c["a_w"] - 1.0) * omega_r + c["c_w"] * v_r})
+    return out
