@@ -802,7 +802,7 @@ def _mismatch_tube(results, scenario, facts):
                                      "rad_s": abs(last["rad_s"]), "other_rad_s": max(other) if other else None}
     # paths whose reversals are another's with the tracks swapped (at the same times)
     revs = f.get("reversals", {})
-    mirrored = next(([p, q] for p in revs for q in revs if p < q and revs[p] and len(revs[p]) == len(revs[q]) and all(
+    mirrored = next(({"of": p, "path": q} for p in revs for q in revs if p < q and revs[p] and len(revs[p]) == len(revs[q]) and all(
         abs(a["t_s"] - b["t_s"]) < 1e-6 and a["side"] != b["side"] for a, b in zip(revs[p], revs[q]))), None)
     sides = {r["after_reversal"]["side"] for r in late if "after_reversal" in r}
     same_side = len(sides) == 1 and all("after_reversal" in r and r["after_reversal"]["other_rad_s"] is not None

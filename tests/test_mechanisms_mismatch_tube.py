@@ -136,4 +136,4 @@ def test_kanayama_leaves_the_tube_after_the_clockwise_reversals(committed):
     text = _section()
     assert ("Kanayama's error peaks after the right track's reversals (at 65.20 s on path II, 1.61 s after the one "
             "at 63.59 s") in text
-    assert "add, to 0.047 rad/s, against 0.029 rad/s where the other track reverses" in text
+    assert "have the same sign and add, to 0.047 rad/s, against 0.029 rad/s where the other track reverses" in text
