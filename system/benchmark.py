@@ -561,6 +561,70 @@ def mechanism_facts(plan_, monitor=MONITOR):
     out.update(_odometry_rms_facts(plan_, gains, settle))
     out.update(_odometry_holds_facts(plan_, gains, settle))
     out.update(_retune_holds_facts(plan_, gains, settle))
+    out.update(_tube_current_facts(plan_, gains, monitor))
+    return out
+
+
+def _tube_current_facts(plan_, gains, monitor):
+    """Scenario mismatch: each run's time into the tube from the error equations that predict its settled error
+    (rover_cosim.mechanisms.mismatch_tube), per path and controller; scenario dynamic: the running and breakaway
+    currents and the peak after a hold at the path's own rate (rover_cosim.mechanisms.currents), with the plant's
+    parameters (the report puts each run's own hold into the same equations)."""
+    from rover_models import dynamics
+
+    from .mechanisms.currents import breakaway_current, loop_peak, peak_at_path_rate, running_current
+    from .mechanisms.mismatch_tube import integral_tube_time, law_tube_time, reversal_disturbances
+
+    out = {}
+    tubes = {}
+    for point in _cases_of(plan_, "mismatch"):
+        controller = point.coords["controller"]
+        if controller not in gains:
+            continue
+        case, law = point.case, MECHANISM_LAWS[controller][0]
+        plant, params = case.parameters["plant"], case.parameters["controller"]
+        k_L, k_R = plant.get("k_L", 1.0), plant.get("k_R", 1.0)
+        if law == "integral":
+            found = integral_tube_time(case.trajectory, case.time_scale, gains[controller]["k_p"],
+                                       gains[controller]["tau"], k_L, k_R, plant["b"], monitor.tube, case.config.step,
+                                       case.stop_time)
+        else:
+            found = law_tube_time(case.trajectory, case.time_scale, law, gains[controller], k_L, k_R, params["b"],
+                                  plant["b"], monitor.tube, case.config.step, case.stop_time)
+        tubes.setdefault(controller, {})[point.coords["path"]] = found
+    if tubes:
+        out["mismatch_tube"] = {"tube_m": monitor.tube, "by_controller": tubes, "reversals": {}}
+        for point in _cases_of(plan_, "mismatch"):
+            path, case = point.coords["path"], point.case
+            if path not in out["mismatch_tube"]["reversals"]:
+                plant, params = case.parameters["plant"], case.parameters["controller"]
+                out["mismatch_tube"]["reversals"][path] = reversal_disturbances(
+                    case.trajectory, case.time_scale, plant.get("k_L", 1.0), plant.get("k_R", 1.0), params["b"],
+                    plant["b"])
+    from .rover5 import track_reversals
+
+    dynamic = [p for p in _cases_of(plan_, "dynamic") if p.case.parameters.get("plant", {}).get("chi", 1.0) == 1.0]
+    if dynamic:
+        plant = dynamic[0].case.parameters["plant"]
+        p = {k: float(plant.get(k, v)) for k, v in dynamics.DEFAULTS.items()}
+        paths, loop = {}, {}
+        for point in dynamic:
+            path, label = point.coords["path"], point.coords["controller"]
+            if path not in paths:
+                reversals = track_reversals(point.case.trajectory, p["b"])
+                paths[path] = {"reversals": len(reversals),
+                               "at_path_rate_A": max((peak_at_path_rate(p, a) for _, _, a in reversals),
+                                                     default=None)}
+            base = label[:-len(RETUNED)] if label.endswith(RETUNED) else label
+            params = point.case.parameters["controller"]
+            if base not in MECHANISM_LAWS or not paths[path]["reversals"] \
+                    or not all(n in params for n in MECHANISM_LAWS[base][1]):
+                continue
+            law, names = MECHANISM_LAWS[base]
+            loop.setdefault(label, {})[path] = loop_peak(point.case.trajectory, point.case.time_scale, law,
+                                                         {n: params[n] for n in names}, p)
+        out["currents"] = {"running_A": running_current(p, p["v_max"]), "breakaway_A": breakaway_current(p),
+                           "c_v": p["c_v"], "plant": p, "paths": paths, "loop": loop}
     return out
 
 

@@ -886,7 +886,67 @@ def _mismatch(results, scenario, facts):
     return {"integral_last": results["rankings"][scenario][-1]["controller"] == "IntegralController",
             "deviation": dev, "agree": dev <= AGREE,
             "paths": [{"path": p, "predicted_m": pred, "measured_m": meas} for p, (pred, meas) in zip(f, pairs)],
-            "laws": _mismatch_laws(results, scenario, facts)}
+            "laws": _mismatch_laws(results, scenario, facts), "tube": _mismatch_tube(results, scenario, facts)}
+
+
+#: A predicted time into the tube "agrees" with the run's within this many seconds (stated in the sentence).
+TUBE_AGREE_S = 0.05
+
+
+def _mismatch_tube(results, scenario, facts):
+    """When each mismatch run last leaves the tube, from the same solutions as its settled error
+    (:mod:`rover_cosim.mechanisms.mismatch_tube`): the runs that leave it after t0 (predicted and measured times,
+    their largest errors over the lap) and the others' largest errors, predicted and measured; ``agree`` when every
+    time is within :data:`TUBE_AGREE_S` and every largest error within :data:`AGREE` (round-off aside)."""
+    f = facts.get("mismatch_tube")
+    if not f:
+        return None
+    late, inside, seconds, pairs = [], [], [], []
+    for controller, paths in f["by_controller"].items():
+        for path, pred in paths.items():
+            m = _metrics_of(results, scenario, controller, path)
+            if m is None:
+                return None
+            row = {"controller": controller, "path": path, "predicted_s": pred["tube_time_s"],
+                   "measured_s": m["tube_time_s"], "predicted_max_m": pred["max_error_m"],
+                   "measured_max_m": m["max_error_m"]}
+            if (pred["tube_time_s"] is None) != (m["tube_time_s"] is None):
+                seconds.append(math.inf)
+            elif pred["tube_time_s"] is not None:
+                seconds.append(abs(pred["tube_time_s"] - m["tube_time_s"]))
+            if not (pred["max_error_m"] < ROUND_OFF_M and m["max_error_m"] < ROUND_OFF_M):
+                pairs.append((pred["max_error_m"], m["max_error_m"]))
+            (late if pred["tube_time_s"] or m["tube_time_s"] else inside).append(row)
+    dev = _agreement(pairs)
+    off = max(seconds, default=0.0)
+    # where a late run's error peaks: after which track's reversal, and the turn-rate disturbance there against the
+    # other track's reversals' (mismatch_tube.reversal_disturbances)
+    for row in late:
+        at = f["by_controller"][row["controller"]][row["path"]]["max_at_s"]
+        reversals = f.get("reversals", {}).get(row["path"], [])
+        before = [r for r in reversals if r["t_s"] <= at]
+        if before:
+            last = before[-1]
+            other = [abs(r["rad_s"]) for r in reversals if r["side"] != last["side"]]
+            row["after_reversal"] = {"side": last["side"], "t_s": last["t_s"], "max_at_s": at,
+                                     "rad_s": abs(last["rad_s"]), "other_rad_s": max(other) if other else None}
+    # paths whose reversals are another's with the tracks swapped (at the same times)
+    revs = f.get("reversals", {})
+    mirrored = next(({"of": p, "path": q} for p in revs for q in revs if p < q and revs[p] and len(revs[p]) == len(revs[q]) and all(
+        abs(a["t_s"] - b["t_s"]) < 1e-6 and a["side"] != b["side"] for a, b in zip(revs[p], revs[q]))), None)
+    sides = {r["after_reversal"]["side"] for r in late if "after_reversal" in r}
+    same_side = len(sides) == 1 and all("after_reversal" in r and r["after_reversal"]["other_rad_s"] is not None
+                                        and r["after_reversal"]["rad_s"] > r["after_reversal"]["other_rad_s"]
+                                        for r in late)
+    # the runs that stay inside all lap: the largest of each controller's errors, predicted beside measured
+    worst = {}
+    for row in inside:
+        if row["controller"] not in worst or row["measured_max_m"] > worst[row["controller"]]["measured_max_m"]:
+            worst[row["controller"]] = row
+    return {"tube_m": f["tube_m"], "late": late, "inside": sorted(worst.values(), key=lambda r: -r["measured_max_m"]),
+            "seconds_off": off, "deviation": dev, "within_s": TUBE_AGREE_S,
+            "after_side": sides.pop() if same_side else None, "mirrored": mirrored,
+            "agree": dev is not None and dev <= AGREE and off <= TUBE_AGREE_S}
 
 
 def _mismatch_laws(results, scenario, facts):
@@ -1143,6 +1203,8 @@ def rover5_findings(results, scenario):
             f["retuned_ratios"].append({"controller": base, "ratio": here / ref})
     f["speedup"] = _motor_speedup(results, f["retuned_ratios"]) if motors and not odometry and chi == 1.0 else None
     f["loop_holds"] = _retune_holds(results, scenario, f["retuned_ratios"]) if f["speedup"] else None
+    f["currents"] = _peak_currents(results, scenario, done) if motors and not odometry and chi == 1.0 and done \
+        else None
     rule = facts.get("rule", {})
     f["odometry_rule"] = rule if retuned and odometry and rule.get("omega_star_with_odometry_rad_s") is not None \
         else None
@@ -1296,6 +1358,68 @@ def _retune_holds(results, scenario, measured):
             "release_most": max(releases, key=lambda r: r["ratio"]) if releases else None,
             "test_window_s": RETUNE_TEST_WINDOW_S, "test_path": RETUNE_TEST_PATH,
             "errors_off": max(errors_off) if errors_off else None}
+
+
+#: A peak current (or a longest hold, in seconds) the loop predicts "agrees" with the run's within this relative
+#: difference (within HOLD_AGREE_S).
+LOOP_CURRENT_AGREE = 0.01
+HOLD_AGREE_S = 0.005
+#: A track held again within this many seconds of its release is "held again at once" (a re-hold, s).
+REHOLD_S = 0.5
+
+
+def _peak_currents(results, scenario, done):
+    """The peak motor currents (:mod:`rover_cosim.mechanisms.currents`): on the paths where no track is held, every
+    run's peak against the running current (C1); where tracks are held, each controller's peak and longest hold
+    against the loop's (``loop_peak``: the law, the tracks and the holds solved together through the lap's first
+    two reversals; the lap's second half mirrors them, so it holds twice as often a lap), the worst path's; ``agree``
+    within :data:`LOOP_CURRENT_AGREE` and :data:`HOLD_AGREE_S`.  None without the facts."""
+    f = (results.get("mechanisms") or {}).get("currents")
+    if not f:
+        return None
+    quiet, held = [], {}
+    for c in done:
+        m = c.get("motors")
+        if m is None:
+            continue
+        if not m["holds"]:
+            quiet.append(m["max_current_A"])
+            continue
+        loop = f.get("loop", {}).get(c["controller"], {}).get(c["path"])
+        if loop is None:
+            continue
+        row = {"controller": c["controller"], "path": c["path"], "predicted_A": loop["peak_A"],
+               "measured_A": m["max_current_A"], "predicted_hold_s": max(loop["holds_s"], default=0.0),
+               "measured_hold_s": m["longest_hold_s"], "predicted_holds": 2 * len(loop["holds_s"]),
+               "measured_holds": m["holds"]}
+        row["off"] = row["measured_A"] / row["predicted_A"] - 1.0
+        # a track freed that comes to rest again soon after (REHOLD_S): when, and for how long
+        pairs = list(zip(loop.get("holds", []), loop.get("holds", [])[1:]))
+        row["rehold"] = next(({"after_s": b["start_s"] - a["start_s"] - a["length_s"], "length_s": b["length_s"]}
+                              for a, b in pairs if a["side"] == b["side"]
+                              and b["start_s"] - a["start_s"] - a["length_s"] < REHOLD_S), None)
+        row["hold_off_s"] = abs(row["measured_hold_s"] - row["predicted_hold_s"])
+        if c["controller"] not in held or row["measured_A"] > held[c["controller"]]["measured_A"]:
+            held[c["controller"]] = row
+    out = {"running_A": f["running_A"], "breakaway_A": f["breakaway_A"], "c_v": f["c_v"]}
+    if quiet:
+        dev = _agreement([(f["running_A"], q) for q in quiet])
+        out["quiet"] = {"paths": sorted({c["path"] for c in done if "motors" in c and not c["motors"]["holds"]}),
+                        "deviation": dev, "highest_A": max(quiet), "agree": dev is not None and dev <= AGREE}
+    if held:
+        rows = sorted(held.values(), key=lambda r: r["measured_A"])
+        rates = [x["at_path_rate_A"] for x in f["paths"].values() if x["at_path_rate_A"] is not None]
+        counts = sorted({r["measured_holds"] for r in rows})
+        out["held"] = {
+            "paths": sorted({c["path"] for c in done if "motors" in c and c["motors"]["holds"]}), "rows": rows,
+            "deviation": max(abs(r["off"]) for r in rows), "hold_off_s": max(r["hold_off_s"] for r in rows),
+            "agree": all(abs(r["off"]) <= LOOP_CURRENT_AGREE and r["hold_off_s"] <= HOLD_AGREE_S for r in rows),
+            "within": LOOP_CURRENT_AGREE, "within_s": HOLD_AGREE_S,
+            "counts_agree": all(r["predicted_holds"] == r["measured_holds"] for r in rows),
+            "usual_holds": min(counts), "more_held": [r for r in rows if r["measured_holds"] != min(counts)],
+            "at_path_rate_A": max(rates) if rates else None,
+            "below_every_run": bool(rates) and max(rates) < min(r["measured_A"] for r in rows)}
+    return out
 
 
 def _holds_of(results, label):
