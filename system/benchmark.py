@@ -546,6 +546,7 @@ def mechanism_facts(plan_, monitor=MONITOR):
                 case.trajectory, case.time_scale, integral["k_p"], integral["tau"], plant.get("k_L", 1.0),
                 plant.get("k_R", 1.0), plant["b"], settle, case.config.step, case.stop_time)
     out.update(_odometry_motors_facts(plan_, gains, settle))
+    out.update(_odometry_voltage_facts(plan_, gains, settle))
     sliding = gains.get("SlidingModeController")
     if sliding is not None and _cases_of(plan_, "noise"):
         out["sliding_mode_hold"] = {"along_track_floor_m": sliding["k_x"] / sliding["lambda_x"],
@@ -801,6 +802,66 @@ def _odometry_motors_facts(plan_, gains, settle):
             entry["holds"][path] = {"phases": HOLD_PHASES, "mean": sum(sum(c) / len(c) for c in counts),
                                     "least": sum(min(c) for c in counts), "most": sum(max(c) for c in counts)}
     return {"odometry_motors": {"paths": paths, "controllers": controllers}}
+
+
+#: The half-width (s) of the window about a path's peak wheel demand over which odometry_voltage's model runs.
+VOLTAGE_WINDOW = 1.5
+#: The span (s) at the lap's start over which odometry_voltage.start_offset and the start's peak are computed.
+START_SPAN = 1.0
+
+
+def _odometry_voltage_facts(plan_, gains, settle):
+    """What :mod:`rover_cosim.mechanisms.odometry_voltage` predicts for the runs of :data:`ODOMETRY_MOTORS`:
+    ``{"odometry_voltage": {label: {path: {"peak_V", "limited", "peak_A", "no_counts_peak_V", "sawtooth_top_V",
+    "start_offset_V", "start_top_V"}}}}``, the open-loop model over :data:`VOLTAGE_WINDOW` s either side of the
+    path's peak wheel demand, from the case's own parameters; {} when the scenario is not planned.  ``gains`` and
+    ``settle`` are :func:`mechanism_facts`'s (unused: the cases carry their gains)."""
+    from rover_models import dynamics
+    from rover_models.trajectories import peak_wheel_demand
+
+    from .mechanisms import odometry_voltage as ov
+    from .mechanisms.held_pose import held_pose_ramp
+    from .rover5 import phase_margin
+
+    out = {}
+    for point in _cases_of(plan_, ODOMETRY_MOTORS):
+        case, path, label = point.case, point.coords["path"], point.coords["controller"]
+        base = next((c for c in MECHANISM_LAWS if Path(case.config.controller).stem == c), None)
+        if base is None:
+            continue
+        law, names = MECHANISM_LAWS[base]
+        params = case.parameters["controller"]
+        plant = case.parameters["plant"]
+        p = {k: plant.get(k, v) for k, v in dynamics.DEFAULTS.items()}
+        sensor = case.parameters.get("sensor", {})
+        T_s, h = sensor["T_s"], case.config.step
+        count_m = sensor["r"] * 2.0 * math.pi / sensor["counts_per_rev"]
+        b = params.get("b", plant["b"])
+        g = {n: params[n] for n in names}
+        integral = {**g, "v_des": params.get("v_des", 0.01)} if law == "integral" else None
+        trajectory = case.trajectory
+        demand = max((trajectory.wheel_demand(trajectory.period * i / 2000, b), trajectory.period * i / 2000)
+                     for i in range(2000))
+        t0 = max(0.0, demand[1] - VOLTAGE_WINDOW)
+        args = (p, law, g, trajectory, case.time_scale, b, T_s, h, count_m)
+        full = ov.voltage_prediction(*args, t0=t0, t1=t0 + 2 * VOLTAGE_WINDOW, integral_params=integral)
+        bare = ov.voltage_prediction(*args, t0=t0, t1=t0 + 2 * VOLTAGE_WINDOW, counts=False, integral_params=integral)
+        v_r, omega_r = trajectory.body_velocity(demand[1])
+        outer = 0 if omega_r < 0 else 1
+        slope = held_pose_ramp(law, g, v_r, omega_r, b)[outer] if law != "integral" else None
+        entry = out.setdefault(label, {})[path] = {
+            **full, "no_counts_peak_V": bare["peak_V"], "demand_m_s": demand[0], "demand_t_s": demand[1],
+            "window_s": 2 * VOLTAGE_WINDOW, "start_offset_V": None, "start_top_V": None, "phase_margin_deg": None,
+            "sawtooth_top_V": ov.sawtooth_top(p, demand[0], slope, T_s, h) if slope is not None else None}
+        if law == "integral":
+            # its commands are integrator states (V4 does not apply): its steering loop's margin with the hold in it
+            entry["phase_margin_deg"] = math.degrees(phase_margin(p, g["omega_n"], g["zeta"], True, T_s / 2.0)[1])
+        else:
+            # the lap's start (V4): the steady model over the first START_SPAN s, plus K_p times the start's excess
+            offset = ov.start_offset(*args[1:], span=START_SPAN)
+            first = ov.voltage_prediction(*args, t0=0.0, t1=START_SPAN)
+            entry.update(start_offset_V=p["K_p"] * offset, start_top_V=first["peak_V"] + p["K_p"] * offset)
+    return {"odometry_voltage": out} if out else {}
 
 
 def _motor_speedup_facts(plan_, gains, settle):

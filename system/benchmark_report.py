@@ -921,6 +921,7 @@ def rover5_findings(results, scenario):
         f["held_pose"] = _held_pose(results, scenario)
     f["odometry_motors"] = _odometry_motors(results, scenario, done) if motors and odometry and done and \
         chi == 1.0 else None
+    f["odometry_voltage"] = _odometry_voltage(results, done) if motors and odometry and done and chi == 1.0 else None
     if chi != 1.0 and done:
         f["slip"] = _slip(facts, paths, done, chi)
     retuned = [c for c in results.get("retuned", {}) if cases_for(results, scenario, c)]
@@ -1297,6 +1298,70 @@ def _odometry_motors(results, scenario, done):
             out["holds"] = {"rows": hrows, "agree": [r for r in hrows if r["within"]], "phases": hrows[0]["phases"],
                             "disagree": [r for r in hrows if not r["within"]], "dynamic_holds": dynamic_holds}
     return out
+
+
+# -- 10b. the voltages and currents with the odometry (rover_cosim.mechanisms.odometry_voltage) -----------------
+
+#: A predicted and a measured peak voltage "agree" within this, V; peak currents within VOLTAGE_CURRENT_AGREE, A;
+#: shares of steps at the battery within VOLTAGE_SHARE_AGREE, absolute.
+VOLTAGE_PEAK_AGREE = 0.05
+VOLTAGE_CURRENT_AGREE = 0.05
+VOLTAGE_SHARE_AGREE = ODOMETRY_VOLTAGE_AGREE
+#: tests/test_mechanisms_dynodo_volts.py checks that a start's steps at the battery all lie within this of the start, s.
+VOLTAGE_START_SPAN = 0.1
+
+
+def _odometry_voltage(results, done):
+    """What the dynamic-odometry paragraph states from :mod:`rover_cosim.mechanisms.odometry_voltage` (via
+    ``results["mechanisms"]["odometry_voltage"]``, :func:`rover_cosim.benchmark._odometry_voltage_facts`): per run,
+    the predicted peak voltage (the steady model's, or the start's when that reaches the battery, clipped at it),
+    share at the battery (path I, constant) and peak current against the measured; None without those facts."""
+    m = (results.get("mechanisms") or {}).get("odometry_voltage")
+    V = results.get("rover5", {}).get("motors", {}).get("V_bat_V")
+    if not m or V is None:
+        return None
+    rows = []
+    for c in done:
+        pred = m.get(c["controller"], {}).get(c["path"])
+        if pred is None or "motors" not in c:
+            continue
+        start = pred["start_top_V"] is not None and pred["start_top_V"] >= V
+        peak = V if start else min(V, pred["peak_V"])
+        got = c["motors"]
+        rows.append({"controller": c["controller"], "path": c["path"], "predicted_V": peak, "steady_V": pred["peak_V"],
+                     "no_counts_V": pred["no_counts_peak_V"], "start": start, "start_top_V": pred["start_top_V"],
+                     "start_offset_V": pred["start_offset_V"], "measured_V": got["max_voltage_V"],
+                     "predicted_share": pred["limited"], "measured_share": got["voltage_limited_fraction"] or 0.0,
+                     "predicted_A": pred["peak_A"], "measured_A": got["max_current_A"],
+                     "peak_agrees": abs(peak - got["max_voltage_V"]) <= VOLTAGE_PEAK_AGREE,
+                     "current_agrees": abs(pred["peak_A"] - got["max_current_A"]) <= VOLTAGE_CURRENT_AGREE})
+    if not rows:
+        return None
+    first = [r for r in rows if r["path"] == results["paths"][0]]
+    for r in first:
+        # within the tolerance, and at the battery on some step or none as measured (the start counts)
+        reaches = r["predicted_share"] > 0 or r["start"]
+        r["share_agrees"] = abs(r["predicted_share"] - r["measured_share"]) <= VOLTAGE_SHARE_AGREE and \
+            reaches == (r["measured_share"] > 0)
+    starts = [r for r in first if r["start"] and r["steady_V"] < V * (1 - 1e-9)]
+    reversing = {p for p, x in ((results.get("mechanisms") or {}).get("odometry_motors") or {}).get("paths", {}).items()
+                 if x.get("reversals")}
+    margins = [{"controller": c, "path": p, "phase_margin_deg": x["phase_margin_deg"]} for c, by in m.items()
+               for p, x in by.items() if p == results["paths"][0] and x.get("phase_margin_deg") is not None]
+    window = next(iter(next(iter(m.values())).values()))["window_s"]
+    return {"battery_V": V, "path": results["paths"][0], "rows": rows, "within_V": VOLTAGE_PEAK_AGREE,
+            "window_s": window, "start_span_s": VOLTAGE_START_SPAN,
+            "within_A": VOLTAGE_CURRENT_AGREE, "within_share": VOLTAGE_SHARE_AGREE,
+            "peaks_agree": [r for r in rows if r["peak_agrees"]], "peaks_disagree": [r for r in rows if not r["peak_agrees"]],
+            "starts": starts, "shares_agree": [r for r in first if r["share_agrees"]],
+            "shares_disagree": [r for r in first if not r["share_agrees"]],
+            "currents_agree": [r for r in rows if r["current_agrees"]],
+            "currents_disagree": [r for r in rows if not r["current_agrees"] and r["path"] not in reversing],
+            "currents_reversing": [r for r in rows if not r["current_agrees"] and r["path"] in reversing],
+            "reversing_paths": sorted(reversing), "margins": margins,
+            "unexplained": [{"controller": c} for c in results["controllers"]
+                            if c in {r["controller"] for r in rows if not r["peak_agrees"]} |
+                            {r["controller"] for r in first if not r["share_agrees"]}]}
 
 
 def _slip(facts, paths, done, chi):

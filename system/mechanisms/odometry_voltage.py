@@ -211,3 +211,19 @@ def voltage_prediction(p, law, gains, path, time_scale, b, T_s, h, count_m, t0=0
                                      p["v_max"], integral_params)
     out = voltage_run(p, need, commands, h)
     return {k: out[k] for k in ("peak_V", "limited", "peak_A")}
+
+
+def start_offset(law, gains, path, time_scale, b, T_s, h, count_m, span=1.0, integral_params=None, v_max=dynamics.V_TOP):
+    """The wheel command's mean excess (m/s) over the path's at the lap's start, the larger of the two wheels' (V4).
+
+    In steady state the robot runs ahead of the pose the odometry reports by (M1)'s lag L, so that the law's mean
+    error is zero and its mean command the path's.  A run starts the robot on the path, with the seen pose L short
+    of where it will settle: until the robot has gained L (at the law's along-track rate, Kanayama's K_x), each wheel
+    command is the law's along-track gain times L higher, and K_p puts that on the voltage on top of the sawtooth:
+    the start's top is the steady peak plus K_p times this excess.  Computed from :func:`law_commands` over the
+    first ``span`` s with the robot on the path, as the mean of the commands less the path's track speeds.
+    """
+    trajectory = trajectory_of(path, time_scale)
+    _, need, commands = law_commands(law, gains, trajectory, b, T_s, h, count_m, 0.0, span, True, v_max,
+                                     integral_params)
+    return float(max(np.mean(commands - need, axis=0)))
