@@ -852,6 +852,7 @@ def _odometry_voltage_facts(plan_, gains, settle):
         entry = out.setdefault(label, {})[path] = {
             **full, "no_counts_peak_V": bare["peak_V"], "demand_m_s": demand[0], "demand_t_s": demand[1],
             "window_s": 2 * VOLTAGE_WINDOW, "start_offset_V": None, "start_top_V": None, "phase_margin_deg": None,
+            "start_peak_V": None, "start_peak_A": None, "start_limited_steps": None,
             "sawtooth_top_V": ov.sawtooth_top(p, demand[0], slope, T_s, h) if slope is not None else None}
         if law == "integral":
             # its commands are integrator states (V4 does not apply): its steering loop's margin with the hold in it
@@ -861,6 +862,8 @@ def _odometry_voltage_facts(plan_, gains, settle):
             offset = ov.start_offset(*args[1:], span=START_SPAN)
             first = ov.voltage_prediction(*args, t0=0.0, t1=START_SPAN)
             entry.update(start_offset_V=p["K_p"] * offset, start_top_V=first["peak_V"] + p["K_p"] * offset)
+            run = ov.start_run(*args, span=START_SPAN)
+            entry.update(start_peak_V=run["peak_V"], start_peak_A=run["peak_A"], start_limited_steps=run["limited_steps"])
     return {"odometry_voltage": out} if out else {}
 
 

@@ -1328,13 +1328,16 @@ def _odometry_voltage(results, done):
         start = pred["start_top_V"] is not None and pred["start_top_V"] >= V
         peak = V if start else min(V, pred["peak_V"])
         got = c["motors"]
+        # the larger of the steady model's peak current and the start's (eq. V4), where the start is modelled
+        current = max(pred["peak_A"], pred.get("start_peak_A") or 0.0)
         rows.append({"controller": c["controller"], "path": c["path"], "predicted_V": peak, "steady_V": pred["peak_V"],
                      "no_counts_V": pred["no_counts_peak_V"], "start": start, "start_top_V": pred["start_top_V"],
                      "start_offset_V": pred["start_offset_V"], "measured_V": got["max_voltage_V"],
                      "predicted_share": pred["limited"], "measured_share": got["voltage_limited_fraction"] or 0.0,
-                     "predicted_A": pred["peak_A"], "measured_A": got["max_current_A"],
+                     "predicted_A": current, "steady_A": pred["peak_A"], "start_A": pred.get("start_peak_A"),
+                     "measured_A": got["max_current_A"],
                      "peak_agrees": abs(peak - got["max_voltage_V"]) <= VOLTAGE_PEAK_AGREE,
-                     "current_agrees": abs(pred["peak_A"] - got["max_current_A"]) <= VOLTAGE_CURRENT_AGREE})
+                     "current_agrees": abs(current - got["max_current_A"]) <= VOLTAGE_CURRENT_AGREE})
     if not rows:
         return None
     first = [r for r in rows if r["path"] == results["paths"][0]]

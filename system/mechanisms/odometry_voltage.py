@@ -49,6 +49,16 @@ them.  Left out: the robot's own error (about 1 mm; it changes the gains' operat
 and the controller's reaction to the tracks' response.  ``counts=False`` removes the counts (q = 0: the
 held pose alone), ``T_s = h`` the hold (the counts alone).
 
+The lap's start (V4)
+--------------------
+In steady state the robot runs ahead of the pose its odometry reports by (M1)'s lag L, so the law's mean
+error is zero and its mean command the path's.  A run starts the robot on the path: until it has gained L,
+each wheel command is the law's along-track gain G times what is left of L higher (Kanayama's K_x = 10 1/s
+times 1.36 mm on path I: 13.6 mm/s, 0.35 V through K_p), on top of the sawtooth and the counts' steps, so the
+start's top is the steady peak plus K_p G L (:func:`start_offset`).  :func:`start_run` follows it through the
+plant's equations: the robot gains L at its tracks' own mean speed less the path's, a closed loop along the
+track only; it gives the start's peak voltage, steps at the battery and peak current.
+
 The peak current (V3)
 ---------------------
 With L/R = 0.35 ms the current is the voltage's over R less the back-EMF: i = (u - k_m N w)/R; the track
@@ -227,3 +237,46 @@ def start_offset(law, gains, path, time_scale, b, T_s, h, count_m, span=1.0, int
     _, need, commands = law_commands(law, gains, trajectory, b, T_s, h, count_m, 0.0, span, True, v_max,
                                      integral_params)
     return float(max(np.mean(commands - need, axis=0)))
+
+
+def along_track_gain(law, gains, v_r, omega_r):
+    """dv/de_x (1/s): the law's along-track gain at zero error (Kanayama's K_x, the PID's Kp_x, the sliding mode's
+    lambda_x + k_x/phi_x inside its layer), by a central difference of its continuous form."""
+    eps = 1e-7
+    plus = law_command(law, gains, eps, 0.0, 0.0, 0.0, 0.0, v_r, omega_r)[0]
+    minus = law_command(law, gains, -eps, 0.0, 0.0, 0.0, 0.0, v_r, omega_r)[0]
+    return (plus - minus) / (2 * eps)
+
+
+def start_run(p, law, gains, path, time_scale, b, T_s, h, count_m, span=1.0):
+    """The lap's start, eq. (V4): {"peak_V", "limited_steps", "peak_A", "excess_m_s", "gain"}.
+
+    Each wheel's command is the path's speed, plus the law's deviation from its moving mean (the sawtooth and the
+    counts' steps, :func:`law_commands`), plus the start's excess: the along-track gain G (:func:`along_track_gain`)
+    times what the robot has still to gain of the lead L_j = E_j / G where it settles, E_j the mean excess of the
+    commands over the path's over ``span`` (:func:`start_offset`'s, per wheel).  The robot gains it at its tracks'
+    own mean speed less the path's, ell' = r (w_L + w_R)/2 - (n_L + n_R)/2, through RoverPlantDynamic's equations
+    (``dynamics.DriveModel``): a one-dimensional closed loop along the track, the rest open loop.
+    """
+    trajectory = trajectory_of(path, time_scale)
+    t, need, commands = law_commands(law, gains, trajectory, b, T_s, h, count_m, 0.0, span, True, p["v_max"])
+    v_r, omega_r = trajectory.body_velocity(0.0)
+    gain = along_track_gain(law, gains, v_r, omega_r)
+    excess = np.mean(commands - need, axis=0)
+    lead = excess / gain
+    window = max(1, int(round(MEAN_WINDOW / h)))
+    deviation = commands - _moving_mean(commands, window)
+    model = dynamics.DriveModel(p)
+    model.start(0.0, 0.0, 0.0, float(need[0, 0]), float(need[0, 1]))
+    gained, peak_u, peak_i, limited = 0.0, 0.0, 0.0, 0
+    r, v_max, limit = p["r"], p["v_max"], p["V_bat"] * (1.0 - 1e-9)
+    for k in range(len(t)):
+        c = [max(-v_max, min(v_max, float(need[k, j] + deviation[k, j] + gain * (lead[j] - gained)))) for j in (0, 1)]
+        model.step(c, h)
+        x = model.x
+        gained += h * (0.5 * r * (x[dynamics.W_] + x[dynamics.W_ + 1]) - 0.5 * float(need[k, 0] + need[k, 1]))
+        u = max(abs(model.voltage(j, c[j])) for j in (0, 1))
+        peak_u, limited = max(peak_u, u), limited + (u >= limit)
+        peak_i = max(peak_i, abs(x[dynamics.I_]), abs(x[dynamics.I_ + 1]))
+    return {"peak_V": peak_u, "limited_steps": limited, "peak_A": peak_i, "excess_m_s": float(max(excess)),
+            "gain": gain}
