@@ -105,6 +105,12 @@ def test_after_the_start_the_peak_is_the_sawtooth_plus_the_counts_steps(fmu_dir)
     fine = _volts(_run(fmu_dir, "KanayamaController", fine=True))[after]
     assert fine.max() == pytest.approx(bare["peak_V"], abs=0.015), (fine.max(), bare)
     assert u[after].max() - fine.max() > 0.03, "the counts' steps add to the peak"
+    # the start's peak current (start_run: the robot gaining L at its tracks' own speed) is the run's (seen 1.145 A
+    # against 1.156 A), and the start's steps at the battery as many within 5 (seen 10 against 8)
+    first = ov.start_run(P, "kanayama", g, "I", s, WHEEL_BASE, T_S, H, COUNT, span=SETTLED)
+    i = np.maximum(np.abs(run["i_L"]), np.abs(run["i_R"]))[1:]
+    assert i.max() == pytest.approx(first["peak_A"], abs=benchmark_report.VOLTAGE_CURRENT_AGREE), (i.max(), first)
+    assert abs(first["limited_steps"] - at.size) <= 5, (first, at.size)
 
 
 def test_the_integral_controllers_tracks_swing_where_kanayamas_hold_their_speed(fmu_dir):
@@ -154,8 +160,32 @@ def test_the_committed_sentences_state_the_models_numbers(committed):
     assert rows[("IntegralController (retuned)", "I")]["peak_agrees"]
     assert not rows[("IntegralController", "I")]["share_agrees"], "the model does not explain the integral's share"
     assert [x["controller"] for x in f["unexplained"]] == ["IntegralController"]
+    for r in f["rows"]:
+        assert r["predicted_A"] == max(r["steady_A"], r["start_A"] or 0.0), r
+        assert r["current_agrees"] == (abs(r["predicted_A"] - r["measured_A"]) <= benchmark_report.VOLTAGE_CURRENT_AGREE)
+    # the retuned Kanayama's 1.44 A on path II is its start's
+    assert rows[("KanayamaController (retuned)", "II")]["current_agrees"]
+    assert rows[("KanayamaController (retuned)", "II")]["start_A"] > rows[("KanayamaController (retuned)", "II")]["steady_A"]
     text = _section((COMMITTED / benchmark.REPORT_NAME).read_text(), "dynamic-odometry")
     assert "The counts' steps lift the sawtooth's top (eq. V2 of `rover_cosim.mechanisms.odometry_voltage`)" in text
     assert f"{rows[('KanayamaController', 'I')]['steady_V']:.2f} V (Kanayama; " in text
     assert "is the lap's start (eq. V4)" in text
     assert "it does not explain Integral's peak and share" in text
+    agree = len(f["currents_agree"])
+    assert f"within {benchmark_report.VOLTAGE_CURRENT_AGREE:.2f} A in {agree} of {len(f['rows'])}" in text
+
+
+def test_the_sentences_follow_the_numbers(committed):
+    """A measured peak moved off the prediction is listed as not explained; the start's sentence goes with the start."""
+    import copy
+
+    results = copy.deepcopy(committed)
+    for c in benchmark.cases_for(results, "dynamic-odometry", "KanayamaController", "II"):
+        c["motors"]["max_voltage_V"] = 7.2
+    for by in results["mechanisms"]["odometry_voltage"].values():
+        for x in by.values():
+            if x["start_top_V"] is not None:
+                x["start_top_V"] = 7.0
+    text = _section(benchmark.render_markdown(results), "dynamic-odometry")
+    assert "Kanayama on path II, 7.10 V against 7.20 V" in text and "in 21 of the 24 runs" in text
+    assert "is the lap's start (eq. V4)" not in text
