@@ -187,5 +187,6 @@ def test_the_sentences_follow_the_numbers(committed):
             if x["start_top_V"] is not None:
                 x["start_top_V"] = 7.0
     text = _section(benchmark.render_markdown(results), "dynamic-odometry")
-    assert "Kanayama on path II, 7.10 V against 7.20 V" in text and "in 21 of the 24 runs" in text
+    assert "Kanayama on path II, 7.10 V against 7.20 V" in text and "Kanayama on path I, 7.10 V against 7.20 V" in text
+    assert "in 19 of the 24 runs" in text, "Kanayama on path II, and without the start Kanayama and PID on path I"
     assert "is the lap's start (eq. V4)" not in text
