@@ -14,7 +14,6 @@ The runs are short (path I's first 3 s; path II's first 10 s, which hold the lef
 """
 import functools
 import math
-from pathlib import Path
 
 import numpy as np
 import pytest
@@ -24,7 +23,7 @@ from rover_cosim.mechanisms import odometry_voltage as ov
 from rover_cosim.scenario import RunConfig, apply_scenario, prepare, run_case
 from rover_models import dynamics, odometry
 from rover_models.kinematics import V_MAX, WHEEL_BASE
-from rover_models.trajectories import Trajectory, auto_time_scale
+from rover_models.trajectories import auto_time_scale
 
 from mechanism_support import COMMITTED, GAINS, committed   # noqa: F401 (fixtures)
 
