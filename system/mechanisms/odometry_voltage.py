@@ -63,12 +63,11 @@ The peak current (V3)
 ---------------------
 With L/R = 0.35 ms the current is the voltage's over R less the back-EMF: i = (u - k_m N w)/R; the track
 does not follow the 10 ms steps, so at the voltage's peak i = i_c + (u_peak - u_ss)/R, i_c = tau_c /
-(eta N k_m) = 1.0 A the current that balances friction: 1.15 A for a peak at the battery on path I.  Where
-a held track breaks away (paths II and III) w is 0 and the whole voltage is across R; :func:`voltage_run`
-gives both.
+(eta N k_m) = 1.0 A the current that balances friction: 1.15 A for a peak at the battery on path I.
+:func:`voltage_run` gives it about the top speed, :func:`start_run` at the lap's start (where the retuned
+laws' peaks come); where a held track breaks away (paths II and III) w is 0 and the whole voltage is across
+R, which neither runs.
 """
-import math
-
 import numpy as np
 
 from rover_models import control_law, dynamics
