@@ -27,6 +27,7 @@ module                     mechanism                                            
 :mod:`.bias_start`         the bias as a step at the first step: effort, tube times       bias
 :mod:`.mismatch`           a wheel the integral controller does not know is slow          mismatch
 :mod:`.mismatch_laws`      the other laws on the mismatched plant                         mismatch
+:mod:`.mismatch_tube`      when each mismatched run last leaves the 1 cm tube             mismatch
 :mod:`.tight`              a wheel limit below the path's need                            tight
 :mod:`.tight_laws`         the laws that clip each wheel: where the turn goes             tight
 :mod:`.tight_paths`        the limit on a stretch only: the lost distance, the catch-up   tight
@@ -37,8 +38,10 @@ module                     mechanism                                            
 :mod:`.odometry_rms`       the odometry's lead and counts: the RMS errors and ratios      odometry
 :mod:`.motors`             the tracks' holds as a disturbance: what retuning does         dynamic
 :mod:`.retune_holds`       the holds freed by the loop: retuned errors, holds a lap       dynamic
+:mod:`.currents`           the motor current: running, at breakaway, each law's peak      dynamic
 :mod:`.odometry_motors`    the odometry on the motors: lag, voltage, holds                dynamic-odometry
 :mod:`.odometry_holds`     one reversal closed loop with the odometry: holds a lap        dynamic-odometry
+:mod:`.odometry_voltage`   the voltage's peak: the sawtooth's top, the counts, the start  dynamic-odometry
 =========================  =============================================================  ================
 
 :mod:`.laws` holds what they share: the path's reference and the laws'
