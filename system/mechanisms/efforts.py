@@ -87,12 +87,11 @@ import math
 
 import numpy as np
 
-from .laws import law_command, reference, trajectory_of
-from .noise import heading_noise
+from .laws import reference, trajectory_of
 from .noise_laws import linear_loop, stationary_covariance
 from .offset_start import offset_errors
 from .steering import steering_matrix
-from .tight_laws import _pushes_out, _reinitialised, wheel_clip_motion
+from .tight_laws import _reinitialised, clipped_loop, rk4_step
 
 #: Gauss-Hermite nodes for the slow part's expectation in (N2).
 _NODES = 24
@@ -135,24 +134,7 @@ def clipped_start_effort(path, time_scale, law, gains, b, v_max, offset_y, offse
         state[4] = -(e_theta + math.atan(gains["k_y"] * e_y)) / gains["lambda_theta"]
     clipped_for = [0.0, 0.0]
 
-    def command(t, s):
-        x_d, y_d, xd, yd, xdd, ydd = trajectory.evaluate(t)
-        v2 = xd * xd + yd * yd
-        v_r, omega_r, theta_r = math.sqrt(v2), (xd * ydd - yd * xdd) / v2, math.atan2(yd, xd)
-        dx, dy = x_d - s[0], y_d - s[1]
-        c, sn = math.cos(s[2]), math.sin(s[2])
-        errors = (c * dx + sn * dy, -sn * dx + c * dy, (theta_r - s[2] + math.pi) % (2.0 * math.pi) - math.pi)
-        v, omega, d_1, d_2 = law_command(law, gains, *errors, s[3], s[4], v_r, omega_r)
-        return errors, v - 0.5 * b * omega, v + 0.5 * b * omega, d_1, d_2
-
-    def rhs(t, s):
-        _, u_L, u_R, d_1, d_2 = command(t, s)
-        if law == "pid":
-            g = 0.5 * b * gains["Ki_y"]
-            d_1 = 0.0 if _pushes_out(gains["Ki_x"] * d_1, gains["Ki_x"] * d_1, u_L, u_R, v_max) else d_1
-            d_2 = 0.0 if _pushes_out(-g * d_2, g * d_2, u_L, u_R, v_max) else d_2
-        v_a, omega_a = wheel_clip_motion(u_L, u_R, b, v_max)
-        return np.array([v_a * math.cos(s[2]), v_a * math.sin(s[2]), omega_a, d_1, d_2])
+    command, rhs = clipped_loop(trajectory, law, gains, b, v_max)
 
     steps = int(round(window / h))
     effort, last, saturated = 0.0, None, 0
@@ -167,11 +149,7 @@ def clipped_start_effort(path, time_scale, law, gains, b, v_max, offset_y, offse
         last = (c_L, c_R)
         if k == steps:
             break
-        k1 = rhs(t, state)
-        k2 = rhs(t + 0.5 * h, state + 0.5 * h * k1)
-        k3 = rhs(t + 0.5 * h, state + 0.5 * h * k2)
-        k4 = rhs(t + h, state + h * k3)
-        state = state + h / 6.0 * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
+        state = rk4_step(rhs, t, state, h)
         if law == "sliding_mode":
             state = _reinitialised(state, clipped_for, at_limit, h, gains, command(t + h, state)[0])
     rest = path_effort(trajectory, time_scale, b, window, stop) if stop > window else 0.0

@@ -64,6 +64,60 @@ def _errors(x, y, theta, xd, yd, theta_r):
     return c * dx + s * dy, -s * dx + c * dy, e_theta
 
 
+def clipped_loop(trajectory, law, gains, b, v_max):
+    """A clipping law's continuous loop with the wheels clipped at +/- v_max (module docstring), as two closures.
+
+    Parameters
+    ----------
+    trajectory : object
+        The path at its time scale (:func:`rover_cosim.mechanisms.laws.trajectory_of`).
+    law : str
+        ``"kanayama"``, ``"pid"`` or ``"sliding_mode"`` (:data:`rover_cosim.mechanisms.laws.LAWS`).
+    gains : dict
+        The law's gains (:func:`rover_cosim.mechanisms.laws.law_command`).
+    b, v_max : float
+        Wheel base, m; wheel limit, m/s.
+
+    Returns
+    -------
+    command : callable
+        ``command(t, s)`` -> ``((e_x, e_y, e_theta, v_r, omega_r), u_L, u_R, d_1, d_2)``: the errors and the path's
+        speed and turn rate, the unclipped wheel commands and the integrators' rates, at state
+        s = (x, y, theta, integrator 1, integrator 2).
+    rhs : callable
+        ``rhs(t, s)`` -> ds/dt, with the plant's clip (:func:`wheel_clip_motion`) and the PID's conditional
+        integration in it.
+    """
+    def command(t, s):
+        x_d, y_d, xd, yd, xdd, ydd = trajectory.evaluate(t)
+        v2 = xd * xd + yd * yd
+        v_r, omega_r, theta_r = math.sqrt(v2), (xd * ydd - yd * xdd) / v2, math.atan2(yd, xd)
+        e_x, e_y, e_theta = _errors(s[0], s[1], s[2], x_d, y_d, theta_r)
+        v, omega, d_1, d_2 = law_command(law, gains, e_x, e_y, e_theta, s[3], s[4], v_r, omega_r)
+        return (e_x, e_y, e_theta, v_r, omega_r), v - 0.5 * b * omega, v + 0.5 * b * omega, d_1, d_2
+
+    def rhs(t, s):
+        _, u_L, u_R, d_1, d_2 = command(t, s)
+        if law == "pid":
+            # conditional integration: xi_x acts on both wheels (+Ki_x), xi_y on v_L with -, v_R with +
+            g = 0.5 * b * gains["Ki_y"]
+            d_1 = 0.0 if _pushes_out(gains["Ki_x"] * d_1, gains["Ki_x"] * d_1, u_L, u_R, v_max) else d_1
+            d_2 = 0.0 if _pushes_out(-g * d_2, g * d_2, u_L, u_R, v_max) else d_2
+        v_a, omega_a = wheel_clip_motion(u_L, u_R, b, v_max)
+        return np.array([v_a * math.cos(s[2]), v_a * math.sin(s[2]), omega_a, d_1, d_2])
+
+    return command, rhs
+
+
+def rk4_step(rhs, t, state, dt):
+    """One classical Runge-Kutta step of ``rhs`` over ``dt`` from ``state`` at ``t``."""
+    k1 = np.asarray(rhs(t, state))
+    k2 = np.asarray(rhs(t + 0.5 * dt, state + 0.5 * dt * k1))
+    k3 = np.asarray(rhs(t + 0.5 * dt, state + 0.5 * dt * k2))
+    k4 = np.asarray(rhs(t + dt, state + dt * k3))
+    return state + dt / 6.0 * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
+
+
 def clipped_lap(path, time_scale, law, gains, b, v_max, settle_time, dt=0.002, stop_time=None):
     """One lap of a clipping law's continuous command with the wheels clipped (module docstring).
 
@@ -111,23 +165,7 @@ def clipped_lap(path, time_scale, law, gains, b, v_max, settle_time, dt=0.002, s
     state = np.array([x, y, theta, 0.0, 0.0])
     clipped_for = [0.0, 0.0]
 
-    def command(t, s):
-        x_d, y_d, xd, yd, xdd, ydd = trajectory.evaluate(t)
-        v2 = xd * xd + yd * yd
-        v_r, omega_r, theta_r = math.sqrt(v2), (xd * ydd - yd * xdd) / v2, math.atan2(yd, xd)
-        e_x, e_y, e_theta = _errors(s[0], s[1], s[2], x_d, y_d, theta_r)
-        v, omega, d_1, d_2 = law_command(law, gains, e_x, e_y, e_theta, s[3], s[4], v_r, omega_r)
-        return (e_x, e_y, e_theta, v_r, omega_r), v - 0.5 * b * omega, v + 0.5 * b * omega, d_1, d_2
-
-    def rhs(t, s):
-        _, u_L, u_R, d_1, d_2 = command(t, s)
-        if law == "pid":
-            # conditional integration: xi_x acts on both wheels (+Ki_x), xi_y on v_L with -, v_R with +
-            g = 0.5 * b * gains["Ki_y"]
-            d_1 = 0.0 if _pushes_out(gains["Ki_x"] * d_1, gains["Ki_x"] * d_1, u_L, u_R, v_max) else d_1
-            d_2 = 0.0 if _pushes_out(-g * d_2, g * d_2, u_L, u_R, v_max) else d_2
-        v_a, omega_a = wheel_clip_motion(u_L, u_R, b, v_max)
-        return np.array([v_a * math.cos(s[2]), v_a * math.sin(s[2]), omega_a, d_1, d_2])
+    command, rhs = clipped_loop(trajectory, law, gains, b, v_max)
 
     first = int(math.ceil(settle_time / dt - 1e-9))
     theta0 = path_heading = theta
@@ -160,11 +198,7 @@ def clipped_lap(path, time_scale, law, gains, b, v_max, settle_time, dt=0.002, s
             count += 1
         if k == steps:
             break
-        k1 = rhs(t, state)
-        k2 = rhs(t + 0.5 * dt, state + 0.5 * dt * k1)
-        k3 = rhs(t + 0.5 * dt, state + 0.5 * dt * k2)
-        k4 = rhs(t + dt, state + dt * k3)
-        state = state + dt / 6.0 * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
+        state = rk4_step(rhs, t, state, dt)
         if law == "sliding_mode":
             state = _reinitialised(state, clipped_for, at_limit, dt, gains, command(t + dt, state)[0])
     return {"turned_fraction": float(state[2] - theta0) / path_turned if path_turned else None,

@@ -65,8 +65,8 @@ import numpy as np
 from rover_models import control_law
 
 from ..reference import closed_loop_rhs
-from .laws import law_command, trajectory_of
-from .tight_laws import _errors, _pushes_out, _reinitialised, wheel_clip_motion
+from .laws import trajectory_of
+from .tight_laws import _errors, _reinitialised, clipped_loop, rk4_step
 
 
 def over_limit_stretches(path, time_scale, b, v_max, samples=20000):
@@ -157,22 +157,7 @@ def clipped_trace(path, time_scale, law, gains, b, v_max, dt=0.005, stop_time=No
         state = np.array([x, y, theta, 0.0, 0.0])
         clipped_for = [0.0, 0.0]
 
-        def command(t, s):
-            x_d, y_d, xd, yd, xdd, ydd = trajectory.evaluate(t)
-            v2 = xd * xd + yd * yd
-            v_r, omega_r, theta_r = math.sqrt(v2), (xd * ydd - yd * xdd) / v2, math.atan2(yd, xd)
-            e = _errors(s[0], s[1], s[2], x_d, y_d, theta_r)
-            v, omega, d_1, d_2 = law_command(law, gains, *e, s[3], s[4], v_r, omega_r)
-            return e, v - 0.5 * b * omega, v + 0.5 * b * omega, d_1, d_2
-
-        def rhs(t, s):
-            _, u_L, u_R, d_1, d_2 = command(t, s)
-            if law == "pid":
-                g = 0.5 * b * gains["Ki_y"]
-                d_1 = 0.0 if _pushes_out(gains["Ki_x"] * d_1, gains["Ki_x"] * d_1, u_L, u_R, v_max) else d_1
-                d_2 = 0.0 if _pushes_out(-g * d_2, g * d_2, u_L, u_R, v_max) else d_2
-            v_a, omega_a = wheel_clip_motion(u_L, u_R, b, v_max)
-            return np.array([v_a * math.cos(s[2]), v_a * math.sin(s[2]), omega_a, d_1, d_2])
+        command, rhs = clipped_loop(trajectory, law, gains, b, v_max)
 
         def wheels(t, s):
             _, u_L, u_R, _, _ = command(t, s)
@@ -188,12 +173,8 @@ def clipped_trace(path, time_scale, law, gains, b, v_max, dt=0.005, stop_time=No
                   max(abs(c_L), abs(c_R)) >= v_max * (1.0 - 1e-12))
         if k == steps:
             break
-        k1 = np.asarray(rhs(t, state))
-        k2 = np.asarray(rhs(t + 0.5 * dt, state + 0.5 * dt * k1))
-        k3 = np.asarray(rhs(t + 0.5 * dt, state + 0.5 * dt * k2))
-        k4 = np.asarray(rhs(t + dt, state + dt * k3))
         at_limit = bool(out[k, 7])
-        state = state + dt / 6.0 * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
+        state = rk4_step(rhs, t, state, dt)
         if law == "integral":
             state[3:] = np.clip(state[3:], -v_max, v_max)
         elif law == "sliding_mode":
