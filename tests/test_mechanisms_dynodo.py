@@ -15,7 +15,6 @@ the cause; and the committed report's sentences against the committed numbers.
   track reverses; exact, one hold a reversal, as on the true pose.
 """
 import copy
-import functools
 import math
 from pathlib import Path
 
@@ -25,12 +24,11 @@ import pytest
 from rover_cosim import benchmark, benchmark_report, rover5
 from rover_cosim.mechanisms import odometry_motors as om
 from rover_cosim.mechanisms.held_pose import held_pose_ramp
-from rover_cosim.scenario import RunConfig, apply_scenario, prepare, run_case
 from rover_models import dynamics, odometry
 from rover_models.kinematics import V_MAX, WHEEL_BASE
 from rover_models.trajectories import Trajectory, auto_time_scale
 
-from mechanism_support import COMMITTED, committed   # noqa: F401 (fixtures)
+from mechanism_support import COMMITTED, committed, retuned, rover5_run   # noqa: F401 (fixtures)
 
 REPO = Path(__file__).resolve().parents[1]
 P = dynamics.DEFAULTS
@@ -42,34 +40,10 @@ ONLY_HOLD = {"counts_per_rev": EXACT["counts_per_rev"]}
 ONLY_COUNTS = {"T_s": H}
 
 
-@functools.lru_cache(maxsize=1)
-def _retuned_gains():
-    """rover5.retuned_gains()'s parameters by controller (a root search: computed once)."""
-    return {k: dict(v["parameters"]) for k, v in rover5.retuned_gains()["controllers"].items()}
-
-
-def _retuned(label):
-    """(the controller, the parameters its retuned variant sets; {} for the published gains)."""
-    base = label.replace(benchmark.RETUNED, "")
-    return base, ({} if base == label else dict(_retuned_gains()[base]))
-
-
 def _run(fmu_dir, label, scenario="dynamic-odometry", path="II", sensor=None, stop_time=10.0):
     """One run of ``label`` (a controller, or its retuned variant) in ``scenario``, ``stop_time`` s, every step
     recorded: (columns by name, as arrays)."""
-    base, params = _retuned(label)
-    fmus = {n: fmu_dir / f"{n}.fmu" for n in ("RoverPlant", "RoverPlantDynamic", "PoseSensor", "OdometrySensor", base)}
-    config = apply_scenario(scenario, RunConfig(path=path, plant=fmus["RoverPlant"], controller=fmus[base],
-                                                  sensor_fmu=fmus["PoseSensor"], stop_time=stop_time, step=H,
-                                                  output_interval=H,
-                                                  sets={f"controller.{k}": v for k, v in params.items()}), fmus=fmus)
-    if sensor:
-        config.sensor.update(sensor)
-    result, _, meta = run_case(prepare(config))
-    assert result.status == "complete", (label, scenario, sensor, result.reason)
-    assert all(meta["parameters"]["sensor"][k] == v for k, v in (sensor or {}).items()), "the sensor ran as set"
-    assert all(meta["parameters"]["controller"][k] == v for k, v in params.items()), "the retuned gains ran"
-    return {c: result.data[:, i] for i, c in enumerate(result.columns)}
+    return rover5_run(fmu_dir, label, scenario, path, stop_time, H, sensor)
 
 
 def _max_error(r):
@@ -169,7 +143,7 @@ def test_the_share_at_the_battery_is_the_held_pose_band_through_k_p(fmu_dir, lab
     """Path I, 10 s: the share of steps with a motor voltage at 7.2 V is 1 - sqrt(H_V/A_V) within a point (the
     sliding mode: predicted 6.10 %, seen 6.35 %; PID (retuned): 58.96 % against 59.7 % over the lap); with the
     odometry sampled every step (no held pose) none is, and the sliding mode's highest voltage is below 7.2 V."""
-    base, params = _retuned(label)
+    base, params = retuned(label)
     law = benchmark.MECHANISM_LAWS[base][0]
     gains = {**rover5.PUBLISHED[base], **params}
     v_r, omega_r = _trajectory("I").body_velocity(0.0)
@@ -222,7 +196,7 @@ def test_the_sawtooth_alone_holds_the_tracks_as_runs_with_only_the_held_pose(fmu
     with only the held pose (counts 100 times finer), within HOLDS_MODEL_FACTOR either way (seen: PID (retuned)
     29.2 against 17, Kanayama (retuned) 17.7 against 14, PID 5.0 against 4, Kanayama 5.3 against 6): the
     controller's reaction to the hold, which the model leaves out, takes some of them away or adds some."""
-    base, params = _retuned(label)
+    base, params = retuned(label)
     law = benchmark.MECHANISM_LAWS[base][0]
     gains = {**rover5.PUBLISHED[base], **params}
     trajectory = _trajectory("II")

@@ -13,10 +13,10 @@ import pytest
 
 from rover_cosim import benchmark, benchmark_report, rover5
 from rover_cosim.mechanisms import odometry_holds as oh
-from rover_cosim.scenario import RunConfig, apply_scenario, prepare, run_case
+from rover_cosim.scenario import prepare, run_case
 from rover_models import dynamics, odometry
 
-from mechanism_support import COMMITTED, committed   # noqa: F401 (fixtures)
+from mechanism_support import COMMITTED, committed, rover5_config   # noqa: F401 (fixtures)
 
 H = 0.001
 #: The first reversal of path II (the left track, 5.33 s) is over, its last hold ended, by this time (s).
@@ -25,13 +25,7 @@ FIRST_REVERSAL_DONE = 6.0
 
 def _case(fmu_dir, label, path="II", stop_time=FIRST_REVERSAL_DONE):
     """The prepared case of ``label`` (a controller or its retuned variant) in dynamic-odometry."""
-    base = label.replace(benchmark.RETUNED, "")
-    params = {} if base == label else dict(rover5.retuned_gains()["controllers"][base]["parameters"])
-    fmus = {n: fmu_dir / f"{n}.fmu" for n in ("RoverPlant", "RoverPlantDynamic", "PoseSensor", "OdometrySensor", base)}
-    config = apply_scenario("dynamic-odometry", RunConfig(
-        path=path, plant=fmus["RoverPlant"], controller=fmus[base], sensor_fmu=fmus["PoseSensor"],
-        stop_time=stop_time, step=H, output_interval=H, sets={f"controller.{k}": v for k, v in params.items()}),
-        fmus=fmus)
+    base, _, config = rover5_config(fmu_dir, label, "dynamic-odometry", path, stop_time, H)
     return base, prepare(config)
 
 

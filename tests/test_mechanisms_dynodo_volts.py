@@ -20,12 +20,12 @@ import pytest
 
 from rover_cosim import benchmark, benchmark_report, rover5
 from rover_cosim.mechanisms import odometry_voltage as ov
-from rover_cosim.scenario import RunConfig, apply_scenario, prepare, run_case
+from rover_cosim.scenario import prepare, run_case
 from rover_models import dynamics, odometry
 from rover_models.kinematics import V_MAX, WHEEL_BASE
 from rover_models.trajectories import auto_time_scale
 
-from mechanism_support import COMMITTED, GAINS, committed   # noqa: F401 (fixtures)
+from mechanism_support import COMMITTED, GAINS, committed, rover5_config   # noqa: F401 (fixtures)
 
 P = dynamics.DEFAULTS
 T_S, H = odometry.SAMPLE_PERIOD, 0.001
@@ -43,13 +43,7 @@ def _scale(path):
 @functools.lru_cache(maxsize=None)
 def _run(fmu_dir, label, path="I", stop_time=3.0, fine=False):
     """One dynamic-odometry run of ``label``, every step recorded: (columns by name, as arrays)."""
-    base = label.replace(benchmark.RETUNED, "")
-    params = {} if base == label else dict(rover5.retuned_gains()["controllers"][base]["parameters"])
-    fmus = {n: fmu_dir / f"{n}.fmu" for n in ("RoverPlant", "RoverPlantDynamic", "PoseSensor", "OdometrySensor", base)}
-    config = apply_scenario("dynamic-odometry", RunConfig(
-        path=path, plant=fmus["RoverPlant"], controller=fmus[base], sensor_fmu=fmus["PoseSensor"],
-        stop_time=stop_time, step=H, output_interval=H, sets={f"controller.{k}": v for k, v in params.items()}),
-        fmus=fmus)
+    _, _, config = rover5_config(fmu_dir, label, "dynamic-odometry", path, stop_time, H)
     if fine:
         config.sensor.update(FINE)
     result, _, meta = run_case(prepare(config))

@@ -10,7 +10,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from rover_cosim import benchmark, benchmark_report as br
+from rover_cosim import benchmark_report as br
 from rover_cosim.mechanisms import noise_laws as nl
 from rover_cosim.monitors import BenchmarkMonitor
 from rover_cosim.scenario import RunConfig, apply_scenario, prepare, run_case
@@ -18,21 +18,15 @@ from rover_models import kanayama, pid
 from rover_models.kinematics import V_MAX, WHEEL_BASE
 from rover_models.trajectories import Trajectory, auto_time_scale
 
-from mechanism_support import COMMITTED, LAWS, committed, fmus   # noqa: F401 (fixtures)
+from mechanism_support import metrics_of, section, LAWS, committed, fmus   # noqa: F401 (fixtures)
 
 REPO = Path(__file__).resolve().parents[1]
 SIGMA_XY, SIGMA_THETA, H, SETTLE = 0.002, 0.01, 0.001, 20.0
 SCALE_I = auto_time_scale("I", WHEEL_BASE, V_MAX)
 
 
-def _metrics(results, scenario, controller, path):
-    (case,) = benchmark.cases_for(results, scenario, controller, path)
-    return case["metrics"]
-
-
 def _section(scenario="noise"):
-    text = (COMMITTED / benchmark.REPORT_NAME).read_text()
-    return text.split(f"\n## {scenario}\n", 1)[1].split("\n## ", 1)[0]
+    return section(scenario)
 
 
 def _noise_run(fmus, controller, path="I", seed=1, sets=None, output_interval=None):
@@ -142,7 +136,7 @@ def test_with_the_limit_out_of_reach_every_error_is_the_linear_loops(fmus, commi
         assert np.array(result["v_L_cmd"])[late].std() == pytest.approx(jitter, rel=br.AGREE), controller
         linear = committed["mechanisms"]["noise_laws"][controller]["I"]["noise_rms_m"]
         assert m["settled_rms_error_m"] == pytest.approx(linear, rel=br.AGREE), controller   # seen 0.3 - 1.3 %
-        limited = _metrics(committed, "noise", controller, "I")["settled_rms_error_m"]
+        limited = metrics_of(committed, "noise", controller, "I")["settled_rms_error_m"]
         if controller == "SlidingModeController":
             assert limited == pytest.approx(m["settled_rms_error_m"], rel=0.03)             # seen 1.5 %
         else:
@@ -154,7 +148,7 @@ def test_over_seeds_the_mean_square_is_the_prediction(fmus, committed, controlle
     """Seeds 1 to NOISE_SEEDS on path I: the settled RMS over the seeds (root of the mean square) is the mean-field
     prediction within AGREE, every seed's within NOISE_AGREE, the shares of the steps at the limit within SHARE_AGREE."""
     predicted = committed["mechanisms"]["noise_laws"][controller]["I"]
-    runs = [_metrics(committed, "noise", controller, "I")]
+    runs = [metrics_of(committed, "noise", controller, "I")]
     runs += [_noise_run(fmus, controller, seed=seed)[1] for seed in range(2, br.NOISE_SEEDS + 1)]
     rms = [m["settled_rms_error_m"] for m in runs]
     assert math.sqrt(np.mean(np.square(rms))) == pytest.approx(predicted["rms_m"], rel=br.AGREE), rms
@@ -200,7 +194,7 @@ def test_the_pids_conditional_integration_is_what_costs_it_on_path_I(committed):
     clipped at v_max) the settled error is the linearised loop's within 5 %: the clip alone costs it nothing, its
     anti-windup's rectification costs the rest."""
     settled = _pid_loop_under_noise()[round(SETTLE / H):]
-    m = _metrics(committed, "noise", "PIDController", "I")
+    m = metrics_of(committed, "noise", "PIDController", "I")
     assert math.sqrt(np.mean(settled ** 2)) == pytest.approx(m["settled_rms_error_m"], rel=1e-9), "the FMU run"
     free = _pid_loop_under_noise(conditional=False)[round(SETTLE / H):]
     linear = committed["mechanisms"]["noise_laws"]["PIDController"]["I"]["noise_rms_m"]
@@ -243,11 +237,11 @@ def test_the_committed_noise_laws_paragraph_states_the_predictions(committed):
     for controller, short in (("KanayamaController", "Kanayama"), ("PIDController", "PID"),
                               ("SlidingModeController", "Sliding mode")):
         predicted = " / ".join(f"{facts[controller][p]['rms_m']:.2e}" for p in committed["paths"])
-        measured = " / ".join(f"{_metrics(committed, 'noise', controller, p)['settled_rms_error_m']:.2e}"
+        measured = " / ".join(f"{metrics_of(committed, 'noise', controller, p)['settled_rms_error_m']:.2e}"
                               for p in committed["paths"])
         assert f"{short} {predicted} m against {measured} m measured" in text, controller
         for p in committed["paths"]:
-            m = _metrics(committed, "noise", controller, p)
+            m = metrics_of(committed, "noise", controller, p)
             assert m["settled_rms_error_m"] == pytest.approx(facts[controller][p]["rms_m"], rel=br.NOISE_AGREE), p
             assert abs(m["saturated_fraction"] - facts[controller][p]["saturated_fraction"]) < br.SHARE_AGREE, p
         assert facts[controller]["I"]["near_limit_fraction"] == 1.0
@@ -259,7 +253,7 @@ def test_the_committed_noise_laws_paragraph_states_the_predictions(committed):
 
 
 def test_the_committed_tube_at_the_end_is_a_near_tie(committed):
-    ii, iii = (_metrics(committed, "noise", "IntegralController", p) for p in ("II", "III"))
+    ii, iii = (metrics_of(committed, "noise", "IntegralController", p) for p in ("II", "III"))
     assert ii["tube_time_s"] is not None and ii["final_error_m"] < 0.01 < iii["final_error_m"] < 0.011
     assert iii["tube_time_s"] is None
     assert (f"{ii['final_error_m']:.4f} m on path II, in the tube since {ii['tube_time_s']:.2f} s" in _section())

@@ -12,13 +12,13 @@ import math
 import numpy as np
 import pytest
 
-from rover_cosim import benchmark, benchmark_report as br
+from rover_cosim import benchmark_report as br
 from rover_cosim.mechanisms import noise_paths as npth
 from rover_models import control_law, kanayama, kinematics, pid, sensor, sliding_mode as sm
 from rover_models.kinematics import V_MAX, WHEEL_BASE
 from rover_models.trajectories import Trajectory, auto_time_scale, reference_start
 
-from mechanism_support import COMMITTED, committed   # noqa: F401 (fixtures)
+from mechanism_support import metrics_of, section, committed   # noqa: F401 (fixtures)
 
 SIGMAS = {"x": 0.002, "y": 0.002, "theta": 0.01}
 H, SETTLE = 0.001, 20.0
@@ -27,14 +27,8 @@ OWN_NOISE = {c: (c, 1.0) for c in SIGMAS}
 SM_GAINS = (sm.LAMBDA_X, sm.K_X, sm.PHI_X, sm.K_Y, sm.LAMBDA_THETA, sm.K_THETA, sm.PHI_THETA)
 
 
-def _metrics(results, scenario, controller, path):
-    (case,) = benchmark.cases_for(results, scenario, controller, path)
-    return case["metrics"]
-
-
 def _section(scenario="noise"):
-    text = (COMMITTED / benchmark.REPORT_NAME).read_text()
-    return text.split(f"\n## {scenario}\n", 1)[1].split("\n## ", 1)[0]
+    return section(scenario)
 
 
 def _lap(controller, path, seed=1, noise=OWN_NOISE, v_max=V_MAX, integrals=True):
@@ -110,10 +104,10 @@ def test_a_lap_of_path_III_with_path_IIs_noise_reflected_is_path_IIs_lap(committ
     negated, ends the lap with the committed path-II run's final error and settled RMS error (to 1e-9): the two
     paths differ in the noise's realisation alone."""
     lap = _lap("IntegralController", "III", noise=REFLECTED)
-    m = _metrics(committed, "noise", "IntegralController", "II")
+    m = metrics_of(committed, "noise", "IntegralController", "II")
     assert lap[1][-1] == pytest.approx(m["final_error_m"], rel=1e-9)
     assert _settled_rms(lap) == pytest.approx(m["settled_rms_error_m"], rel=1e-9)
-    assert m["tube_time_s"] is not None and _metrics(committed, "noise", "IntegralController", "III")[
+    assert m["tube_time_s"] is not None and metrics_of(committed, "noise", "IntegralController", "III")[
         "tube_time_s"] is None, "the committed runs: path II ends in the tube, path III does not"
 
 
@@ -127,7 +121,7 @@ def test_over_seeds_each_reflected_path_ends_on_both_sides_of_the_tube(committed
             lap = _lap("IntegralController", path, seed=seed)
             runs[path, seed] = (lap[1][-1], _settled_rms(lap))
     for path in ("II", "III"):
-        m = _metrics(committed, "noise", "IntegralController", path)
+        m = metrics_of(committed, "noise", "IntegralController", path)
         assert runs[path, 1] == pytest.approx((m["final_error_m"], m["settled_rms_error_m"]), rel=1e-9), path
         finals = [runs[path, s][0] for s in (1,) + br.REFLECTION_SEEDS]
         assert min(finals) < 0.01 < max(finals), (path, finals)
@@ -147,7 +141,7 @@ def test_without_the_surfaces_integrals_the_clip_leaves_the_predicted_mean_error
     AGREE and no larger than the law's own with its integrals: the integrals are what keep the clip from costing it."""
     facts = committed["mechanisms"]["noise_paths"]["sliding_without_integrals"]
     assert facts["path"] == "I"
-    own = _metrics(committed, "noise", "SlidingModeController", "I")["settled_rms_error_m"]
+    own = metrics_of(committed, "noise", "SlidingModeController", "I")["settled_rms_error_m"]
     assert _settled_rms(_lap("SlidingModeController", "I")) == pytest.approx(own, rel=1e-9), "the FMU run"
     free = _lap("SlidingModeController", "I", integrals=False)
     rms = _settled_rms(free)
@@ -175,7 +169,7 @@ def test_over_seeds_path_Is_error_over_path_IIs_is_the_predicted_ratio(committed
         rms = {}
         for path in ("I", "II"):
             runs = [_settled_rms(_lap(controller, path, seed=s)) for s in range(1, br.NOISE_SEEDS + 1)]
-            m = _metrics(committed, "noise", controller, path)
+            m = metrics_of(committed, "noise", controller, path)
             assert runs[0] == pytest.approx(m["settled_rms_error_m"], rel=1e-9), (controller, path, "the FMU run")
             rms[path] = math.sqrt(np.mean(np.square(runs)))
         predicted = facts[controller]["I"]["rms_m"] / facts[controller]["II"]["rms_m"]
@@ -195,7 +189,7 @@ def test_over_seeds_path_Is_error_over_path_IIs_is_the_predicted_ratio(committed
 
 def test_the_committed_noise_paragraph_states_the_reflection_and_the_integral_free_sliding_mode(committed):
     text = _section()
-    ii, iii = (_metrics(committed, "noise", "IntegralController", p) for p in ("II", "III"))
+    ii, iii = (metrics_of(committed, "noise", "IntegralController", p) for p in ("II", "III"))
     assert "path III is path II reflected in the line y = x" in text
     assert "a lap of path III that sees path II's noise reflected" in text
     assert f"differ by {100 * (ii['settled_rms_error_m'] / iii['settled_rms_error_m'] - 1):.2g} %" in text

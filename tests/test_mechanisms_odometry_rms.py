@@ -11,21 +11,18 @@ rover_cosim.mechanisms.odometry_rms against runs of the built FMUs and against t
 One full lap of path I (the integral controller, whose fractions move its error most) and three 10 s runs with
 fine counts run by default; the other laps are in tests/conftest.py's SLOW.
 """
-import functools
 import math
-from pathlib import Path
 
 import numpy as np
 import pytest
 
-from rover_cosim import benchmark, benchmark_report, rover5
+from rover_cosim import benchmark, benchmark_report
 from rover_cosim.mechanisms import odometry_rms as orms
-from rover_cosim.scenario import RunConfig, apply_scenario, prepare, run_case
 from rover_models import dynamics, odometry
 from rover_models.kinematics import V_MAX, WHEEL_BASE
 from rover_models.trajectories import Trajectory, auto_time_scale
 
-from mechanism_support import COMMITTED, committed   # noqa: F401 (fixtures)
+from mechanism_support import COMMITTED, committed, rover5_run   # noqa: F401 (fixtures)
 
 T_S, H = odometry.SAMPLE_PERIOD, 0.001
 COUNT = dynamics.SPROCKET_RADIUS * odometry.count_angle()
@@ -39,29 +36,10 @@ def _scale(path="I"):
     return auto_time_scale(path, WHEEL_BASE, V_MAX)
 
 
-@functools.lru_cache(maxsize=1)
-def _retuned_gains():
-    """rover5.retuned_gains()'s parameters by controller (a root search: computed once)."""
-    return {k: dict(v["parameters"]) for k, v in rover5.retuned_gains()["controllers"].items()}
-
-
 def _run(fmu_dir, label, scenario, stop_time, sensor=None):
     """One run of ``label`` (a controller or its retuned variant) on path I in ``scenario``, as the benchmark runs
     it but for ``stop_time`` s and the sensor's ``sensor`` parameters; every step recorded: columns as arrays."""
-    base = label.replace(benchmark.RETUNED, "")
-    params = {} if base == label else dict(_retuned_gains()[base])
-    fmus = {n: fmu_dir / f"{n}.fmu" for n in ("RoverPlant", "RoverPlantDynamic", "PoseSensor", "OdometrySensor", base)}
-    config = apply_scenario(scenario, RunConfig(path="I", plant=fmus["RoverPlant"], controller=fmus[base],
-                                                  sensor_fmu=fmus["PoseSensor"], stop_time=stop_time, step=H,
-                                                  output_interval=H,
-                                                  sets={f"controller.{k}": v for k, v in params.items()}), fmus=fmus)
-    if sensor:
-        config.sensor.update(sensor)
-    result, _, meta = run_case(prepare(config))
-    assert result.status == "complete", (label, scenario, sensor, result.reason)
-    assert all(meta["parameters"]["sensor"][k] == v for k, v in (sensor or {}).items()), "the sensor ran as set"
-    assert all(meta["parameters"]["controller"][k] == v for k, v in params.items()), "the retuned gains ran"
-    return {c: result.data[:, i] for i, c in enumerate(result.columns)}
+    return rover5_run(fmu_dir, label, scenario, "I", stop_time, H, sensor)
 
 
 def _rms(r, start):
