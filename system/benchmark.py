@@ -977,7 +977,7 @@ def _odometry_holds_facts(plan_, gains, settle):
     scenario.  ``gains`` and ``settle`` are :func:`mechanism_facts`'s (unused: the cases carry their gains)."""
     from rover_models import dynamics
 
-    from .mechanisms.odometry_holds import lap_holds
+    from .mechanisms.odometry_holds import lap_holds, start_holds
     from .rover5 import track_reversals
 
     out = {}
@@ -992,7 +992,20 @@ def _odometry_holds_facts(plan_, gains, settle):
         out.setdefault(label, {})[point.coords["path"]] = lap_holds(
             p, case.trajectory, reversals, MECHANISM_LAWS[base][0], case.parameters["controller"], sensor["T_s"],
             case.config.step, sensor["counts_per_rev"], sensor["r"], sensor["b"], phases=HOLD_GRID)
+        loop = (p, case.trajectory, reversals, MECHANISM_LAWS[base][0], case.parameters["controller"], sensor["T_s"],
+                case.config.step, sensor["counts_per_rev"], sensor["r"], sensor["b"],
+                tuple(plant[k] for k in ("x0", "y0", "theta0", "v_L0", "v_R0")))
+        per, every = start_holds(*loop)
+        _, corrected = start_holds(*loop, true_pose_at=[t - HOLD_DRIFT_LEAD for t, _, _ in reversals])
+        out[label][point.coords["path"]]["from_start"] = {
+            "holds": len(every), "per_reversal": [len(x) for x in per], "drift_removed": len(corrected),
+            "drift_removed_lead_s": HOLD_DRIFT_LEAD}
     return {"odometry_holds": out} if out else {}
+
+
+#: The odometry's pose is set to the true pose this long (s) before each crossing in the from-start loop's variant
+#: without the drift (rover_cosim.mechanisms.odometry_holds.start_holds, true_pose_at): the window model's lead.
+HOLD_DRIFT_LEAD = 2.0
 
 
 #: The half-width (s) of the window about a path's peak wheel demand over which odometry_voltage's model runs.

@@ -1825,6 +1825,9 @@ HOLDS_LOOP_SDS = 2.0
 #: tests/test_mechanisms_dynodo_holds.py: with only the held pose (counts EXACT_COUNTS times finer) the loop's holds at
 #: path II's first reversal are the run's within this relative difference (PID (retuned), Kanayama (retuned)).
 HOLDS_HELD_POSE_WITHIN = 0.2
+#: The same loop run from the lap's start (rover_cosim.mechanisms.odometry_holds.start_holds) "gives" a lap's holds when
+#: its count is the measured within this many holds.
+HOLDS_START_WITHIN = 1
 
 
 def _odometry_holds(results, scenario, paths):
@@ -1845,14 +1848,29 @@ def _odometry_holds(results, scenario, paths):
         rows.append({"controller": label, "path": path, "mean": f["mean"], "sd": f["sd"], "least": f["least"],
                      "most": f["most"], "phases": f["phases"], "measured": got,
                      "within": abs(got - f["mean"]) <= HOLDS_LOOP_SDS * f["sd"]})
+        start = f.get("from_start")
+        if start:
+            rows[-1].update(from_start=start["holds"], drift_removed=start["drift_removed"],
+                            drift_lead_s=start["drift_removed_lead_s"],
+                            start_within=abs(got - start["holds"]) <= HOLDS_START_WITHIN)
     if not rows:
         return None
     disagree = [r for r in rows if not r["within"]]
+    started = [r for r in rows if "from_start" in r]
+    start = None
+    if started:
+        exact = [r for r in started if r["from_start"] == r["measured"]]
+        start = {"rows": started, "exact": exact, "off": [r for r in started if r not in exact and r["start_within"]],
+                 "disagree": [r for r in started if not r["start_within"]], "within": HOLDS_START_WITHIN,
+                 "drift_lead_s": started[0]["drift_lead_s"],
+                 "drift": [dict(r, factor=r["from_start"] / r["drift_removed"]) for r in disagree
+                           if "from_start" in r and r["start_within"] and r["drift_removed"]]}
     return {"rows": rows, "agree": [r for r in rows if r["within"]], "disagree": disagree,
             "disagree_several": len(disagree) > 1, "sds": HOLDS_LOOP_SDS, "grid": rows[0]["phases"] ** 2, "paths": paths,
             "lead_s": facts[rows[0]["controller"]][rows[0]["path"]]["lead_s"], "held_pose_within": HOLDS_HELD_POSE_WITHIN,
             "held_pose_tested": [k for k in ("PIDController (retuned)", "KanayamaController (retuned)")
-                                 if k in results["controllers"]]}
+                                 if k in results["controllers"]],
+            "start": start}
 
 
 # -- 10b. the voltages and currents with the odometry (rover_cosim.mechanisms.odometry_voltage) -----------------

@@ -244,3 +244,61 @@ def lap_holds(p, trajectory, reversals, law, params, T_s, h, counts_per_rev, odo
     var = sum(sum((x - m) ** 2 for x in c) / len(c) for c, m in zip(per, means))
     return {"mean": sum(means), "sd": math.sqrt(var), "least": sum(min(c) for c in per),
             "most": sum(max(c) for c in per), "per_reversal": per, "phases": phases, "lead_s": lead, "tail_s": tail}
+
+
+def start_holds(p, trajectory, reversals, law, params, T_s, h, counts_per_rev, odometry_r, odometry_b, start,
+                t_end=None, tail=TAIL, before=BEFORE, true_pose_at=(), parts=(0, 1, 2)):
+    """The holds of the lap's loop from t = 0, as the run starts it: one run, no counts' fractions to guess.
+
+    The loop of :func:`window_holds` (the plant's equations, the odometry's counts and sample-and-hold, the law's
+    own step, Gauss-Seidel), but started where the run starts: the plant at ``start = (x0, y0, theta0, v_L0,
+    v_R0)`` (the case's plant parameters), each track in steady state at its speed, each sprocket at angle 0 (so
+    the counts' fractions are 0 at t = 0, as the plant FMU's phi_L, phi_R), the odometry's pose the true start
+    pose, sampled at the multiples of T_s from t = 0 (OdometrySensor), the law's states at their start.  From
+    there the counts' phases and the odometry's dead-reckoning drift are the run's own, accumulated since the
+    lap's start, not a window's guess.
+
+    Returns
+    -------
+    list of list of (float, int, str)
+        Per reversal of ``reversals`` ((t, side, rate)), the holds of its side from ``before`` s before its crossing
+        to ``tail`` s after it; the loop runs to ``t_end`` (default: ``tail`` s after the last crossing); and every
+        hold of the run, both tracks.  ``true_pose_at``: times (s) at whose first sample the odometry's pose is set
+        to the true pose (its dead-reckoning drift removed, the counts' phases kept); ``parts``: which of (x, y,
+        theta) are set (default all).
+    """
+    x0, y0, th0, v_L0, v_R0 = start
+    if t_end is None:
+        t_end = max(t for t, _, _ in reversals) + tail
+    model = dynamics.DriveModel(p)
+    model.start(x0, y0, th0, v_L0, v_R0)
+    begin, step = law_stepper(law, params)
+    begin(v_L0, v_R0)
+    pose_seen = (x0, y0, th0)
+    counts = [odometry.count(model.x[dynamics.P_ + j], counts_per_rev) for j in (0, 1)]
+    sample = 0
+    resets = sorted(true_pose_at)
+    holds, current = [], [None, None]
+    for k in range(round(t_end / h)):
+        t = k * h
+        index = odometry.sample_index(t, T_s)
+        if index > sample:
+            sample = index
+            now = [odometry.count(model.x[dynamics.P_ + j], counts_per_rev) for j in (0, 1)]
+            pose_seen = odometry.dead_reckon(pose_seen, now[0] - counts[0], now[1] - counts[1], odometry_r,
+                                             odometry_b, counts_per_rev)
+            counts = now
+            if resets and t >= resets[0]:
+                resets.pop(0)
+                pose_seen = tuple(model.pose[i] if i in parts else pose_seen[i] for i in range(3))
+        model.step(step(pose_seen, trajectory.evaluate(t), h), h)
+        for j, name in enumerate("LR"):
+            if model.x[dynamics.W_ + j] == 0.0:
+                if current[j] is None:
+                    current[j] = len(holds)
+                    holds.append([t + h, 0, name])
+                holds[current[j]][1] += 1
+            else:
+                current[j] = None
+    return [[tuple(x) for x in holds if x[2] == side and t - before <= x[0] <= t + tail]
+            for t, side, _ in reversals], [tuple(x) for x in holds]
