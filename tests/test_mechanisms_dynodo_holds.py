@@ -162,3 +162,68 @@ def test_the_holds_sentence_follows_the_numbers(committed):
     para = text.split("Closed, the loop of each reversal", 1)[1].split("\n", 1)[0]
     assert "(Sliding mode, measured 40" in para.split("it does not")[0].rsplit("; for", 1)[1], para
     assert "does not explain them" in para, "two now disagree"
+
+
+# -- the loop from the lap's start (start_holds) ---------------------------------------------------------------
+
+
+def _start(case, base, t_end=None, **kw):
+    plant, sensor = case.parameters["plant"], case.parameters["sensor"]
+    p = {k: plant.get(k, v) for k, v in dynamics.DEFAULTS.items()}
+    reversals = rover5.track_reversals(case.trajectory, plant["b"])
+    return oh.start_holds(p, case.trajectory, reversals, benchmark.MECHANISM_LAWS[base][0],
+                          case.parameters["controller"], sensor["T_s"], case.config.step, sensor["counts_per_rev"],
+                          sensor["r"], sensor["b"], tuple(plant[k] for k in ("x0", "y0", "theta0", "v_L0", "v_R0")),
+                          t_end=t_end, **kw)
+
+
+def test_from_the_lap_start_the_loop_makes_the_runs_holds(fmu_dir):
+    """Kanayama (retuned), path II's first reversal (the left track, 5.33 s), the first 6 s through the FMUs: the loop
+    run from the lap's start holds the left track as often as the run (seen 14 and 14), where the window started on
+    the reference 2 s before the crossing gives fewer at every one of the 3 x 3 counts' fractions (seen 1 to 10); with
+    the odometry's pose set to the true pose 2 s before the crossing (its drift since the start removed) the same loop
+    from the start gives fewer again (seen 5): the drift accumulated since the start makes the run's count."""
+    base, case = _case(fmu_dir, "KanayamaController (retuned)")
+    seen = _run_holds(case)
+    _, every = _start(case, base, t_end=FIRST_REVERSAL_DONE)
+    left = [x for x in every if x[2] == "L"]
+    assert len(left) == len(seen), (seen, left)
+    assert [t for t, _, _ in left] == pytest.approx([t for t, _ in seen], abs=1.5 * H), (seen, left)
+    window = [len(_window(case, base, (i / 3, j / 3))) for i in range(3) for j in range(3)]
+    assert max(window) < len(seen), (window, len(seen))
+    t_cross = rover5.track_reversals(case.trajectory, case.parameters["plant"]["b"])[0][0]
+    _, corrected = _start(case, base, t_end=FIRST_REVERSAL_DONE, true_pose_at=[t_cross - benchmark.HOLD_DRIFT_LEAD])
+    assert 2 * len([x for x in corrected if x[2] == "L"]) <= len(seen), (corrected, len(seen))
+
+
+def test_the_committed_from_start_facts_are_the_models(committed, fmu_dir):
+    """The committed from-start count of Kanayama (retuned) on path II (the lap's loop from its start to the last
+    reversal's end) is what start_holds computes now, with and without the drift."""
+    base, case = _case(fmu_dir, "KanayamaController (retuned)")
+    facts = committed["mechanisms"]["odometry_holds"]["KanayamaController (retuned)"]["II"]["from_start"]
+    per, every = _start(case, base)
+    assert (len(every), [len(x) for x in per]) == (facts["holds"], facts["per_reversal"])
+    reversals = rover5.track_reversals(case.trajectory, case.parameters["plant"]["b"])
+    _, corrected = _start(case, base, true_pose_at=[t - facts["drift_removed_lead_s"] for t, _, _ in reversals])
+    assert len(corrected) == facts["drift_removed"]
+
+
+def test_the_committed_from_start_sentence_says_what_the_loop_gives(committed):
+    """Every controller's from-start count is the measured within HOLDS_START_WITHIN (seen: 6 exactly, the integral
+    controller's two within one), Kanayama (retuned)'s 47 among them, and the report says so; its count with the drift
+    removed is at most half of it and within the window model's 2 sd."""
+    f = benchmark_report.rover5_findings(committed, "dynamic-odometry")["odometry_motors"]["holds_loop"]
+    st = f["start"]
+    assert len(st["rows"]) == len(committed["controllers"])
+    assert not st["disagree"], st["disagree"]
+    assert len(st["exact"]) >= 6, [(r["controller"], r["from_start"], r["measured"]) for r in st["rows"]]
+    kr = next(r for r in st["rows"] if r["controller"] == "KanayamaController (retuned)")
+    assert kr["from_start"] == kr["measured"], kr
+    assert [d["controller"] for d in st["drift"]] == ["KanayamaController (retuned)"], st["drift"]
+    assert 2 * kr["drift_removed"] <= kr["from_start"], kr
+    assert abs(kr["drift_removed"] - kr["mean"]) <= benchmark_report.HOLDS_LOOP_SDS * kr["sd"], kr
+    text = _section((COMMITTED / benchmark.REPORT_NAME).read_text(), "dynamic-odometry")
+    said = text.split("Run from the lap's start as the runs are", 1)[1].split("\n", 1)[0]
+    for r in st["rows"]:
+        assert f"{r['from_start']} ({benchmark.short_name(r['controller'])}, measured {r['measured']})" in said, r
+    assert f"{kr['drift_removed']} for {benchmark.short_name(kr['controller'])} (against {kr['from_start']}" in said

@@ -81,9 +81,20 @@ What it finds (tests/test_mechanisms_dynodo_holds.py)
   its standard deviation (the reversals taken as independent).  Where a
   run's count lies far above the mean at every reversal (Kanayama (retuned):
   about 12 a reversal in the run, 6 in the model, whatever the lead, 0.5 to
-  2 s), the window, started on the reference, misses what sets the counts'
-  phase in a run that has dead-reckoned since the lap's start: that is not
-  explained.
+  2 s), the window, started on the reference, misses what the run has
+  accumulated since the lap's start.
+* Run from the lap's start as the run is (:func:`start_holds`: the plant at
+  the case's start, the sprockets at angle 0, the odometry dead-reckoning from
+  there: one run, nothing to guess), the loop makes the runs' lap counts,
+  exactly for 6 of the 8 controllers on path II and within one hold for the
+  other two (the integral controller's), Kanayama (retuned)'s 47 among them
+  (the window: 23 +- 8).  Its odometry's drift since the start is what the
+  window lacks: set the odometry's pose to the true pose 2 s before each
+  crossing (``true_pose_at``; the counts' phases kept) and the same loop
+  gives 23, the window's.  A reversal's count is sensitive to that state: a
+  third of a count's fraction at the lap's start moves Kanayama (retuned)'s
+  lap between 42 and 50 (9 fractions, mean 46), and its second reversal
+  between 8 and 17.
 """
 import math
 
