@@ -547,6 +547,7 @@ def mechanism_facts(plan_, monitor=MONITOR):
                 plant.get("k_R", 1.0), plant["b"], settle, case.config.step, case.stop_time)
     out.update(_odometry_motors_facts(plan_, gains, settle))
     out.update(_odometry_voltage_facts(plan_, gains, settle))
+    out.update(_odometry_count_noise_facts(plan_, gains, settle))
     sliding = gains.get("SlidingModeController")
     if sliding is not None and _cases_of(plan_, "noise"):
         out["sliding_mode_hold"] = {"along_track_floor_m": sliding["k_x"] / sliding["lambda_x"],
@@ -1055,6 +1056,37 @@ def _odometry_voltage_facts(plan_, gains, settle):
             run = ov.start_run(*args, span=START_SPAN)
             entry.update(start_peak_V=run["peak_V"], start_peak_A=run["peak_A"], start_limited_steps=run["limited_steps"])
     return {"odometry_voltage": out} if out else {}
+
+
+def _odometry_count_noise_facts(plan_, gains, settle):
+    """The integral controller's closed steering loop against the counts' steps (eqs. V5, V6 of
+    :mod:`rover_cosim.mechanisms.odometry_voltage`) for the runs of :data:`ODOMETRY_MOTORS`:
+    ``{"odometry_count_noise": {label: {path: {"sigma_D_m_s", "sigma_u_V", "resonance_rad_s", "limited", "peak_V"}}}}``
+    from the case's own parameters; {} when the scenario is not planned.  ``gains`` and ``settle`` are
+    :func:`mechanism_facts`'s (unused: the cases carry their gains)."""
+    from rover_models import dynamics
+
+    from .mechanisms import odometry_voltage as ov
+
+    out = {}
+    for point in _cases_of(plan_, ODOMETRY_MOTORS):
+        case, path, label = point.case, point.coords["path"], point.coords["controller"]
+        base = next((c for c in MECHANISM_LAWS if Path(case.config.controller).stem == c), None)
+        if base is None or MECHANISM_LAWS[base][0] != "integral":
+            continue
+        params, plant = case.parameters["controller"], case.parameters["plant"]
+        p = {k: plant.get(k, v) for k, v in dynamics.DEFAULTS.items()}
+        sensor = case.parameters.get("sensor", {})
+        count_m = sensor["r"] * 2.0 * math.pi / sensor["counts_per_rev"]
+        b = params.get("b", plant["b"])
+        sigma_D, sigma_u, resonance = ov.count_noise_voltage(p, params["omega_n"], params["zeta"], sensor["T_s"], b,
+                                                             count_m)
+        need = ov.lap_demand(case.trajectory, b)
+        out.setdefault(label, {})[path] = {
+            "sigma_D_m_s": sigma_D, "sigma_u_V": sigma_u, "resonance_rad_s": resonance,
+            "limited": ov.normal_share(p, need, sigma_u),
+            "peak_V": ov.normal_peak(p, need, sigma_u, case.stop_time / case.config.step)}
+    return {"odometry_count_noise": out} if out else {}
 
 
 def _motor_speedup_facts(plan_, gains, settle):

@@ -1862,6 +1862,9 @@ def _odometry_holds(results, scenario, paths):
 VOLTAGE_PEAK_AGREE = 0.05
 VOLTAGE_CURRENT_AGREE = 0.05
 VOLTAGE_SHARE_AGREE = ODOMETRY_VOLTAGE_AGREE
+#: The integral controller's share of steps at the battery from its loop's answer to the counts' steps (eq. V6 of
+#: rover_cosim.mechanisms.odometry_voltage) agrees with a run's within this (a fraction of the steps: 0.2 points).
+COUNT_NOISE_SHARE_AGREE = 0.002
 #: tests/test_mechanisms_dynodo_volts.py checks that a start's steps at the battery all lie within this of the start, s.
 VOLTAGE_START_SPAN = 0.1
 
@@ -1907,7 +1910,8 @@ def _odometry_voltage(results, done):
     margins = [{"controller": c, "path": p, "phase_margin_deg": x["phase_margin_deg"]} for c, by in m.items()
                for p, x in by.items() if p == results["paths"][0] and x.get("phase_margin_deg") is not None]
     window = next(iter(next(iter(m.values())).values()))["window_s"]
-    return {"battery_V": V, "path": results["paths"][0], "rows": rows, "within_V": VOLTAGE_PEAK_AGREE,
+    return {"count_noise": _count_noise(results, done, V),
+            "battery_V": V, "path": results["paths"][0], "rows": rows, "within_V": VOLTAGE_PEAK_AGREE,
             "window_s": window, "start_span_s": VOLTAGE_START_SPAN,
             "within_A": VOLTAGE_CURRENT_AGREE, "within_share": VOLTAGE_SHARE_AGREE,
             "peaks_agree": [r for r in rows if r["peak_agrees"]], "peaks_disagree": [r for r in rows if not r["peak_agrees"]],
@@ -1920,6 +1924,33 @@ def _odometry_voltage(results, done):
             "unexplained": [{"controller": c} for c in results["controllers"]
                             if c in {r["controller"] for r in rows if not r["peak_agrees"]} |
                             {r["controller"] for r in first if not r["share_agrees"]}]}
+
+
+def _count_noise(results, done, V):
+    """The integral controller's closed steering loop against the counts' steps (eqs. V5, V6 of
+    :mod:`rover_cosim.mechanisms.odometry_voltage`, ``results["mechanisms"]["odometry_count_noise"]``): per run, the
+    predicted share of steps at the battery and peak voltage against the measured; None without those facts."""
+    m = (results.get("mechanisms") or {}).get("odometry_count_noise")
+    if not m:
+        return None
+    rows = []
+    for c in done:
+        pred = m.get(c["controller"], {}).get(c["path"])
+        if pred is None or "motors" not in c:
+            continue
+        got = c["motors"]
+        share = got["voltage_limited_fraction"] or 0.0
+        rows.append({"controller": c["controller"], "path": c["path"], "sigma_V": pred["sigma_u_V"],
+                     "resonance_rad_s": pred["resonance_rad_s"], "predicted_share": pred["limited"],
+                     "measured_share": share, "predicted_V": pred["peak_V"], "measured_V": got["max_voltage_V"],
+                     "share_agrees": abs(pred["limited"] - share) <= COUNT_NOISE_SHARE_AGREE,
+                     "peak_agrees": abs(pred["peak_V"] - got["max_voltage_V"]) <= VOLTAGE_PEAK_AGREE})
+    if not rows:
+        return None
+    sigmas = [r for r in rows if r["path"] == results["paths"][0]]
+    return {"rows": rows, "sigmas": sigmas, "within_share": COUNT_NOISE_SHARE_AGREE, "within_V": VOLTAGE_PEAK_AGREE,
+            "agree": [r for r in rows if r["share_agrees"] and r["peak_agrees"]],
+            "disagree": [r for r in rows if not (r["share_agrees"] and r["peak_agrees"])]}
 
 
 def _slip(facts, paths, done, chi):

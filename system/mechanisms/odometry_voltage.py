@@ -68,6 +68,8 @@ does not follow the 10 ms steps, so at the voltage's peak i = i_c + (u_peak - u_
 laws' peaks come); where a held track breaks away (paths II and III) w is 0 and the whole voltage is across
 R, which neither runs.
 """
+import math
+
 import numpy as np
 
 from rover_models import control_law, dynamics
@@ -279,3 +281,69 @@ def start_run(p, law, gains, path, time_scale, b, T_s, h, count_m, span=1.0):
         peak_i = max(peak_i, abs(x[dynamics.I_]), abs(x[dynamics.I_ + 1]))
     return {"peak_V": peak_u, "limited_steps": limited, "peak_A": peak_i, "excess_m_s": float(max(excess)),
             "gain": gain}
+
+
+def count_noise_voltage(p, omega_n, zeta, T_s, b, count_m, points=20000):
+    """(sigma_D m/s, sigma_u V, omega_peak rad/s): the integral controller's closed steering loop's answer to the
+    counts' steps, eq. (V5).
+
+    The seen heading is short by e_q = r (q_R - q_L)/b, q_j the track's fraction of a count, fresh at each sample
+    (a track runs about 4 counts a sample) and so taken as uniform and independent: var e_q = 2 (r dphi)^2 / (12
+    b^2), held over T_s (its spectrum var T_s sinc^2(omega T_s/2) / pi, one-sided).  Eq. (17) makes the command's
+    half-difference D = (z4 - z5)/2 answer the seen heading error with C(s) = (omega_n^2 b/2) / (s + 2 zeta
+    omega_n); the tracks turn the robot by theta = (2/b) T_m D / s (T_m the tracks' turning speed loop), the hold a
+    delay e^(-s T_s/2) (``rover5.steering_loop``'s L), so D/e_q = C e^(-s T_s/2) / (1 + L), and each driver's
+    voltage u = (K_p + K_i/s)(1 - T_m) D.  sigma_u is the integral of |u/e_q|^2 times that spectrum up to
+    pi/T_s: with the hold's phase margin of 17 deg (the published gains) |1 + L| is small about the crossover,
+    where the loop resonates and amplifies the steps.
+    """
+    from ..rover5 import motor_response
+
+    w = np.linspace(1e-3, math.pi / T_s, points)
+    s = 1j * w
+    hold = np.exp(-s * T_s / 2.0)
+    T = np.array([motor_response(p, x) for x in w])
+    C = (omega_n ** 2 * b / 2.0) / (s + 2.0 * zeta * omega_n)
+    loop = omega_n ** 2 * T / (s * (s + 2.0 * zeta * omega_n)) * hold
+    D = C * hold / (1.0 + loop)
+    U = (p["K_p"] + p["K_i"] / s) * (1.0 - T) * D
+    spectrum = 2.0 * count_m ** 2 / (12.0 * b ** 2) * T_s * np.sinc(w * T_s / (2.0 * math.pi)) ** 2 / math.pi
+    dw = w[1] - w[0]
+    return (float(np.sqrt(np.sum(np.abs(D) ** 2 * spectrum) * dw)), float(np.sqrt(np.sum(np.abs(U) ** 2 * spectrum) * dw)),
+            float(w[np.argmax(np.abs(U))]))
+
+
+def normal_share(p, need, sigma_u):
+    """The share of steps at the battery, eq. (V6): each track's voltage u_ss(n_j) plus a normal deviation of
+    sigma_u (:func:`count_noise_voltage`), the two tracks' deviations opposite (D is a half-difference), so the
+    share is the sum over tracks of the normal tail beyond V_bat - |u_ss| (``need``: n x 2 track speeds, m/s)."""
+    total = 0.0
+    for j in (0, 1):
+        head = np.array([p["V_bat"] - abs(dynamics.steady_state(p, float(x) / p["r"])[1]) for x in need[:, j]])
+        total += np.mean(0.5 * np.vectorize(math.erfc)(head / (sigma_u * math.sqrt(2.0))))
+    return float(total)
+
+
+def normal_peak(p, need, sigma_u, steps):
+    """The peak voltage eq. (V6) expects over ``steps`` steps (a lap): the level u* at which the expected number of
+    steps beyond it, ``steps`` times the normal tail beyond u* of u_ss(n_j) + sigma_u summed over the tracks
+    (``need`` n x 2 sampled over the lap), is one; V_bat when that is beyond the battery (bisection)."""
+    tops = np.array([[abs(dynamics.steady_state(p, float(x) / p["r"])[1]) for x in need[:, j]] for j in (0, 1)])
+
+    def expected(level):
+        return steps * float(np.sum(np.mean(0.5 * np.vectorize(math.erfc)((level - tops) / (sigma_u * math.sqrt(2.0))),
+                                            axis=1)))
+    if expected(p["V_bat"]) >= 1.0:
+        return float(p["V_bat"])
+    lo, hi = float(tops.max()), float(p["V_bat"])
+    for _ in range(60):
+        mid = 0.5 * (lo + hi)
+        lo, hi = (mid, hi) if expected(mid) > 1.0 else (lo, mid)
+    return 0.5 * (lo + hi)
+
+
+def lap_demand(trajectory, b, points=4000):
+    """The tracks' speeds (points x 2, m/s) at ``points`` instants evenly over a lap of ``trajectory``."""
+    t = np.linspace(0.0, trajectory.period, points, endpoint=False)
+    vel = np.array([trajectory.body_velocity(x) for x in t])
+    return np.column_stack([vel[:, 0] - 0.5 * b * vel[:, 1], vel[:, 0] + 0.5 * b * vel[:, 1]])
