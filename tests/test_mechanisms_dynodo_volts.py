@@ -183,3 +183,46 @@ def test_the_sentences_follow_the_numbers(committed):
     assert "Kanayama on path II, 7.10 V against 7.20 V" in text and "Kanayama on path I, 7.10 V against 7.20 V" in text
     assert "in 19 of the 24 runs" in text, "Kanayama on path II, and without the start Kanayama and PID on path I"
     assert "is the lap's start (eq. V4)" not in text
+
+
+# -- the integral controller's closed loop against the counts' steps (eqs. V5, V6) -----------------------------------
+
+
+def _fast_sigma(r):
+    """The larger of the two motors' voltage standard deviations about their 0.2 s moving mean, after SETTLED s."""
+    after = r["time"] > SETTLED
+    window = int(round(ov.MEAN_WINDOW / H))
+    return max(float(np.std((r[k] - ov._moving_mean(r[k][:, None], window)[:, 0])[after])) for k in ("u_L", "u_R"))
+
+
+def test_the_integral_controllers_loop_passes_the_counts_steps_to_the_voltage_as_v5_predicts(fmu_dir):
+    """Path I, 3 s (after SETTLED s): the run's voltage deviates from its moving mean by the standard deviation eq. (V5)
+    predicts within 15 % (seen 0.206 V against 0.197 V; retuned 0.036 V against 0.040 V), and with the counts 100
+    times finer (the cause removed, the hold kept) the run's falls by more than a factor of 3."""
+    run, fine = _run(fmu_dir, "IntegralController"), _run(fmu_dir, "IntegralController", fine=True)
+    sigma = ov.count_noise_voltage(P, 100.0, 0.7, T_S, WHEEL_BASE, COUNT)[1]
+    assert _fast_sigma(run) == pytest.approx(sigma, rel=0.15), (_fast_sigma(run), sigma)
+    assert _fast_sigma(fine) < _fast_sigma(run) / 3, ("finer counts", _fast_sigma(fine), _fast_sigma(run))
+    retuned = _run(fmu_dir, "IntegralController (retuned)")
+    omega_n = rover5_config(fmu_dir, "IntegralController (retuned)", "dynamic-odometry", "I", 3.0, H)[1]["omega_n"]
+    sigma = ov.count_noise_voltage(P, omega_n, 0.7, T_S, WHEEL_BASE, COUNT)[1]
+    assert _fast_sigma(retuned) == pytest.approx(sigma, rel=0.15), ("retuned", _fast_sigma(retuned), sigma)
+
+
+def test_the_committed_count_noise_sentence_states_its_numbers(committed):
+    """The report's V6 rows: the published gains' share on path I within COUNT_NOISE_SHARE_AGREE (1.4 %), the retuned
+    at the battery on no step, as measured; the sentence says which agree."""
+    n = benchmark_report.rover5_findings(committed, "dynamic-odometry")["odometry_voltage"]["count_noise"]
+    rows = {(r["controller"], r["path"]): r for r in n["rows"]}
+    first = rows[("IntegralController", "I")]
+    assert first["share_agrees"] and first["measured_share"] > 0.01, first
+    assert abs(first["predicted_share"] - first["measured_share"]) <= benchmark_report.COUNT_NOISE_SHARE_AGREE
+    for p in ("I", "II", "III"):
+        r = rows[("IntegralController (retuned)", p)]
+        assert r["predicted_share"] < 1e-6 and r["measured_share"] == 0.0, r
+    for r in n["rows"]:
+        assert r["peak_agrees"] == (abs(r["predicted_V"] - r["measured_V"]) <= benchmark_report.VOLTAGE_PEAK_AGREE), r
+    text = _section((COMMITTED / benchmark.REPORT_NAME).read_text(), "dynamic-odometry")
+    assert "(eqs. V5 and V6 of `rover_cosim.mechanisms.odometry_voltage`)" in text
+    assert f"{first['sigma_V']:.3f} V (Integral, resonant at" in text
+    assert f"for {len(n['agree'])} of {len(n['rows'])}" in text
