@@ -67,6 +67,17 @@ does not follow the 10 ms steps, so at the voltage's peak i = i_c + (u_peak - u_
 :func:`voltage_run` gives it about the top speed, :func:`start_run` at the lap's start (where the retuned
 laws' peaks come); where a held track breaks away (paths II and III) w is 0 and the whole voltage is across
 R, which neither runs.
+
+The integral controller's closed loop (V5, V6)
+----------------------------------------------
+Closed, the integral controller's steering loop answers the counts' heading error e_q = r (q_R - q_L)/b: the
+fractions q_j are new at every sample (a track runs about 4 counts a sample), so e_q is a quantisation noise of
+variance 2 (r dphi)^2 / (12 b^2) held over T_s, and with the hold as a delay T_s/2 the loop keeps only 17 deg of
+phase margin (the published gains), so |1 + L| is small about its crossover and the loop resonates there.  Each
+driver's voltage deviation is u = (K_p + K_i/s)(1 - T_m) C e^(-s T_s/2) / (1 + L) e_q (V5,
+:func:`count_noise_voltage`), and on each track's steady voltage u_ss(n_j) over the lap its normal tail beyond
+V_bat gives the share of steps at the battery and the level a lap's steps pass once, the peak (V6,
+:func:`normal_share`, :func:`normal_peak`).
 """
 import math
 
