@@ -772,11 +772,12 @@ def _efforts(results, scenario, facts):
 #: their settled RMS errors (each the root mean square over the seeds) against the predicted ratio.
 SEED_RATIO_PATH = "II"
 #: The laws whose ratio over the seeds, and path-II error, agree with the prediction within SEED_RATIO_AGREE (seen:
-#: Kanayama's ratio 1.5 % below, its path-II error 1.5 % above).
-SEED_RATIO_AGREEING = ("KanayamaController", "SlidingModeController")
+#: Kanayama's ratio 1.5 % below, its path-II error 1.5 % above; the PID's, with an increment dropped while both wheels
+#: are beyond the limit counted once (eq. B1 of rover_cosim.mechanisms.noise_laws), 0.8 % above and 0.6 % below).
+SEED_RATIO_AGREEING = ("KanayamaController", "PIDController", "SlidingModeController")
 SEED_RATIO_AGREE = 0.05
-#: For the other laws (the PID) the measured ratio over the seeds lies above the predicted by this range (seen +12.5 %:
-#: its path-II error over the seeds 14 % below the prediction), a gap the model leaves.
+#: For any other law the measured ratio over the seeds would have to lie above the predicted by this range (the PID's
+#: did, +12.6 %, its path-II error 14 % below, while the model counted those increments twice), a gap the model leaves.
 SEED_RATIO_GAP = (0.05, 0.2)
 
 

@@ -66,6 +66,20 @@ only where each law raises its mean command by the deficit; how is the law's:
   wheel W), for jointly normal (d, u_W) (:func:`upper_mean`), and the
   integrator comes to rest only at a true mean error of the other sign.
 
+  An increment is dropped once, however many wheels it pushes out: for an
+  integral that moves both wheels the same way (the PID's xi_x, through v)
+  the blocked set is {d > 0, u_L > v_max} u {d > 0, u_R > v_max}, and the
+  sum of the two wheels' terms counts their intersection twice, so it is
+  added back once::
+
+      E[d ; blocked] = sum_W E[d ; d > 0, u_W > v_max] - E[d ; d > 0, u_L > v_max, u_R > v_max]     (B1)
+
+  (:func:`both_upper_mean`; xi_y moves the wheels oppositely, so its two
+  events, d > 0 and d < 0, are disjoint).  Where the path is fast rather than
+  curved both wheels near the limit together: on paths II and III the PID's
+  bursts at the limit are of that kind, and counted twice the rectified
+  drift, and the mean error it holds, come out too large.
+
 The prediction is then E|e|^2 = |(xbar_x, xbar_y)|^2 + P_xx + P_yy over the
 settled window, and the share of steps at the limit P(u_L or u_R beyond
 +/- v_max) for the wheels' joint normal law.  P is the unclipped loop's (the
@@ -166,6 +180,48 @@ def upper_mean(mu_x, s_x, a, mu_u, s_u, c, rho):
     return mu_x * bivariate_upper(alpha, gamma, rho) + s_x * float(tail)
 
 
+#: Gauss-Legendre nodes and weights on [-1, 1] for :func:`both_upper_mean`.
+_LEGENDRE = np.polynomial.legendre.leggauss(64)
+
+
+def both_upper_mean(mu_x, s_x, mu_u, s_u, c, corr):
+    """E[X ; X > 0, U_L > c, U_R > c] for jointly normal (X, U_L, U_R): the dropped increments counted twice (B1).
+
+    ``mu_u``, ``s_u`` are the two wheel commands' means and standard
+    deviations, ``corr`` the 3 x 3 correlation matrix of (X, U_L, U_R).  By
+    conditioning on X = mu_x + s_x z (the wheels then jointly normal, of means
+    mu_u + s_u corr[1:, 0] z, variances s_u^2 (1 - corr[i, 0]^2))::
+
+        E = int_{z_0}^inf (mu_x + s_x z) phi(z) P(U_L > c, U_R > c | z) dz,   z_0 = -mu_x / s_x
+
+    by Gauss-Legendre quadrature over z_0 .. z_0 + 10 (deterministic; the
+    integrand beyond is below phi(10)).  0 when either wheel's tail is below
+    1e-12 (the event then does not occur).
+    """
+    from scipy.special import ndtr, owens_t
+
+    tails = [float(ndtr((mu_u[i] - c) / s_u[i])) for i in range(2)]
+    if min(tails) < 1e-12:
+        return 0.0
+    r = [corr[0, 1], corr[0, 2]]
+    sd = [math.sqrt(max(1.0 - r[i] ** 2, 1e-300)) for i in range(2)]
+    rho = (corr[1, 2] - r[0] * r[1]) / (sd[0] * sd[1])
+    nodes, weights = _LEGENDRE
+    z = -mu_x / s_x + 5.0 * (nodes + 1.0)
+    a = [(c - mu_u[i] - s_u[i] * r[i] * z) / (s_u[i] * sd[i]) for i in range(2)]
+    if rho < -1.0 + 1e-6:                          # given X the wheels move oppositely: a_L < Z < -a_R
+        both = np.maximum(0.0, ndtr(-a[1]) - ndtr(a[0]))
+    elif rho > 1.0 - 1e-6:
+        both = ndtr(-np.maximum(a[0], a[1]))
+    else:                                          # bivariate_upper, on the nodes at once
+        h, k = [np.where(np.abs(-x) > 1e-12, -x, 1e-12) for x in a]
+        q = math.sqrt(1.0 - rho * rho)
+        both = (0.5 * (ndtr(h) + ndtr(k)) - owens_t(h, (k - rho * h) / (h * q)) - owens_t(k, (h - rho * k) / (k * q))
+                - np.where(h * k < 0.0, 0.5, 0.0))
+    total = float(np.sum(weights * (mu_x + s_x * z) * np.exp(-0.5 * z * z) * both))
+    return 5.0 * total / math.sqrt(2.0 * math.pi)
+
+
 def clip_excess(mean, sigma, limit):
     """E[(u - limit)^+] for u ~ N(mean, sigma^2): the mean of what a clip at ``limit`` takes off (C1)."""
     from scipy.special import ndtr
@@ -186,12 +242,14 @@ def _noise_of_states(size, sigma_xy, sigma_theta):
     return sigma
 
 
-def _mean_rates(law, jac, rows, mean, cov, wheels, v_max):
+def _mean_rates(law, jac, rows, mean, cov, wheels, v_max, both_once=True):
     """The mean field: the mean commands' part the clip takes off, and the integrals' mean rates.
 
     ``mean`` is the state's mean, ``cov`` the covariance of the state the
     law sees (the state's and this step's noise), ``wheels`` the path's own
-    wheel speeds.  Returns (deficit_L, deficit_R, rates of the integrals).
+    wheel speeds.  ``both_once=False`` counts an increment dropped while both
+    wheels are beyond the limit twice, once per wheel (the model before (B1)).
+    Returns (deficit_L, deficit_R, rates of the integrals).
     """
     u = wheels + rows @ mean
     s = np.sqrt(np.einsum("ij,jk,ik->i", rows, cov, rows))
@@ -211,6 +269,16 @@ def _mean_rates(law, jac, rows, mean, cov, wheels, v_max):
                     rates[j] -= upper_mean(mu_x, s_x, 0.0, u[i], s[i], v_max, rho)
                 elif gain < 0.0:
                     rates[j] += upper_mean(-mu_x, s_x, 0.0, u[i], s[i], v_max, -rho)
+            sign = np.sign(rows[0, 3 + j])
+            if both_once and sign != 0.0 and sign == np.sign(rows[1, 3 + j]):
+                # an increment is dropped once when both wheels are beyond: the sum above counts it twice (B1)
+                joint = np.vstack([d, rows])
+                c3 = joint @ cov @ joint.T
+                sd3 = np.sqrt(np.diag(c3))
+                rates[j] += sign * both_upper_mean(sign * mu_x, s_x, u, s, v_max,
+                                                   c3 / np.outer(sd3, sd3) * np.array([[1, sign, sign],
+                                                                                       [sign, 1, 1],
+                                                                                       [sign, 1, 1]]))
     return deficit, rates
 
 
@@ -226,7 +294,7 @@ def _window_variance_rate(a, p, mean):
 
 
 def noise_prediction(path, time_scale, law, gains, sigma_xy, sigma_theta, h, b, v_max, settle_time, stop_time=None,
-                     clip=True, integrals=True):
+                     clip=True, integrals=True, both_once=True):
     """What the pose noise does to the law's loop over the lap: the settled RMS error, m, and how it comes about.
 
     Integrates, from the run's start (all zero), the covariance (L1) of the
@@ -239,7 +307,9 @@ def noise_prediction(path, time_scale, law, gains, sigma_xy, sigma_theta, h, b, 
     command u ~ N(path's + c xbar, c (P + Sigma) c').  ``clip=False`` leaves
     the clip out (the wheel limit out of reach); ``integrals=False`` the
     law's integrals (its commands as if they stayed 0: for the sliding mode,
-    surfaces s = sigma, :mod:`.noise_paths`).  Averaged over the samples
+    surfaces s = sigma, :mod:`.noise_paths`); ``both_once=False`` counts
+    the PID's increments dropped while both wheels are beyond the limit once
+    per wheel (:func:`_mean_rates`).  Averaged over the samples
     t_j = j h >= ``settle_time`` (every 10th) up to ``stop_time`` (default: a
     lap).
 
@@ -281,7 +351,7 @@ def noise_prediction(path, time_scale, law, gains, sigma_xy, sigma_theta, h, b, 
         dp = a @ p + p @ a.T + n @ q @ n.T
         dmean = a @ mean
         if clip:
-            deficit, rates = _mean_rates(law, jac, rows, mean, p + sigma, wheels, v_max)
+            deficit, rates = _mean_rates(law, jac, rows, mean, p + sigma, wheels, v_max, both_once)
             dmean = dmean + m_map @ np.array([0.5 * (deficit[0] + deficit[1]), (deficit[1] - deficit[0]) / b])
             dmean[3:] = rates
         return np.concatenate([dmean, dp.reshape(-1)])
