@@ -13,12 +13,13 @@ import numpy as np
 import pytest
 
 from rover_cosim import benchmark_report as br
+from rover_cosim.mechanisms import noise_laws as nl
 from rover_cosim.mechanisms import noise_paths as npth
 from rover_models import control_law, kanayama, kinematics, pid, sensor, sliding_mode as sm
 from rover_models.kinematics import V_MAX, WHEEL_BASE
 from rover_models.trajectories import Trajectory, auto_time_scale, reference_start
 
-from mechanism_support import metrics_of, section, committed   # noqa: F401 (fixtures)
+from mechanism_support import LAWS, metrics_of, section, committed   # noqa: F401 (fixtures)
 
 SIGMAS = {"x": 0.002, "y": 0.002, "theta": 0.01}
 H, SETTLE = 0.001, 20.0
@@ -31,11 +32,11 @@ def _section(scenario="noise"):
     return section(scenario)
 
 
-def _lap(controller, path, seed=1, noise=OWN_NOISE, v_max=V_MAX, integrals=True):
+def _lap(controller, path, seed=1, noise=OWN_NOISE, v_max=V_MAX, integrals=True, stop=None):
     """The noise scenario's lap of ``controller`` as the master steps the FMUs (Gauss-Seidel: the sensor's sample
     k + 1, the controller's step, the exact plant on the commands it output), in plain Python.  ``noise`` maps each
     channel to the channel of ``seed`` whose samples it sees and a sign; ``v_max`` is the controller's and the
-    plant's limit; ``integrals=False`` runs the sliding mode with s = sigma.  Returns (t, |p - p_d|, e_x, e_y) at
+    plant's limit; ``integrals=False`` runs the sliding mode with s = sigma; ``stop`` ends it early, s.  Returns (t, |p - p_d|, e_x, e_y) at
     every step, (e_x, e_y) the robot-frame error (``rover_models.kanayama.error_posture``)."""
     trajectory = Trajectory(path, auto_time_scale(path, WHEEL_BASE, V_MAX))
     start = reference_start(trajectory, WHEEL_BASE)
@@ -44,7 +45,7 @@ def _lap(controller, path, seed=1, noise=OWN_NOISE, v_max=V_MAX, integrals=True)
     xi_x = xi_y = 0.0
     state = None
     keys = [(sensor.CHANNELS[noise[c][0]], noise[c][1], SIGMAS[c]) for c in ("x", "y", "theta")]
-    steps = round(trajectory.period / H)
+    steps = round((trajectory.period if stop is None else stop) / H)
     out = np.zeros((4, steps + 1))
     out[0] = np.arange(steps + 1) * H
     for k in range(steps):
@@ -182,6 +183,13 @@ def test_over_seeds_path_Is_error_over_path_IIs_is_the_predicted_ratio(committed
             assert low < found[controller] < high, found
             assert rms["II"] < facts[controller]["II"]["rms_m"], controller
         assert rms["I"] == pytest.approx(facts[controller]["I"]["rms_m"], rel=br.AGREE), controller
+        if controller == "PIDController":
+            # the cause: counted once per wheel, the increments dropped while both wheels are beyond the limit make
+            # the model's path-II error (the page's before B1: 3.30e-4 m) at least 10 % above the seeds' (2.84e-4 m)
+            law, gains = LAWS[controller]
+            twice = nl.noise_prediction("II", auto_time_scale("II", WHEEL_BASE, V_MAX), law, gains, SIGMAS["x"],
+                                        SIGMAS["theta"], H, WHEEL_BASE, V_MAX, SETTLE, both_once=False)
+            assert twice["rms_m"] > 1.1 * rms["II"], (controller, twice["rms_m"], rms["II"])
 
 
 # -- the committed report -------------------------------------------------------------------------------------------
@@ -203,3 +211,47 @@ def test_the_committed_noise_paragraph_states_the_reflection_and_the_integral_fr
         "noise_rms_m"]
     assert free["unclipped"]["offset_rms_m"] == 0.0
     assert "(tests/test_mechanisms_noise23.py)" in text
+
+
+# -- the PID's increments dropped while both wheels are beyond the limit (B1) ----------------------------------------
+
+
+def test_both_upper_mean_is_the_sampled_expectation():
+    """E[X ; X > 0, U_L > c, U_R > c] (rover_cosim.mechanisms.noise_laws.both_upper_mean) against 1e6 samples of a
+    seeded normal (X, U_L, U_R), within 3 sampling standard deviations; with given X the wheels exactly opposite
+    (rho = -1 given X, the state's covariance 0) too."""
+    rng = np.random.default_rng(18)
+    for mu, sd, corr in [((0.3e-3, 0.255, 0.26), (2e-3, 0.025, 0.025), [[1, 0.8, 0.8], [0.8, 1, 0.3], [0.8, 0.3, 1]]),
+                         ((0.0, 0.25, 0.25), (2e-3, 0.025, 0.025), [[1, 0.8, 0.8], [0.8, 1, 0.28], [0.8, 0.28, 1]]),
+                         ((-0.5e-3, 0.26, 0.24), (2e-3, 0.02, 0.03), [[1, 0.5, -0.2], [0.5, 1, 0.1], [-0.2, 0.1, 1]])]:
+        corr = np.array(corr, dtype=float)
+        cov = corr * np.outer(sd, sd)
+        x = rng.multivariate_normal(mu, cov, size=1_000_000)
+        hit = x[:, 0] * ((x[:, 0] > 0) & (x[:, 1] > V_MAX) & (x[:, 2] > V_MAX))
+        got = nl.both_upper_mean(mu[0], sd[0], np.array(mu[1:]), np.array(sd[1:]), V_MAX, corr)
+        assert got == pytest.approx(hit.mean(), abs=3 * hit.std() / math.sqrt(len(hit))), (mu, corr.tolist())
+        assert got > 0.0, (mu, corr.tolist())
+
+
+def test_on_path_IIs_first_burst_the_pid_drops_increments_with_both_wheels_beyond_the_limit(monkeypatch):
+    """Path II, seed 1, the first 30 s (its first burst at the limit, about 16 s to 28 s): of the xi_x increments the
+    PID's conditional integration drops (rover_models.pid.clamped_increments: a step d > 0 while a wheel command is
+    beyond v_max), at least 10 % by their sum were dropped with both wheels beyond it at once, which a sum over the
+    wheels counts twice (B1); and the two wheels' commands are beyond it on similar shares of the steps (within 2x):
+    the path is fast there, not tightly curved."""
+    dropped = {"both": 0.0, "one": 0.0}
+    beyond = np.zeros(2)
+    original = pid.clamped_increments
+
+    def counting(increments, gains, u_L, u_R, v_max):
+        d = increments[0]
+        beyond[:] += (u_L > v_max, u_R > v_max)
+        if d > 0.0 and (u_L > v_max or u_R > v_max):
+            dropped["both" if u_L > v_max and u_R > v_max else "one"] += d
+        return original(increments, gains, u_L, u_R, v_max)
+
+    monkeypatch.setattr(pid, "clamped_increments", counting)
+    _lap("PIDController", "II", stop=30.0)
+    share = dropped["both"] / (dropped["both"] + dropped["one"])
+    assert share > 0.10, (dropped, share)
+    assert 0.5 < beyond[0] / beyond[1] < 2.0, beyond.tolist()
