@@ -161,6 +161,19 @@ def law_stepper(law, params):
     return start, step
 
 
+def _count_holds(model, t, holds, current):
+    """After a step ending at ``t``: extend each held track's hold by a step, or open one, in ``holds``
+    ([start, steps, side] lists); ``current`` is each side's open hold's index or None, updated in place."""
+    for j, name in enumerate("LR"):
+        if model.x[dynamics.W_ + j] == 0.0:
+            if current[j] is None:
+                current[j] = len(holds)
+                holds.append([t, 0, name])
+            holds[current[j]][1] += 1
+        else:
+            current[j] = None
+
+
 def window_holds(p, trajectory, t_cross, law, params, T_s, h, counts_per_rev, odometry_r, odometry_b,
                  fractions=(0.0, 0.0), lead=LEAD, tail=TAIL, sampled=True, side=None, before=BEFORE):
     """Holds (both tracks) from ``lead`` s before ``t_cross`` to ``tail`` s after it, in the loop of one reversal.
@@ -222,14 +235,7 @@ def window_holds(p, trajectory, t_cross, law, params, T_s, h, counts_per_rev, od
             counts = now
         commands = step(pose_seen, trajectory.evaluate(t), h)
         model.step(commands, h)
-        for j, name in enumerate("LR"):
-            if model.x[dynamics.W_ + j] == 0.0:
-                if current[j] is None:
-                    current[j] = len(holds)
-                    holds.append([t + h, 0, name])
-                holds[current[j]][1] += 1
-            else:
-                current[j] = None
+        _count_holds(model, t + h, holds, current)
     return [tuple(x) for x in holds if x[0] >= t_cross - before and (side is None or x[2] == side)]
 
 
@@ -303,13 +309,6 @@ def start_holds(p, trajectory, reversals, law, params, T_s, h, counts_per_rev, o
                 resets.pop(0)
                 pose_seen = tuple(model.pose[i] if i in parts else pose_seen[i] for i in range(3))
         model.step(step(pose_seen, trajectory.evaluate(t), h), h)
-        for j, name in enumerate("LR"):
-            if model.x[dynamics.W_ + j] == 0.0:
-                if current[j] is None:
-                    current[j] = len(holds)
-                    holds.append([t + h, 0, name])
-                holds[current[j]][1] += 1
-            else:
-                current[j] = None
+        _count_holds(model, t + h, holds, current)
     return [[tuple(x) for x in holds if x[2] == side and t - before <= x[0] <= t + tail]
             for t, side, _ in reversals], [tuple(x) for x in holds]
