@@ -1001,6 +1001,10 @@ def _odometry_holds_facts(plan_, gains, settle):
         out[label][point.coords["path"]]["from_start"] = {
             "holds": len(every), "per_reversal": [len(x) for x in per], "drift_removed": len(corrected),
             "drift_removed_lead_s": HOLD_DRIFT_LEAD}
+        if MECHANISM_LAWS[base][0] == "integral":      # its command a step behind the run's (eq. H2, lag=1)
+            lag_per, lag_every = start_holds(*loop, lag=1)
+            out[label][point.coords["path"]]["from_start"].update(
+                lagged=len(lag_every), lagged_per_reversal=[len(x) for x in lag_per])
     return {"odometry_holds": out} if out else {}
 
 

@@ -1852,7 +1852,7 @@ def _odometry_holds(results, scenario, paths):
         start = f.get("from_start")
         if start:
             rows[-1].update(from_start=start["holds"], drift_removed=start["drift_removed"],
-                            drift_lead_s=start["drift_removed_lead_s"],
+                            drift_lead_s=start["drift_removed_lead_s"], lagged=start.get("lagged"),
                             start_within=abs(got - start["holds"]) <= HOLDS_START_WITHIN)
     if not rows:
         return None
@@ -1866,12 +1866,23 @@ def _odometry_holds(results, scenario, paths):
                  "drift_lead_s": started[0]["drift_lead_s"],
                  "drift": [dict(r, factor=r["from_start"] / r["drift_removed"]) for r in disagree
                            if "from_start" in r and r["start_within"] and r["drift_removed"]]}
+        start.update(_lagged_holds(started))
     return {"rows": rows, "agree": [r for r in rows if r["within"]], "disagree": disagree,
             "disagree_several": len(disagree) > 1, "sds": HOLDS_LOOP_SDS, "grid": rows[0]["phases"] ** 2, "paths": paths,
             "lead_s": facts[rows[0]["controller"]][rows[0]["path"]]["lead_s"], "held_pose_within": HOLDS_HELD_POSE_WITHIN,
             "held_pose_tested": [k for k in ("PIDController (retuned)", "KanayamaController (retuned)")
                                  if k in results["controllers"]],
             "start": start}
+
+
+def _lagged_holds(started):
+    """The integral controller's from-start loop with its command a step behind the run's (eq. H2 of
+    rover_cosim.mechanisms.odometry_holds, ``lag=1``), beside the loop as the FMU steps it: ``lagged`` (the rows that
+    have it) and ``lag_parts`` (whether, for each of them, the loop as the FMU steps it gives the measured count and
+    the lagged one does not: the step is what parted the model from the runs)."""
+    lagged = [r for r in started if r.get("lagged") is not None]
+    return {"lagged": lagged, "lag_parts": bool(lagged) and all(
+        r["from_start"] == r["measured"] != r["lagged"] for r in lagged)}
 
 
 # -- 10b. the voltages and currents with the odometry (rover_cosim.mechanisms.odometry_voltage) -----------------

@@ -63,6 +63,7 @@ SLOW = (
     "tests/test_mechanisms_efforts.py::test_the_integral_controllers_noise_effort_with_the_limit_is_the_formula_at",
     "tests/test_mechanisms_dynodo_holds.py::test_with_only_the_held_pose_the_loop_makes_the_runs_holds[KanayamaController",
     "tests/test_mechanisms_dynodo_holds.py::test_from_the_lap_start_the_loop_makes_the_runs_holds",
+    "tests/test_mechanisms_dynodo_holds.py::test_over_the_lap_the_integral_controllers_holds_are_the_runs",
     "tests/test_mechanisms_retune.py::test_the_holds_length_alone_does_not_give_the_ratios",
     "tests/test_mechanisms.py::test_the_noise_lag_is_a_drift_the_same_for_another_seed",
     "tests/test_mechanisms.py::test_the_old_sliding_mode_anti_windup_holds_e_x_at_k_x_over_lambda_x",

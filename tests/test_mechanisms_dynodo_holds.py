@@ -209,14 +209,14 @@ def test_the_committed_from_start_facts_are_the_models(committed, fmu_dir):
 
 
 def test_the_committed_from_start_sentence_says_what_the_loop_gives(committed):
-    """Every controller's from-start count is the measured within HOLDS_START_WITHIN (seen: 6 exactly, the integral
-    controller's two within one), Kanayama (retuned)'s 47 among them, and the report says so; its count with the drift
-    removed is at most half of it and within the window model's 2 sd."""
+    """Every controller's from-start count is the measured (seen: all 8 exactly, the integral controller's two since its
+    command is the FMU's, eq. H2), Kanayama (retuned)'s 47 among them, and the report says so; its count with the
+    drift removed is at most half of it and within the window model's 2 sd."""
     f = benchmark_report.rover5_findings(committed, "dynamic-odometry")["odometry_motors"]["holds_loop"]
     st = f["start"]
     assert len(st["rows"]) == len(committed["controllers"])
     assert not st["disagree"], st["disagree"]
-    assert len(st["exact"]) >= 6, [(r["controller"], r["from_start"], r["measured"]) for r in st["rows"]]
+    assert len(st["exact"]) == len(st["rows"]), [(r["controller"], r["from_start"], r["measured"]) for r in st["rows"]]
     kr = next(r for r in st["rows"] if r["controller"] == "KanayamaController (retuned)")
     assert kr["from_start"] == kr["measured"], kr
     assert [d["controller"] for d in st["drift"]] == ["KanayamaController (retuned)"], st["drift"]
@@ -227,3 +227,110 @@ def test_the_committed_from_start_sentence_says_what_the_loop_gives(committed):
     for r in st["rows"]:
         assert f"{r['from_start']} ({benchmark.short_name(r['controller'])}, measured {r['measured']})" in said, r
     assert f"{kr['drift_removed']} for {benchmark.short_name(kr['controller'])} (against {kr['from_start']}" in said
+
+
+# -- the integral controller's command: its states after its step (eq. H2 of odometry_holds.law_stepper) ------------
+
+
+def _all_run_holds(case):
+    """Every hold of the run, both tracks: [(t of its first held step, steps held, side)], by time."""
+    result, _, _ = run_case(case)
+    assert result.status == "complete", result.reason
+    r = {c: result.data[:, i] for i, c in enumerate(result.columns)}
+    out = []
+    for side in "LR":
+        held = r[f"v_{side}"] == 0.0
+        held[0] = False
+        for s in np.flatnonzero(held[1:] & ~held[:-1]) + 1:
+            e = s
+            while e < len(held) and held[e]:
+                e += 1
+            out.append((float(r["time"][s]), int(e - s), side))
+    return sorted(out)
+
+
+def _same_holds(seen, model):
+    """Whether the model's holds are the run's: as many, each starting at the same step (within 1.5 h) on the same
+    track and as many steps long."""
+    model = sorted(model)
+    return len(seen) == len(model) and all(
+        abs(a[0] - b[0]) <= 1.5 * H and a[1:] == b[1:] for a, b in zip(seen, model))
+
+
+@pytest.mark.parametrize("label", ["IntegralController", "IntegralController (retuned)"])
+def test_the_integral_controllers_holds_are_the_runs_with_its_command_after_its_step(fmu_dir, label):
+    """Path II's first reversal (the left track, 5.33 s), the first 6 s through the FMUs: the loop from the lap's start
+    with the integral controller's command as its FMU hands it to the plant under Gauss-Seidel (its states after its
+    step, z(t_k+1): eq. H2) holds the tracks as the run does, hold by hold (seen for Integral: 2 holds, from 5.239 s
+    for 64 steps and 5.362 s for 265); with the states at t_k, a step behind (``lag=1``, the model before), it does
+    not (seen 3 holds, from 5.062, 5.192, 5.321 s; Integral (retuned) 3 against the run's 2): that step is the
+    difference."""
+    base, case = _case(fmu_dir, label)
+    seen = _all_run_holds(case)
+    assert len(seen) >= 2, (label, seen)
+    _, every = _start(case, base, t_end=FIRST_REVERSAL_DONE)
+    assert _same_holds(seen, every), (label, seen, sorted(every))
+    _, lagged = _start(case, base, t_end=FIRST_REVERSAL_DONE, lag=1)
+    assert not _same_holds(seen, lagged), (label, seen, sorted(lagged))
+    assert len(lagged) != len(seen), (label, seen, sorted(lagged))
+
+
+def test_over_the_lap_the_integral_controllers_holds_are_the_runs(fmu_dir):
+    """Integral, path II, the lap to 0.8 s past its last reversal through the FMUs (slow: 64 s): every one of the
+    run's holds (seen 17) is the loop's from the lap's start, same track, same step, as many steps; a step behind
+    (lag=1) the loop has 16."""
+    base, case = _case(fmu_dir, "IntegralController")
+    reversals = rover5.track_reversals(case.trajectory, case.parameters["plant"]["b"])
+    t_end = round(max(t for t, _, _ in reversals) + oh.TAIL, 3)
+    base, case = _case(fmu_dir, "IntegralController", stop_time=t_end)
+    seen = _all_run_holds(case)
+    _, every = _start(case, base, t_end=t_end)
+    assert _same_holds(seen, every), (seen, sorted(every))
+    _, lagged = _start(case, base, t_end=t_end, lag=1)
+    assert len(lagged) != len(seen), (len(seen), len(lagged))
+
+
+def test_the_committed_lagged_facts_are_the_models(committed, fmu_dir):
+    """The committed from-start counts of Integral on path II, with its command as the FMU hands it and a step behind
+    (lag=1), are what start_holds computes now."""
+    base, case = _case(fmu_dir, "IntegralController")
+    facts = committed["mechanisms"]["odometry_holds"]["IntegralController"]["II"]["from_start"]
+    per, every = _start(case, base)
+    assert (len(every), [len(x) for x in per]) == (facts["holds"], facts["per_reversal"])
+    per, every = _start(case, base, lag=1)
+    assert (len(every), [len(x) for x in per]) == (facts["lagged"], facts["lagged_per_reversal"])
+
+
+def test_the_committed_sentence_says_what_the_integral_controllers_step_is_worth(committed):
+    """Both integral controllers: the loop as the FMU steps them gives the measured count, a step behind it does not
+    (seen 16 against 17, 8 against 7), and the report's sentence says so with those numbers."""
+    st = benchmark_report.rover5_findings(committed, "dynamic-odometry")["odometry_motors"]["holds_loop"]["start"]
+    names = {r["controller"] for r in st["lagged"]}
+    assert names == {"IntegralController", "IntegralController (retuned)"}, names
+    for r in st["lagged"]:
+        assert r["from_start"] == r["measured"] != r["lagged"], r
+    assert st["lag_parts"]
+    text = _section((COMMITTED / benchmark.REPORT_NAME).read_text(), "dynamic-odometry")
+    said = text.split("For the integral controller the loop steps the plant", 1)[1].split("\n", 1)[0]
+    for r in st["lagged"]:
+        assert f"{r['lagged']} ({benchmark.short_name(r['controller'])}, measured {r['measured']})" in said, r
+    assert "that step is what parted the model from the runs" in said
+
+
+def test_the_lagged_sentence_follows_the_numbers(committed):
+    """Were a step behind to give the measured count too, the report would not say the step parted them."""
+    results = copy.deepcopy(committed)
+    facts = results["mechanisms"]["odometry_holds"]
+    for label in ("IntegralController", "IntegralController (retuned)"):
+        for f in facts[label].values():
+            f["from_start"]["lagged"] = f["from_start"]["holds"]
+    text = _section(benchmark.render_markdown(results), "dynamic-odometry")
+    said = text.split("For the integral controller the loop steps the plant", 1)[1].split("\n", 1)[0]
+    assert "parted" not in said, said
+
+
+def test_the_lag_is_the_integral_laws_only():
+    """lag=1 names the integral controller's states before its step; for a law with direct feed-through it has no
+    meaning and is refused, naming the law."""
+    with pytest.raises(ValueError, match="'kanayama'"):
+        oh.law_stepper("kanayama", {"b": 0.2, "v_max": 0.3}, lag=1)

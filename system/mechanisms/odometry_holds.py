@@ -44,7 +44,9 @@ and :func:`lap_holds` (a lap) integrate it: the loop of one reversal as the runs
 * the law's own discrete step (``rover_models.kanayama / pid / sliding_mode
   / control_law``: the functions the controller FMUs call), with the gains the
   case ran with, under the master's Gauss-Seidel order (sensor, controller,
-  plant: the commands over [t_k, t_k+1] are the law's of the pose at t_k),
+  plant: the commands over [t_k, t_k+1] are the law's of the pose at t_k; the
+  integral controller's are its integrators' states after its step, H2 of
+  :func:`law_stepper`),
 
 started ``lead`` s before the crossing on the reference (the true pose and
 the odometry's pose at the reference's, the tracks in steady state at its
@@ -86,9 +88,13 @@ What it finds (tests/test_mechanisms_dynodo_holds.py)
 * Run from the lap's start as the run is (:func:`start_holds`: the plant at
   the case's start, the sprockets at angle 0, the odometry dead-reckoning from
   there: one run, nothing to guess), the loop makes the runs' lap counts,
-  exactly for 6 of the 8 controllers on path II and within one hold for the
-  other two (the integral controller's), Kanayama (retuned)'s 47 among them
-  (the window: 23 +- 8).  Its odometry's drift since the start is what the
+  exactly for the 8 controllers on path II, Kanayama (retuned)'s 47 among them
+  (the window: 23 +- 8).  For the integral controller only with its command
+  as its FMU hands it to the plant (H2, the states at t_k+1): with the states
+  at t_k, a step behind, no reversal's holds are the run's (Integral, path II:
+  3, 7, 2, 3 a reversal against the run's 2, 5, 5, 5), and the lap's 16 and 8
+  (Integral (retuned)) against the measured 17 and 7; with them every hold of
+  the lap starts at the run's step and lasts as many steps.  Its odometry's drift since the start is what the
   window lacks: set the odometry's pose to the true pose 2 s before each
   crossing (``true_pose_at``; the counts' phases kept) and the same loop
   gives 23, the window's.  A reversal's count is sensitive to that state: a
@@ -110,14 +116,26 @@ LAWS = ("kanayama", "pid", "sliding_mode", "integral")
 LEAD, TAIL, BEFORE = 2.0, 0.8, 0.3
 
 
-def law_stepper(law, params):
+def law_stepper(law, params, lag=0):
     """The law's own discrete step as the controller FMU calls it, with the case's parameters ``params``.
 
     Returns ``(start, step)``: ``start(v_L, v_R)`` resets the law's states (integrators empty; the integral
-    controller's commands z4, z5 at the wheel speeds), ``step(pose, ref, h)`` returns the wheel commands for the
-    pose the law sees and the reference ``(x_d, y_d, xdot_d, ydot_d, xddot_d, yddot_d)`` at t_k, and advances the
-    states to t_k+1.
+    controller's commands z4, z5 at the wheel speeds), ``step(pose, ref, h)`` returns the wheel commands the plant
+    is stepped with over [t_k, t_k+1] for the pose the law sees and the reference ``(x_d, y_d, xdot_d, ydot_d,
+    xddot_d, yddot_d)`` at t_k, and advances the states to t_k+1.
+
+    The commands are the controller FMU's outputs after its step at t_k, which the master's Gauss-Seidel order
+    (sensor, controller, plant) hands the plant.  The laws with direct feed-through output the law of the pose at
+    t_k; the integral controller has none: its outputs are its integrators' states (eq. 20-21), and after its step
+    they are the new ones::
+
+        z_k+1 = clamp(z_k + h u(z_k, pose_k, ref_k), v_max),    (v_L, v_R) over [t_k, t_k+1] = (z5, z4)_k+1    (H2)
+
+    ``lag=1`` (integral law only) returns the states before the step, z_k, instead: the command a step behind the
+    runs' (how this model stepped it before; kept to show what that step is worth).
     """
+    if lag not in (0, 1) or (lag and law != "integral"):
+        raise ValueError(f"lag must be 0, or 1 for the integral law, got {lag!r} for {law!r}")
     g = dict(params)
     b, v_max = g["b"], g["v_max"]
     state = {}
@@ -155,7 +173,7 @@ def law_stepper(law, params):
             u1, u2, _, _ = control_law.controller_rates(z4, z5, *pose, *ref, g["guidance"], g["law"], g["omega_n"],
                                                         g["zeta"], g["tau"], g["v_des"], g["k_p"], b, v_max)
             state["z"] = control_law.integrator_step(z4, z5, u1, u2, h, v_max)
-            return z5, z4                                                  # the commands are the states at t_k
+            return (z5, z4) if lag else state["z"][::-1]                   # H2: the states at t_k+1 (lag: at t_k)
     else:
         raise ValueError(f"law must be one of {', '.join(LAWS)}, got {law!r}")
     return start, step
@@ -264,7 +282,7 @@ def lap_holds(p, trajectory, reversals, law, params, T_s, h, counts_per_rev, odo
 
 
 def start_holds(p, trajectory, reversals, law, params, T_s, h, counts_per_rev, odometry_r, odometry_b, start,
-                t_end=None, tail=TAIL, before=BEFORE, true_pose_at=(), parts=(0, 1, 2)):
+                t_end=None, tail=TAIL, before=BEFORE, true_pose_at=(), parts=(0, 1, 2), lag=0):
     """The holds of the lap's loop from t = 0, as the run starts it: one run, no counts' fractions to guess.
 
     The loop of :func:`window_holds` (the plant's equations, the odometry's counts and sample-and-hold, the law's
@@ -282,14 +300,15 @@ def start_holds(p, trajectory, reversals, law, params, T_s, h, counts_per_rev, o
         to ``tail`` s after it; the loop runs to ``t_end`` (default: ``tail`` s after the last crossing); and every
         hold of the run, both tracks.  ``true_pose_at``: times (s) at whose first sample the odometry's pose is set
         to the true pose (its dead-reckoning drift removed, the counts' phases kept); ``parts``: which of (x, y,
-        theta) are set (default all).
+        theta) are set (default all); ``lag``: :func:`law_stepper`'s (1: the integral controller's command a step
+        behind the run's, eq. H2).
     """
     x0, y0, th0, v_L0, v_R0 = start
     if t_end is None:
         t_end = max(t for t, _, _ in reversals) + tail
     model = dynamics.DriveModel(p)
     model.start(x0, y0, th0, v_L0, v_R0)
-    begin, step = law_stepper(law, params)
+    begin, step = law_stepper(law, params, lag)
     begin(v_L0, v_R0)
     pose_seen = (x0, y0, th0)
     counts = [odometry.count(model.x[dynamics.P_ + j], counts_per_rev) for j in (0, 1)]
