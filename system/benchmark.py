@@ -564,6 +564,7 @@ def mechanism_facts(plan_, monitor=MONITOR):
     out.update(_odometry_holds_facts(plan_, gains, settle))
     out.update(_retune_holds_facts(plan_, gains, settle))
     out.update(_tube_current_facts(plan_, gains, monitor))
+    out.update(_slip_facts(plan_, gains, settle))
     return out
 
 
@@ -1007,6 +1008,71 @@ def _odometry_holds_facts(plan_, gains, settle):
 #: The odometry's pose is set to the true pose this long (s) before each crossing in the from-start loop's variant
 #: without the drift (rover_cosim.mechanisms.odometry_holds.start_holds, true_pose_at): the window model's lead.
 HOLD_DRIFT_LEAD = 2.0
+
+
+#: The scenario with skid-steer slip whose tracks rover_cosim.mechanisms.slip models (as dynamic-odometry, chi > 1).
+SLIP = "slip"
+
+
+def _slip_facts(plan_, gains, settle):
+    """What the models of dynamic-odometry predict with the slip's chi in the plant's parameters
+    (:mod:`rover_cosim.mechanisms.slip`, eq. SL1: chi reaches the loop only through the yaw inertia each track
+    carries), for the runs of :data:`SLIP`: ``{"slip": {"plant": {"chi", "yaw_inertia_kg_m2",
+    "no_slip_yaw_inertia_kg_m2", "turning_tau_s", "no_slip_turning_tau_s"}, "controllers": {label: {"holds": {path:
+    slip.slip_holds}, "count_noise": {path: {"sigma_u_V", "no_slip_sigma_u_V", "limited", "peak_V",
+    "phase_margin_deg", "no_slip_phase_margin_deg"}}, "voltage_limited": {path: share}}}}}``; holds on the first
+    path where a track reverses only (the model gives paths II and III alike, as the runs); {} without the
+    scenario.  ``gains`` and ``settle`` are :func:`mechanism_facts`'s (unused: the cases carry their gains)."""
+    from rover_models import dynamics
+
+    from .mechanisms import odometry_motors as om
+    from .mechanisms import odometry_voltage as ov
+    from .mechanisms import slip as sl
+    from .rover5 import phase_margin, track_reversals
+
+    points = _cases_of(plan_, SLIP)
+    if not points:
+        return {}
+    out = {"plant": None, "controllers": {}}
+    for point in points:
+        case, path, label = point.case, point.coords["path"], point.coords["controller"]
+        base = next((c for c in MECHANISM_LAWS if Path(case.config.controller).stem == c), None)
+        plant, sensor, params = case.parameters["plant"], case.parameters.get("sensor", {}), \
+            case.parameters["controller"]
+        p = {k: plant.get(k, v) for k, v in dynamics.DEFAULTS.items()}
+        bare = {**p, "chi": 1.0}
+        if out["plant"] is None:
+            out["plant"] = {"chi": p["chi"], "yaw_inertia_kg_m2": sl.yaw_inertia(p),
+                            "no_slip_yaw_inertia_kg_m2": sl.yaw_inertia(bare),
+                            "turning_tau_s": sl.turning_time_constant(p),
+                            "no_slip_turning_tau_s": sl.turning_time_constant(bare)}
+        if base is None:
+            continue
+        law, names = MECHANISM_LAWS[base]
+        entry = out["controllers"].setdefault(label, {"holds": {}, "count_noise": {}, "voltage_limited": {}})
+        T_s, h = sensor["T_s"], case.config.step
+        count_m = sensor["r"] * 2.0 * math.pi / sensor["counts_per_rev"]
+        b = params.get("b", plant["b"])
+        reversals = track_reversals(case.trajectory, plant["b"])
+        if reversals and not entry["holds"]:
+            entry["holds"][path] = sl.slip_holds(
+                p, case.trajectory, reversals, law, params, T_s, h, sensor["counts_per_rev"], sensor["r"],
+                sensor["b"], tuple(plant[k] for k in ("x0", "y0", "theta0", "v_L0", "v_R0")), case.stop_time)
+        if law == "integral":
+            sigma = {}
+            for key, q in (("", p), ("no_slip_", bare)):
+                sigma[key] = ov.count_noise_voltage(q, params["omega_n"], params["zeta"], T_s, b, count_m)[1]
+                sigma[key + "pm"] = math.degrees(phase_margin(q, params["omega_n"], params["zeta"], True,
+                                                              T_s / 2.0)[1])
+            need = ov.lap_demand(case.trajectory, b)
+            entry["count_noise"][path] = {
+                "sigma_u_V": sigma[""], "no_slip_sigma_u_V": sigma["no_slip_"], "phase_margin_deg": sigma["pm"],
+                "no_slip_phase_margin_deg": sigma["no_slip_pm"], "limited": ov.normal_share(p, need, sigma[""]),
+                "peak_V": ov.normal_peak(p, need, sigma[""], case.stop_time / h)}
+        else:
+            entry["voltage_limited"][path] = om.voltage_limit_saturation(
+                case.trajectory, case.time_scale, law, {n: params[n] for n in names}, b, p, T_s)
+    return {"slip": out}
 
 
 #: The half-width (s) of the window about a path's peak wheel demand over which odometry_voltage's model runs.
