@@ -1196,6 +1196,7 @@ def rover5_findings(results, scenario):
     f["odometry_voltage"] = _odometry_voltage(results, done) if motors and odometry and done and chi == 1.0 else None
     if chi != 1.0 and done:
         f["slip"] = _slip(facts, paths, done, chi)
+    f["slip_why"] = _slip_why(results, scenario, done, against) if chi != 1.0 and done and against in names else None
     retuned = [c for c in results.get("retuned", {}) if cases_for(results, scenario, c)]
     f["retuned_ratios"] = []
     for label in retuned:
@@ -1984,6 +1985,98 @@ def _slip(facts, paths, done, chi):
             for p, v in seen.items() if v]
     return {"chi": chi, "predicted": [{"path": p, "off_m": v} for p, v in pred.items()], "seen": seen,
             "seen_same": bool(seen) and all(x["same"] for x in seen)}
+
+
+#: With slip, a run's peak voltage and peak current "are" the scenario it adds to's within VOLTAGE_PEAK_AGREE V and
+#: VOLTAGE_CURRENT_AGREE A; a hold count predicted by the loop from the lap's start with chi is the run's exactly, its
+#: longest hold within RETUNE_HOLD_TOL_S.
+
+
+def _slip_why(results, scenario, done, against):
+    """Why the slip scenario's voltage table and efforts are what they are (:mod:`rover_cosim.mechanisms.slip`, eq.
+    SL1: chi reaches the loop only through the yaw inertia each track carries; ``results["mechanisms"]["slip"]``,
+    :func:`rover_cosim.benchmark._slip_facts`), against the runs and against ``against`` (dynamic-odometry):
+
+    * ``plant``: the yaw inertia per track with slip and without, and the tracks' turning time constants;
+    * ``holds``: per controller, the loop from the lap's start with chi (holds a lap, longest hold) against the run's,
+      ``exact`` and ``off``;
+    * ``counts``: the integral controller's answer to the counts' steps with chi (V5, V6) per path, the share at the
+      battery and the peak against the run's and ``against``'s share;
+    * ``held``: the held pose's share (M2, no track inertia in it) on the first path against the runs';
+    * ``same``: per run, the peak voltage and current against ``against``'s, ``differ``: those not within the
+      tolerances;
+    * ``efforts``: the efforts summed over the paths here and in ``against``, the largest relative difference.
+
+    None without the facts."""
+    m = (results.get("mechanisms") or {}).get("slip")
+    if not m or not m.get("plant"):
+        return None
+    rover = results.get("rover5", {}).get("paths", {})
+    reversing = [p for p in results["paths"] if rover.get(p, {}).get("reversals")]
+    holds = []
+    for label in results["controllers"]:
+        by_path = m["controllers"].get(label, {}).get("holds", {})
+        path = next((p for p in reversing if p in by_path), None)
+        got = _motor(results, scenario, label, path, "holds") if path else None
+        if got is None:
+            continue
+        pred, longest = by_path[path], _motor(results, scenario, label, path, "longest_hold_s")
+        holds.append({"controller": label, "path": path, "predicted": pred["holds"], "measured": got,
+                      "predicted_s": pred["longest_s"], "measured_s": longest,
+                      "against": _motor(results, against, label, path, "holds"),
+                      "agree": pred["holds"] == got and abs(pred["longest_s"] - longest) <= RETUNE_HOLD_TOL_S})
+    counts, held, same = [], [], []
+    first = results["paths"][0]
+    for c in done:
+        if "motors" not in c:
+            continue
+        entry, got = m["controllers"].get(c["controller"], {}), c["motors"]
+        share = got["voltage_limited_fraction"] or 0.0
+        pred = entry.get("count_noise", {}).get(c["path"])
+        if pred is not None:
+            counts.append({"controller": c["controller"], "path": c["path"], **pred, "measured_share": share,
+                           "measured_V": got["max_voltage_V"],
+                           "against_share": _motor(results, against, c["controller"], c["path"],
+                                                   "voltage_limited_fraction") or 0.0,
+                           "agree": abs(pred["limited"] - share) <= COUNT_NOISE_SHARE_AGREE
+                           and abs(pred["peak_V"] - got["max_voltage_V"]) <= VOLTAGE_PEAK_AGREE})
+        limited = entry.get("voltage_limited", {}).get(c["path"])
+        if limited is not None and c["path"] == first:
+            held.append({"controller": c["controller"], "path": c["path"], "predicted": limited, "measured": share,
+                         "agree": abs(limited - share) <= VOLTAGE_SHARE_AGREE})
+        there = next(iter(cases_for(results, against, c["controller"], c["path"])), None)
+        if there is not None and "motors" in there:
+            V, A = there["motors"]["max_voltage_V"], there["motors"]["max_current_A"]
+            same.append({"controller": c["controller"], "path": c["path"], "V": got["max_voltage_V"], "against_V": V,
+                         "A": got["max_current_A"], "against_A": A,
+                         "agree": abs(got["max_voltage_V"] - V) <= VOLTAGE_PEAK_AGREE
+                         and abs(got["max_current_A"] - A) <= VOLTAGE_CURRENT_AGREE})
+    here = _effort_facts(done, results["paths"])
+    there = _effort_facts([c for c in cases_for(results, against) if c["status"] == "complete"
+                           and c["controller"] in {x["controller"] for x in done}], results["paths"])
+    efforts = None
+    if here and there:
+        sums = {}
+        for c in done:
+            sums.setdefault(c["controller"], [0.0, 0.0])[0] += c["metrics"]["effort_m2_s3"]
+            ref = next(iter(cases_for(results, against, c["controller"], c["path"])), None)
+            sums[c["controller"]][1] += ref["metrics"]["effort_m2_s3"] if ref and ref["metrics"] else math.nan
+        efforts = {"here": here, "there": there, "largest": max(abs(a / b - 1.0) for a, b in sums.values()),
+                   "same_order": (here["least"], here["most"]) == (there["least"], there["most"]),
+                   "ratio": here["most_m2_s3"] / here["least_m2_s3"],
+                   "there_ratio": there["most_m2_s3"] / there["least_m2_s3"]}
+    return {"plant": m["plant"], "inertia_share": m["plant"]["yaw_inertia_kg_m2"] / m["plant"]["no_slip_yaw_inertia_kg_m2"],
+            "against": against, "reversing": reversing,
+            "unreversing": [p for p in results["paths"] if p in rover and p not in reversing],
+            "reversals": sorted({len(rover[p]["reversals"]) for p in reversing}),
+            "holds": holds, "holds_exact": [r for r in holds if r["agree"]],
+            "holds_off": [r for r in holds if not r["agree"]], "hold_tol_s": RETUNE_HOLD_TOL_S,
+            "counts": counts, "counts_agree": [r for r in counts if r["agree"]],
+            "counts_off": [r for r in counts if not r["agree"]], "within_share": COUNT_NOISE_SHARE_AGREE,
+            "within_V": VOLTAGE_PEAK_AGREE, "within_A": VOLTAGE_CURRENT_AGREE, "within_held": VOLTAGE_SHARE_AGREE,
+            "held": held, "held_agree": all(r["agree"] for r in held),
+            "same": same, "same_agree": [r for r in same if r["agree"]], "differ": [r for r in same if not r["agree"]],
+            "efforts": efforts}
 
 
 def rover5_section_facts(results):
