@@ -2074,7 +2074,8 @@ def _slip_why(results, scenario, done, against):
             "counts": counts, "counts_agree": [r for r in counts if r["agree"]],
             "counts_off": [r for r in counts if not r["agree"]], "within_share": COUNT_NOISE_SHARE_AGREE,
             "within_V": VOLTAGE_PEAK_AGREE, "within_A": VOLTAGE_CURRENT_AGREE, "within_held": VOLTAGE_SHARE_AGREE,
-            "held": held, "held_agree": all(r["agree"] for r in held),
+            "held": held, "held_agree": all(r["agree"] for r in held), "held_path": first,
+            "first_count": counts[0] if counts else None,
             "same": same, "same_agree": [r for r in same if r["agree"]], "differ": [r for r in same if not r["agree"]],
             "efforts": efforts}
 
