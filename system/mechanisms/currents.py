@@ -170,74 +170,30 @@ def loop_peak(path, time_scale, law, gains, p, step=LOOP_STEP_S, after=AFTER_S):
         "length_s"}] the same holds, "stop_s": the window's end}; None on a path that never reverses a track.
     """
     from ..rover5 import track_reversals
-    from .laws import error_rates, law_command, reference, trajectory_of
+    from .stick_slip import Loop, sgn
 
-    trajectory = trajectory_of(path, time_scale)
-    reversals = sorted(t for t, _, _ in track_reversals(trajectory, p["b"]))
+    b_c = gains.get("b", p["b"]) if law == "integral" else p["b"]
+    loop = Loop(path, time_scale, law, gains, p, b=b_c)
+    reversals = sorted(t for t, _, _ in track_reversals(loop.trajectory, p["b"]))
     if not reversals:
         return None
     n = math.ceil((reversals[min(1, len(reversals) - 1)] + after) / step - 1e-9)
     stop = round(n * step, 9)                                  # a whole number of steps
-    K, R, r, b, kN = torque_per_amp(p), p["R"], p["r"], p["chi"] * p["b"], p["k_m"] * p["N"]
-    K_p, K_i, tau_c, tau_s = p["K_p"], p["K_i"], p["tau_c"], p["tau_s"]
-    J_d = p["eta"] * p["N"] ** 2 * p["J_m"]
-    m11 = J_d + p["m"] * r * r / 4.0 + p["J"] * r * r / (b * b)
-    m12 = p["m"] * r * r / 4.0 - p["J"] * r * r / (b * b)
-    det = m11 * m11 - m12 * m12
-    b_c = gains.get("b", p["b"]) if law == "integral" else p["b"]
-    v0, w0 = reference(trajectory, 0.0)
-    w_L, w_R = (v0 - 0.5 * b_c * w0) / r, (v0 + 0.5 * b_c * w0) / r
-    motion = [_sgn(w_L), _sgn(w_R)]
-    xi = [(R * tau_c * _sgn(w) / K + kN * w) / K_i for w in (w_L, w_R)]       # each driver's steady voltage
-    if law == "integral":
-        from rover_models import control_law
-
-        x0, y0, th0 = trajectory.pose(0.0)
-        first = [x0, y0, th0, v0 + 0.5 * b_c * w0, v0 - 0.5 * b_c * w0]
-
-        def controller(t, s):
-            x, y, th, z4, z5 = s
-            x_d, y_d, xd, yd, xdd, ydd = trajectory.evaluate(t)
-            u1, u2, _, _ = control_law.controller_rates(
-                z4, z5, x, y, th, x_d, y_d, xd, yd, xdd, ydd, control_law.GUIDANCE_TRACKING,
-                control_law.LAW_CORRECTED, gains["omega_n"], gains["zeta"], gains["tau"], 0.0, gains["k_p"],
-                gains["b"], p["v_max"])
-            return z5, z4, [u1, u2]
-
-        def pose(t, s, v, omega):
-            th = s[2]
-            return [v * math.cos(th), v * math.sin(th), omega]
-    else:
-        first = [0.0] * 5
-
-        def controller(t, s):
-            v_r, omega_r = reference(trajectory, t)
-            v, omega, d_1, d_2 = law_command(law, gains, *s, v_r, omega_r)
-            return v - 0.5 * b_c * omega, v + 0.5 * b_c * omega, [d_1, d_2]
-
-        def pose(t, s, v, omega):
-            v_r, omega_r = reference(trajectory, t)
-            return error_rates(v, omega, s[0], s[1], s[2], v_r, omega_r)
+    R, r, kN, tau_s = p["R"], p["r"], p["k_m"] * p["N"], p["tau_s"]
+    first, ((_, w_L, xi_L), (_, w_R, xi_R)), motion = loop.start()
+    xi = (xi_L, xi_R)
 
     def rates(t, state, held):
         """(state', (i_L, i_R), (f_L, f_R): the torque static friction must supply to a held side)."""
         s, (wl, wr, xl, xr) = state[:5], state[5:]
-        c_L, c_R, ds = controller(t, s)
-        c_L, c_R = _clamp(c_L, p["v_max"]), _clamp(c_R, p["v_max"])
-        i_L = (K_p * (c_L - r * wl) + K_i * xl - kN * wl) / R
-        i_R = (K_p * (c_R - r * wr) + K_i * xr - kN * wr) / R
-        t_L, t_R = K * i_L - tau_c * motion[0], K * i_R - tau_c * motion[1]
-        if held[0] and held[1]:
-            a_L = a_R = 0.0
-        elif held[0]:
-            a_L, a_R = 0.0, t_R / m11
-        elif held[1]:
-            a_L, a_R = t_L / m11, 0.0
-        else:
-            a_L, a_R = (m11 * t_L - m12 * t_R) / det, (m11 * t_R - m12 * t_L) / det
-        v, omega = 0.5 * r * (wl + wr), r * (wr - wl) / b
-        return (np.array([*pose(t, s, v, omega), *ds, a_L, a_R, c_L - r * wl, c_R - r * wr]), (i_L, i_R),
-                (K * i_L - m12 * a_R, K * i_R - m12 * a_L))
+        v, omega = loop.speeds(wl, wr)
+        c_L, c_R, ds = loop.commands(t, s, v, omega)
+        c_L, c_R = loop.clamped(c_L), loop.clamped(c_R)
+        i_L = (loop.voltage(c_L, wl, xl) - kN * wl) / R
+        i_R = (loop.voltage(c_R, wr, xr) - kN * wr) / R
+        (a_L, a_R), holding = loop.accelerations(
+            (i_L, i_R), (loop.torque(i_L, wl, motion[0]), loop.torque(i_R, wr, motion[1])), held)
+        return np.array([*ds, a_L, a_R, c_L - r * wl, c_R - r * wr]), (i_L, i_R), holding
 
     state = np.array([*first, w_L, w_R, *xi], dtype=float)
     held, since, holds, starts = [False, False], [0.0, 0.0], [], []
@@ -250,7 +206,7 @@ def loop_peak(path, time_scale, law, gains, p, step=LOOP_STEP_S, after=AFTER_S):
             if abs(amps[j]) > peak:
                 peak, peak_at = abs(amps[j]), t
             if held[j] and abs(holding[j]) > tau_s:          # static friction lets go
-                held[j], motion[j], released = False, _sgn(holding[j]), True
+                held[j], motion[j], released = False, sgn(holding[j]), True
                 holds.append(t - since[j])
                 starts.append(("LR"[j], since[j]))
         if k == n:
@@ -268,10 +224,3 @@ def loop_peak(path, time_scale, law, gains, p, step=LOOP_STEP_S, after=AFTER_S):
     return {"peak_A": peak, "peak_at_s": peak_at, "holds_s": holds, "stop_s": stop,
             "holds": [{"side": side, "start_s": t0, "length_s": d} for (side, t0), d in zip(starts, holds)]}
 
-
-def _sgn(x):
-    return int(x > 0.0) - int(x < 0.0)
-
-
-def _clamp(u, limit):
-    return limit if u > limit else (-limit if u < -limit else u)

@@ -53,18 +53,10 @@ import math
 
 import numpy as np
 
-from .laws import error_rates, law_command, reference, trajectory_of
+from .stick_slip import Loop, sgn as _sgn
 
 #: The ODE solver's longest step, s.
 MAX_STEP = 0.02
-
-
-def _mass_matrix(p):
-    """[M] of eq. (D4): a = m r^2 / 4, c = J r^2 / (chi b)^2, J_d = eta N^2 J_m."""
-    r, chi_b = p["r"], p["chi"] * p["b"]
-    J_d = p["eta"] * p["N"] ** 2 * p["J_m"]
-    a, c = p["m"] * r * r / 4.0, p["J"] * r * r / (chi_b * chi_b)
-    return (a + c + J_d, a - c), (a - c, a + c + J_d)
 
 
 def hold_lap(path, time_scale, law, gains, p, settle_time, step=1e-3, stop_time=None):
@@ -104,65 +96,25 @@ def hold_lap(path, time_scale, law, gains, p, settle_time, step=1e-3, stop_time=
     """
     from scipy.integrate import solve_ivp
 
-    trajectory = trajectory_of(path, time_scale)
+    loop = Loop(path, time_scale, law, gains, p)
+    trajectory = loop.trajectory
     stop = trajectory.period if stop_time is None else stop_time
-    b, r = p["b"], p["r"]
-    (m11, m12), (m21, m22) = _mass_matrix(p)
-    det = m11 * m22 - m12 * m21
-    k_t = p["eta"] * p["N"] * p["k_m"]            # sprocket torque per ampere
+    r = p["r"]
     L_, R_, kN = p["L"], p["R"], p["k_m"] * p["N"]
-    K_p, K_i, c_v, tau_c, tau_s = p["K_p"], p["K_i"], p["c_v"], p["tau_c"], p["tau_s"]
-    integral = law == "integral"
-    if integral:
-        from rover_models import control_law
-
-    v0, w0 = reference(trajectory, 0.0)
-    speeds0 = (v0 - 0.5 * b * w0, v0 + 0.5 * b * w0)
-    # law states: (e_x, e_y, e_theta, i_1, i_2), or the integral law's (x, y, theta, z4, z5)
-    if integral:
-        x0, y0, th0 = trajectory.pose(0.0)
-        law0 = [x0, y0, th0, speeds0[1], speeds0[0]]
-    else:
-        law0 = [0.0] * 5
-    plant0 = []
-    motion = [0, 0]
-    for j, v_j in enumerate(speeds0):
-        w = v_j / r
-        i = (tau_c * _sgn(w) + c_v * w) / k_t
-        u = R_ * i + kN * w
-        plant0 += [i, w, u / K_i]
-        motion[j] = _sgn(w)
-    # plant states: i_L, w_L, xi_L, i_R, w_R, xi_R at 5.. 10
+    tau_s = p["tau_s"]
+    integral = loop.integral
+    law0, tracks0, motion = loop.start()
+    plant0 = [x for track in tracks0 for x in track]
+    # law states at 0..4; plant states: i_L, w_L, xi_L, i_R, w_R, xi_R at 5.. 10
 
     def commands(t, s):
         """(v_L*, v_R*, law rates (5))."""
-        w_L, w_R = s[6], s[9]
-        v, w = 0.5 * r * (w_R + w_L), r * (w_R - w_L) / b
-        if integral:
-            x, y, th, z4, z5 = s[:5]
-            x_d, y_d, xd, yd, xdd, ydd = trajectory.evaluate(t)
-            u1, u2, _, _ = control_law.controller_rates(
-                z4, z5, x, y, th, x_d, y_d, xd, yd, xdd, ydd, control_law.GUIDANCE_TRACKING, control_law.LAW_CORRECTED,
-                gains["omega_n"], gains["zeta"], gains["tau"], 0.0, gains["k_p"], gains["b"], p["v_max"])
-            return z5, z4, [v * math.cos(th), v * math.sin(th), w, u1, u2]
-        e_x, e_y, e_t, i_1, i_2 = s[:5]
-        v_r, w_r = reference(trajectory, t)
-        v_c, w_c, d_1, d_2 = law_command(law, gains, e_x, e_y, e_t, i_1, i_2, v_r, w_r)
-        return v_c - 0.5 * b * w_c, v_c + 0.5 * b * w_c, [*error_rates(v, w, e_x, e_y, e_t, v_r, w_r), d_1, d_2]
+        return loop.commands(t, s[:5], *loop.speeds(s[6], s[9]))
 
     def torques(s, held):
-        """(tau_L, tau_R, dw_L/dt, dw_R/dt, f_L, f_R): eq. (D2)-(D4), the held sides' w fixed, f the holding torque."""
-        tq = [k_t * s[5 + 3 * j] - c_v * s[6 + 3 * j] - (0.0 if held[j] else tau_c * motion[j]) for j in (0, 1)]
-        if held[0] and held[1]:
-            acc = [0.0, 0.0]
-        elif held[0]:
-            acc = [0.0, tq[1] / m22]
-        elif held[1]:
-            acc = [tq[0] / m11, 0.0]
-        else:
-            acc = [(m22 * tq[0] - m12 * tq[1]) / det, (-m21 * tq[0] + m11 * tq[1]) / det]
-        f = [k_t * s[5] - m12 * acc[1], k_t * s[8] - m21 * acc[0]]
-        return acc, f
+        """(dw_L/dt, dw_R/dt), (f_L, f_R): eq. (D2)-(D4), the held sides' w fixed, f the holding torque."""
+        tq = [loop.torque(s[5 + 3 * j], s[6 + 3 * j], motion[j]) for j in (0, 1)]
+        return loop.accelerations((s[5], s[8]), tq, held)
 
     def make_rhs(held):
         def rhs(t, s):
@@ -171,9 +123,8 @@ def hold_lap(path, time_scale, law, gains, p, settle_time, step=1e-3, stop_time=
             out = rates
             for j, vc in enumerate((v_Lc, v_Rc)):
                 i, w, xi = s[5 + 3 * j:8 + 3 * j]
-                e = vc - r * w
-                u = K_p * e + K_i * xi
-                out += [(u - R_ * i - kN * w) / L_, acc[j], e]
+                u = loop.voltage(vc, w, xi)
+                out += [(u - R_ * i - kN * w) / L_, acc[j], vc - r * w]
             return out
         return rhs
 
@@ -197,7 +148,7 @@ def hold_lap(path, time_scale, law, gains, p, settle_time, step=1e-3, stop_time=
 
         def battery(t, s):
             v_Lc, v_Rc, _ = commands(t, s)
-            return max(abs(K_p * (vc - r * s[6 + 3 * j]) + K_i * s[7 + 3 * j]) for j, vc in
+            return max(abs(loop.voltage(vc, s[6 + 3 * j], s[7 + 3 * j])) for j, vc in
                        enumerate((v_Lc, v_Rc))) - p["V_bat"]
         battery.terminal, battery.direction = True, 1.0
         events.append(battery)
@@ -232,9 +183,7 @@ def hold_lap(path, time_scale, law, gains, p, settle_time, step=1e-3, stop_time=
         if held[j]:
             motion[j] = _sgn(float(torques(state, held)[1][j]))      # the way the holding torque pushes it
             held[j] = False
-            v_r, w_r = reference(trajectory, t)
-            holds.append((started[j], "LR"[j], t - started[j], commands(t, state)[j],
-                          v_r + (0.5 if j else -0.5) * b * w_r))
+            holds.append((started[j], "LR"[j], t - started[j], commands(t, state)[j], loop.demand(t, j)))
         else:
             state[6 + 3 * j] = 0.0
             held[j] = True
@@ -244,8 +193,7 @@ def hold_lap(path, time_scale, law, gains, p, settle_time, step=1e-3, stop_time=
             if abs(float(f[j])) > tau_s:       # static friction cannot hold it: it turns on at once
                 held[j] = False
                 motion[j] = _sgn(float(f[j]))
-                v_r, w_r = reference(trajectory, t)
-                holds.append((t, "LR"[j], 0.0, commands(t, state)[j], v_r + (0.5 if j else -0.5) * b * w_r))
+                holds.append((t, "LR"[j], 0.0, commands(t, state)[j], loop.demand(t, j)))
     for j in (0, 1):
         if held[j]:
             holds.append((started[j], "LR"[j], samples[-1] - started[j], None, None))
@@ -268,6 +216,3 @@ def hold_lap(path, time_scale, law, gains, p, settle_time, step=1e-3, stop_time=
             "hold_list": [(float(a), s_, float(d), None if c is None else float(c), None if q is None else float(q))
                           for a, s_, d, c, q in sorted(holds)]}
 
-
-def _sgn(x):
-    return (x > 0.0) - (x < 0.0)
