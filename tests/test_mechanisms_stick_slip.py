@@ -11,7 +11,6 @@
 import dataclasses
 import functools
 
-import numpy as np
 import pytest
 from rover_cosim import benchmark_report
 from rover_cosim.mechanisms import currents
@@ -22,6 +21,8 @@ from rover_cosim.monitors import BenchmarkMonitor
 from rover_cosim.scenario import RunConfig, apply_scenario, prepare, run_case
 from rover_models import dynamics, kanayama
 from rover_models.trajectories import auto_time_scale
+
+from test_mechanisms_currents import _holds   # the held runs of a speed trace, as that file counts them
 
 P = dynamics.DEFAULTS
 #: Kanayama with every pole twice as fast, on path II (as tests/test_mechanisms_currents.py's new run).
@@ -79,15 +80,6 @@ def test_the_slip_reaches_both_solutions():
         assert flat[k][0][1] - slip[k][0][1] > 0.2, (k, flat[k][0], slip[k][0])
 
 
-def _held(v):
-    """(start index, end index) of each run of samples at which the track's speed output is exactly 0."""
-    held = np.nonzero(v == 0.0)[0]
-    if not held.size:
-        return []
-    breaks = np.nonzero(np.diff(held) > 1)[0]
-    return list(zip(held[np.r_[0, breaks + 1]], held[np.r_[breaks, held.size - 1]]))
-
-
 def test_with_slip_the_runs_holds_are_the_loops(fmu_dir):
     """A run of the built FMUs with chi = 1.5 (Kanayama x2, path II, loop_peak's window): its left track's holds
     start and last as hold_lap's within benchmark_report.HOLD_AGREE_S (stated before the run; a hold the window
@@ -102,7 +94,7 @@ def test_with_slip_the_runs_holds_are_the_loops(fmu_dir):
     result, _, _ = run_case(prepare(dataclasses.replace(config, sets=sets)))
     c, d = result.columns, result.data
     t, v = d[:, c.index("time")], d[:, c.index("v_L")]
-    seen = [(float(t[a]), float(t[b] - t[a]) + 0.001) for a, b in _held(v)]
+    seen = [(float(t[a]), float(t[b] - t[a]) + 0.001) for a, b in _holds(t, v)]
     predicted = [(t0, d_) for t0, side, d_, _, _ in lap["hold_list"] if side == "L" and d_ > 0.0]
     assert len(seen) == len(predicted) >= 1, (seen, predicted)
     for (t1, d1), (t2, d2) in zip(seen, predicted):

@@ -49,9 +49,10 @@ The loop.  What the controller does to the held track's command is its law's ans
 so :func:`loop_peak` solves the law and the tracks together, the law's continuous command (no
 sample-and-hold) driving both tracks' PI drivers and motors (D1-D4 with L/R -> 0: i = (u - k_m N w)/R,
 0.35 ms against the loop's 20 ms and slower), from the reference start through the lap's first two
-reversals and a second beyond.  A track that comes to rest is held (w = 0) while the torque that
-holds it, K i_j - [M]_jk w_k', is within tau_s, as the plant does, and the other side's acceleration
-is then tau_k / [M]_kk.  The laws are Kanayama, the PID and sliding mode in the robot frame
+reversals and a second beyond: :class:`.stick_slip.Loop`'s equations, the one model
+:func:`.retune_holds.hold_lap` solves over the lap with the inductance and the holds as ODE events.
+A track that comes to rest is held (w = 0) while the torque that holds it, K i_j - [M]_jk w_k', is
+within tau_s, as the plant does, and the other side's acceleration is then tau_k / [M]_kk.  The laws are Kanayama, the PID and sliding mode in the robot frame
 (:func:`.laws.law_command`, :func:`.laws.error_rates`) and the integral controller in the world frame
 (``rover_models.control_law.controller_rates``, tracking guidance, corrected law: z4 = v_R, z5 = v_L
 are its commands).  Classical RK4 at :data:`LOOP_STEP_S`.  Paths II and III reverse a track twice in
@@ -87,8 +88,9 @@ def breakaway_current(p):
 
 def track_inertia(p):
     """[M]_jj (kg m^2, at the sprocket): one track's own inertia in (D4), J_d + m r^2/4 + J r^2/(chi b)^2."""
-    r = p["r"]
-    return p["eta"] * p["N"] ** 2 * p["J_m"] + p["m"] * r * r / 4.0 + p["J"] * r * r / (p["chi"] * p["b"]) ** 2
+    from .stick_slip import mass_matrix
+
+    return mass_matrix(p)[0][0]
 
 
 def breakaway_peak(p, v_b, a, window=WINDOW_S, step=STEP_S):

@@ -16,11 +16,14 @@ with the static friction as events, driven by each law's continuous command::
 
 with (v_L*, v_R*) = (v_c - b omega_c / 2, v_c + b omega_c / 2), (v_c, omega_c) the law's continuous command
 (:func:`.laws.law_command`; the integral law's z5, z4) on the robot's errors (:func:`.laws.error_rates`) at the
-tracks' own v = r (w_R + w_L)/2, omega = r (w_R - w_L)/b.  A moving track whose w_j reaches 0 is held (H2) unless
-f_j already exceeds tau_s; a held one is released, moving with the sign of f_j, when |f_j| reaches tau_s: both
-are located as events of the ODE solver (LSODA, which takes the electrical time constant L/R = 0.35 ms in its
-stride).  The driver never reaches the battery's limit on these paths (the benchmark's voltage paragraph), so
-the clamp and its anti-windup are left out; :func:`hold_lap` raises when a voltage would pass it.
+tracks' own v = r (w_R + w_L)/2, omega = r (w_R - w_L)/(chi b) (S1).  These are :class:`.stick_slip.Loop`'s
+equations, the one model :func:`.currents.loop_peak` solves too (with L/R -> 0, by RK4 at 1 ms, through the
+first two reversals); here they are solved with the inductance, over the lap.  A moving track whose w_j reaches
+0 is held (H2) unless f_j already exceeds tau_s; a held one is released, moving with the sign of f_j, when |f_j|
+reaches tau_s: both are located as events of the ODE solver (LSODA, which takes the electrical time constant
+L/R = 0.35 ms in its stride).  The driver never reaches the battery's limit on these paths (the benchmark's
+voltage paragraph), so the clamp and its anti-windup are left out; :func:`hold_lap` raises when a voltage would
+pass it.  The command is not clamped to +/- v_max either (the plant's driver clamps it; ``loop_peak`` does).
 
 Why the loop frees the track sooner than R2 says
 ------------------------------------------------

@@ -41,6 +41,12 @@ from rover_models.kinematics import saturate
 from .laws import error_rates, law_command, reference, trajectory_of
 
 
+def mass_matrix(p):
+    """[M] of eq. (D4), kg m^2 at the sprocket: the plant's own (``rover_models.dynamics.DriveModel``'s),
+    ((a + c + J_d, a - c), (a - c, a + c + J_d)), a = m r^2 / 4, c = J r^2 / (chi b)^2, J_d = eta N^2 J_m."""
+    return dynamics.DriveModel(p).M
+
+
 class Loop:
     """The equations (H1, H2, S1) of ``law`` on ``path`` with the plant's parameters ``p``.
 
@@ -75,7 +81,7 @@ class Loop:
         self.integral = law == "integral"
         self.b = p["b"] if b is None else b
         self.width = p["chi"] * p["b"]                       # (S1): the effective track width
-        self.M = dynamics.DriveModel(p).M                    # (D4)
+        self.M = mass_matrix(p)
         self.K = p["eta"] * p["N"] * p["k_m"]
         if self.integral:
             from rover_models import control_law
