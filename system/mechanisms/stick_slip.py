@@ -5,7 +5,7 @@ reversals) solve (scenario dynamic).
 The law's continuous command (:func:`.laws.law_command` on the robot-frame errors, or the integral law's
 z5, z4 in the world frame) drives both tracks' PI drivers and motors, and the tracks drive the robot.  The
 tracks are the plant's own equations (``rover_models.dynamics``, D1-D4 and S1), with static friction as the
-plant makes it::
+plant makes it (numbered as :mod:`.retune_holds`, which the report cites, numbers them)::
 
     L di_j/dt = u_j - R i_j - k_m N w_j,   u_j = K_p (v_j* - r w_j) + K_i xi_j,   dxi_j/dt = v_j* - r w_j   (H1)
     [M] dw/dt = tau,  tau_j = K i_j - c_v w_j - tau_c sgn(w_j)    (a moving track)
@@ -14,14 +14,14 @@ plant makes it::
 
 with K = eta N k_m the sprocket's torque per ampere, [M] the plant's mass matrix (D4, taken from
 ``rover_models.dynamics.DriveModel``, so that there is one), (v_L*, v_R*) = (v_c - b omega_c / 2,
-v_c + b omega_c / 2) the law's command split by its own track width b, and the robot's errors
-(:func:`.laws.error_rates`) or pose driven by (S1).  A held track's w_j stays 0 and the other's
+v_c + b omega_c / 2) a robot-frame law's command split by the track width b (the integral law's are its
+z5, z4), and the robot's errors (:func:`.laws.error_rates`) or pose driven by (S1).  A held track's w_j stays 0 and the other's
 acceleration is tau_k / [M]_kk; with both moving, dw/dt = [M]^-1 tau.  A moving track whose w_j reaches 0
 is held; a held one is released, moving the way f_j pushes it, when |f_j| passes tau_s.
 
 :class:`Loop` holds these equations (the law, the drivers, the torques and accelerations); the two
-entry points differ only in how they solve them, which is why their numbers differ in the last digits
-they print:
+entry points differ only in how they solve them, which moves a hold's edges by up to a step of
+loop_peak's (seen: 0.5 ms on path II, ``tests/test_mechanisms_stick_slip.py``):
 
 - :func:`.retune_holds.hold_lap` keeps the inductance (L/R = 0.35 ms) and locates the holds and releases
   as events of an ODE solver (LSODA), the command unclamped (it raises when a driver's voltage would
@@ -63,7 +63,8 @@ class Loop:
         The plant's parameters (``rover_models.dynamics.DEFAULTS``).
     b : float, optional
         The track width that splits the law's command and the path's first speeds into the tracks' (default:
-        the plant's ``p["b"]``).
+        the plant's ``p["b"]``; :func:`.currents.loop_peak` gives the integral law its own ``gains["b"]``, the
+        same 0.277 m in every benchmark case).
 
     Attributes
     ----------
