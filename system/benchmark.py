@@ -564,7 +564,48 @@ def mechanism_facts(plan_, monitor=MONITOR):
     out.update(_odometry_holds_facts(plan_, gains, settle))
     out.update(_retune_holds_facts(plan_, gains, settle))
     out.update(_tube_current_facts(plan_, gains, monitor))
+    out.update(_step_loss_facts(plan_, gains, monitor))
+    out.update(_path_effort_facts(plan_))
     return out
+
+
+def _step_loss_facts(plan_, gains, monitor):
+    """Where the integral controller's sampled steering loop is unstable (its root's modulus above 1 at the case's
+    step): what :mod:`rover_cosim.mechanisms.step_loss` says it leaves, the parked robot's error (P1) and the effort
+    bound (P2), ``{"step_loss": {scenario: {path: {"rms_m", "max_m", "effort_bound_m2_s3"}}}}``."""
+    from . import mechanisms as mm
+    from .mechanisms.step_loss import parked_error, swap_effort_bound
+
+    integral = gains.get("IntegralController")
+    if integral is None:
+        return {}
+    found = {}
+    for point in plan_.points:
+        case = point.case
+        if case is None or point.coords["controller"] != "IntegralController":
+            continue
+        h = case.config.step
+        if abs(mm.steering_roots(integral["omega_n"], integral["zeta"], h)[0]) <= 1.0:
+            continue
+        v_max = min(case.parameters["plant"]["v_max"], case.parameters["controller"]["v_max"])
+        found.setdefault(point.coords["scenario"], {})[point.coords["path"]] = {
+            **parked_error(point.coords["path"], case.time_scale, monitor.settle_time, case.stop_time, h),
+            "effort_bound_m2_s3": swap_effort_bound(v_max, h, case.stop_time)}
+    return {"step_loss": found} if found else {}
+
+
+def _path_effort_facts(plan_):
+    """The path's own wheel accelerations over the lap (eq. E1 of :mod:`rover_cosim.mechanisms.efforts`), the
+    effort of a robot that follows the path exactly: ``{"path_effort": {path: m²/s³}}`` for the nominal cases' paths
+    (their wheel base and time scale)."""
+    from .mechanisms.efforts import path_effort
+
+    out = {}
+    for point in _cases_of(plan_, "nominal"):
+        path, case = point.coords["path"], point.case
+        if path not in out:
+            out[path] = path_effort(path, case.time_scale, case.parameters["plant"]["b"], 0.0, case.stop_time)
+    return {"path_effort": out} if out else {}
 
 
 def _tube_current_facts(plan_, gains, monitor):

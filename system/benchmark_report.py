@@ -303,6 +303,11 @@ def _ratios(results, scenario, against, controllers=None):
 
 #: A prediction "agrees" with its measurement when within this relative difference (stated in the sentences).
 AGREE = 0.05
+#: How close the parked robot's error (rover_cosim.mechanisms.step_loss, P1) must come to the runs': the robot
+#: wanders a few tenths of a metre from its start, against errors of metres (tests/test_mechanisms_step_loss.py).
+PARKED_AGREE = 0.10
+#: An effort below this (m²/s³) is round-off: path I's wheel speeds are constant.
+EFFORT_ROUND_OFF = 1e-12
 #: How much wider tests/test_mechanisms.py makes the sliding-mode boundary layers (the noise scenario).
 WIDER_LAYERS = 10
 
@@ -375,7 +380,26 @@ def _hold_delay(results, scenario, facts):
             "sliding_mode_least": "SlidingModeController" in worst and len(worst) > 1
             and min(worst, key=lambda c: worst[c][1]) == "SlidingModeController",
             "integral_action": _integral_action(facts, worst) if dev is not None and dev <= AGREE else None,
-            "integral": _integral_sampling(results, facts)}
+            "integral": _integral_sampling(results, facts), "path_effort": _path_effort(results, scenario, facts)}
+
+
+def _path_effort(results, scenario, facts):
+    """Every run's effort against the path's own (``path_effort``, eq. E1 of rover_cosim.mechanisms.efforts): the
+    paths' values, where they are round-off, and the largest relative difference on the others; None without them."""
+    f = facts.get("path_effort")
+    if not f or any(p not in f for p in results["paths"]):
+        return None
+    pairs, zero = [], []
+    for p in results["paths"]:
+        measured = [m["effort_m2_s3"] for m in (_metrics_of(results, scenario, c, p) for c in results["controllers"])
+                    if m is not None]
+        if f[p] < EFFORT_ROUND_OFF and all(x < EFFORT_ROUND_OFF for x in measured):
+            zero.append(p)
+        else:
+            pairs += [(f[p], x) for x in measured]
+    dev = _agreement(pairs)
+    return {"paths": [{"path": p, "effort_m2_s3": f[p]} for p in results["paths"] if p not in zero],
+            "round_off_paths": zero, "deviation": dev, "agree": dev is not None and dev <= AGREE}
 
 
 def _integral_action(facts, worst):
@@ -1152,7 +1176,24 @@ def _step_stability(results, scenario, facts):
     if any(x is None for x in m) or any(x["tube_time_s"] is not None for x in m):
         return None
     out["max_saturated"] = max(x["saturated_fraction"] for x in m)
+    out["loss"] = _step_loss(results, scenario, facts, m)
     return out
+
+
+def _step_loss(results, scenario, facts, metrics):
+    """The unstable integral controller's lap against :mod:`rover_cosim.mechanisms.step_loss`: per path the parked
+    robot's error (P1) against the settled errors, and the runs' share of the effort bound (P2); None without the
+    facts.  ``deviation`` is the largest relative difference of the RMS and largest errors."""
+    f = (facts.get("step_loss") or {}).get(scenario)
+    if not f or any(p not in f for p in results["paths"]):
+        return None
+    rows = [{"path": p, **f[p], "rms_measured_m": m["settled_rms_error_m"], "max_measured_m": m["settled_max_error_m"],
+             "mean_speed_m_s": m["settled_mean_speed_m_s"], "path_speed_m_s": m["settled_path_speed_m_s"],
+             "effort_m2_s3": m["effort_m2_s3"], "bound_share": m["effort_m2_s3"] / f[p]["effort_bound_m2_s3"]}
+            for p, m in zip(results["paths"], metrics)]
+    dev = _agreement([(r["rms_m"], r["rms_measured_m"]) for r in rows] + [(r["max_m"], r["max_measured_m"])
+                                                                          for r in rows])
+    return {"rows": rows, "deviation": dev, "agree": dev is not None and dev <= PARKED_AGREE}
 
 
 # -- the Rover 5 scenarios: motors, encoders, slip (issue 18) -------------------------------------------
