@@ -80,8 +80,8 @@ def test_the_committed_nominal_efforts_are_the_paths_own(committed):
     for path in committed["paths"]:
         ts, period = committed["path_facts"][path]["time_scale"], committed["path_facts"][path]["period_s"]
         assert own[path] == pytest.approx(path_effort(path, ts, 0.277, 0.0, period), rel=1e-9, abs=1e-15)
-        for controller in committed["controllers"]:
-            measured = metrics_of(committed, "nominal", controller, path)["effort_m2_s3"]
+        for controller in committed["rankings"]["nominal"]:
+            measured = metrics_of(committed, "nominal", controller["controller"], path)["effort_m2_s3"]
             if own[path] < benchmark_report.EFFORT_ROUND_OFF:
                 assert measured < benchmark_report.EFFORT_ROUND_OFF, (controller, path)
             else:

@@ -77,6 +77,8 @@ ALLOWED = {
         (r"\(v_max [+−] v_R\)/2|\(v_max − v_R\)/b|1/b|b\|ω\|/2|2\(2 v_max\)²/h|1/h|1/\(ζω_n\)|\(b²ω_n²/\(2h\)\)",
          "formulas: the robot's motion with the outer wheel clipped, one reversal's effort, the steering loop's"),
         (r"= 0 for|re-initialised to 0", "a gain set to zero; the sliding surface reset to zero"),
+        # the mechanisms of rover_cosim.mechanisms.step_loss (scenario h20)
+        (r"\|p_d\(t\) − p_d\(0\)\||at most 2 v_max", "formulas: the path's distance from its start; a step's largest change"),
         # the mechanisms of rover_cosim.mechanisms.efforts (scenarios offset, noise)
         (r"\(ω_n² b/2\) δ|2ζ\|W_c\||_\(k\+1\)", "formulas: the steering loop's gain on δ, the pivot's release, the "
          "next step's index"),
