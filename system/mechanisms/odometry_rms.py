@@ -73,12 +73,51 @@ it does not predict the fractions, which depend on the gains, the plant and
 the start, so the counts, not the gains, order controllers whose errors
 differ by less than this.  With counts 100 times finer the fractions' part
 is 100 times smaller and every published controller's error is the lead
-(Q1-Q2), with the motors as without.  Q1 needs the commands unclipped: a
-controller whose commands are at the limit on a large share of the steps
-(PID (retuned), on 47 % of path I's: ``held_pose``; its integrators are
-frozen there by conditional integration) keeps its proportional terms off
-zero to raise the clipped ramp, so the mean error it sees is not zero and
-its lead is smaller, with fine counts too: the model leaves it out.
+(Q1-Q2), with the motors as without.
+
+Commands at the limit: the PID's conditional integration (Q5, Q6)
+-----------------------------------------------------------------
+Q1 needs the commands unclipped.  Over a hold each wheel command ramps at S
+(``held_pose_ramp``), a band [m - A, m + A], A = |S| T_s / 2, which the
+counts' dither spreads evenly (``held_pose``).  On the kinematic plant the
+track runs at the clipped command, so the loop raises the ramp's centre m
+until E[min(c, v_max)] is the wheel's need n: with the headroom H =
+v_max - |n|, m - n = H + A - 2 sqrt(A H) (``held_pose``'s derivation).  On
+RoverPlantDynamic the driver's voltage u = K_p (c - r w) + K_i xi is
+clipped at the battery's V_bat first: with back-calculation at T_t = T_i
+(K_i T_t = K_p) its integrator settles where the mean of
+(c - r w) + (u - u_PI)/(K_i T_t) is zero, i.e. K_i xi = mean(u), and the
+track's mean speed needs mean(u) = u_ss(n)
+(``rover_models.dynamics.steady_state``).  So u = min(u_ss + K_p (c - n),
+V_bat), the track speed's ripple left out (the motors cannot follow T_s),
+and E[min(c - n, H_V / K_p)] = 0, H_V = V_bat - u_ss: the same balance with
+the tighter headroom H_e = min(H, H_V / K_p)::
+
+    m - n = H_e + A - 2 sqrt(A H_e),    f_c = (m - n + A - H) / (2 A)    (Q5)
+
+f_c (clipped to [0, 1]) the share of steps the command is beyond v_max (on
+the motors the voltage reaches V_bat on 1 - sqrt(H_e / A) of them, eq. M2 of
+``odometry_motors``).  The PID's integrators (``rover_models.pid``) do not
+step while a wheel is beyond the limit and the step pushes it further out:
+on the ramping-up wheel those are the last f_c of each hold, where the pose
+seen is oldest.  In a steady state the integrators' steps over a hold sum to
+zero, so the error seen averages zero over the first (1 - f_c) T_s of the
+hold only, and the lead is that part's mean age::
+
+    L_c = v ((1 - f_c) T_s - h) / 2                                    (Q6)
+
+(Q1 when f_c = 0).  Its proportional terms and integrators then give the
+command whatever centre Q5 asks: the lead does not depend on the gains
+except through f_c.  Q4 with L_c in place of L along the path
+(:func:`clipped_count_error_rms`: f_c at each instant from the wheels'
+ramps and needs there, quasi-statically) gives the RMS.  The laws without
+integrators (Kanayama, the sliding mode) instead keep the mean error seen
+at (m - n)/K where a command is clipped; Q6 is the PID's.  Left out: the
+cross-track integrator's own blocked steps (its seen error hardly changes
+over a hold), a wheel at -v_max, and on the kinematic plant the
+odometry's arcs, which are exact only while the tracks' speeds are steady
+over a sample period: with clipped commands they are not, and (tracks that
+jump) the dead reckoning errs by a little every sample.
 """
 import math
 
@@ -191,5 +230,121 @@ def count_error_rms(path, time_scale, T_s, h, count_m, b, settle_time, stop_time
     flow = v[:, None] * normal
     drift = np.concatenate([np.zeros((1, 2)), np.cumsum(0.5 * (flow[1:] + flow[:-1]) * dt, axis=0)])
     error = lead_error(v, T_s, h)[:, None] * tangent + mu * tangent[0] - beta * drift
+    window = times >= settle_time - 1e-9
+    return float(np.sqrt(np.mean(np.sum(error[window] ** 2, axis=1))))
+
+
+# -- commands at the limit: eqs. (Q5)-(Q6) --------------------------------------------------------------------
+
+def limit_headroom(need, v_max, plant=None):
+    """H_e (m/s), eq. (Q5): how far the ramp's centre may sit above a wheel's ``need`` (m/s) before what limits the
+    track binds: v_max - |need| on the kinematic plant; with a RoverPlantDynamic ``plant`` (its parameters: V_bat,
+    K_p and those of ``rover_models.dynamics.steady_state``) the smaller of that and (V_bat - u_ss(|need|)) / K_p,
+    the command the driver's voltage reaches the battery at.  Negative when the need itself is out of reach."""
+    headroom = v_max - abs(need)
+    if plant is not None:
+        from rover_models import dynamics
+
+        u_ss = abs(dynamics.steady_state(plant, abs(need) / plant["r"])[1])
+        headroom = min(headroom, (plant["V_bat"] - u_ss) / plant["K_p"])
+    return headroom
+
+
+def command_limit_share(slope, T_s, need, v_max, plant=None):
+    """f_c, eq. (Q5): the share of steps a wheel command ramping at ``slope`` (m/s^2) over holds of ``T_s`` (s) is
+    beyond v_max, its centre raised until the track makes its ``need`` (m/s) on average against the tighter of the
+    limits (:func:`limit_headroom`): m - n = H_e + A - 2 sqrt(A H_e), f_c = (m - n + A - H) / (2 A), in [0, 1]."""
+    half = 0.5 * abs(slope) * T_s
+    headroom = limit_headroom(need, v_max, plant)
+    if headroom <= 0.0:
+        return 1.0
+    if half <= headroom:
+        return 0.0
+    raised = headroom + half - 2.0 * math.sqrt(half * headroom)
+    return min(1.0, max(0.0, (raised + half - (v_max - abs(need))) / (2.0 * half)))
+
+
+def command_limit_levels(slope, h, T_s, need, v_max, plant=None):
+    """f_c without the counts' dither (eq. Q5 on the N = T_s/h levels m + |S| h (i - (N - 1)/2) of a hold, as
+    ``held_pose_limit_levels``): the centre m where the levels' mean of min(c - n, H_e) is zero (bisection), and the
+    share of the levels beyond v_max there; arguments as :func:`command_limit_share`, ``h`` the controller's step."""
+    n_levels = max(1, round(T_s / h))
+    step = abs(slope) * h
+    headroom = limit_headroom(need, v_max, plant)
+    if headroom <= 0.0:
+        return 1.0
+    offsets = [step * (i - 0.5 * (n_levels - 1)) for i in range(n_levels)]
+
+    def balance(x):
+        return sum(min(x + o, headroom) for o in offsets)
+
+    low, high = 0.0, headroom + step * n_levels
+    if balance(low) >= 0.0:
+        high = 0.0
+    for _ in range(200):
+        if high - low <= 1e-15:
+            break
+        mid = 0.5 * (low + high)
+        low, high = (mid, high) if balance(mid) < 0.0 else (low, mid)
+    beyond = v_max - abs(need)
+    return sum(1 for o in offsets if high + o > beyond + 1e-12) / n_levels
+
+
+def clipped_lead(v, T_s, h, share):
+    """L_c (m), eq. (Q6): the lead of a law whose integrators do not step on the last ``share`` of each hold (its
+    commands beyond the limit there): the mean age of the rest, v ((1 - share) T_s - h) / 2."""
+    return v * ((1.0 - share) * T_s - h) / 2.0
+
+
+def blocked_share(law, gains, v_r, omega_r, b, v_max, T_s, plant=None):
+    """The share of a hold's steps the PID's integrators do not step on (eq. Q6): the larger f_c
+    (:func:`command_limit_share`) of the wheels whose command ramps up (S > 0) toward +v_max (need > 0), at the
+    path's speed ``v_r`` (m/s) and turn rate ``omega_r`` (rad/s); ``b`` the wheel base the law turns omega with."""
+    from .held_pose import held_pose_ramp
+
+    share = 0.0
+    for slope, need in zip(held_pose_ramp(law, gains, v_r, omega_r, b), (v_r - 0.5 * b * omega_r,
+                                                                          v_r + 0.5 * b * omega_r)):
+        if slope > 0.0 and need > 0.0:
+            share = max(share, command_limit_share(slope, T_s, need, v_max, plant))
+    return share
+
+
+def clipped_count_error_rms(path, time_scale, T_s, h, count_m, b, settle_time, stop_time, gains, wheel_base,
+                            v_max, plant=None, f_L=0.5, f_R=0.5, dt=0.005):
+    """The RMS (m) over [``settle_time``, ``stop_time``] of the PID's true error, eq. (Q4) with the lead L_c of
+    eq. (Q6) at each instant: e(t) = L_c(t) t(t) + mu t_0 - beta integral_0^t v n dt, L_c from the share of each
+    hold its integrators are blocked on (:func:`blocked_share`, quasi-statically along the path).
+
+    Parameters
+    ----------
+    path, time_scale, T_s, h, count_m, b, settle_time, stop_time, f_L, f_R, dt
+        As :func:`count_error_rms` (``b`` the track width the odometry assumes).
+    gains : dict
+        The PID's FMU parameters (Kp_x, Ki_x, Kp_y, Ki_y, Kd_y).
+    wheel_base : float
+        The wheel base the PID turns omega into wheel commands with, m.
+    v_max : float
+        The commands' limit, m/s.
+    plant : dict or None
+        RoverPlantDynamic's parameters (the driver at the battery, eq. Q5), or None: the kinematic plant.
+    """
+    trajectory = trajectory_of(path, time_scale)
+    times = np.arange(0.0, stop_time + 0.5 * dt, dt)
+    v = np.empty(times.size)
+    heading = np.empty(times.size)
+    lead = np.empty(times.size)
+    for i, t in enumerate(times):
+        _, _, xd, yd, _, _ = trajectory.evaluate(t)
+        v[i], heading[i] = math.hypot(xd, yd), math.atan2(yd, xd)
+        v_r, omega_r = trajectory.body_velocity(t)
+        share = blocked_share("pid", gains, v_r, omega_r, wheel_base, v_max, T_s, plant)
+        lead[i] = clipped_lead(v[i], T_s, h, share)
+    tangent = np.stack([np.cos(heading), np.sin(heading)], axis=1)
+    normal = np.stack([-tangent[:, 1], tangent[:, 0]], axis=1)
+    mu, beta = count_fraction_effect(count_m, b, f_L, f_R)
+    flow = v[:, None] * normal
+    drift = np.concatenate([np.zeros((1, 2)), np.cumsum(0.5 * (flow[1:] + flow[:-1]) * dt, axis=0)])
+    error = lead[:, None] * tangent + mu * tangent[0] - beta * drift
     window = times >= settle_time - 1e-9
     return float(np.sqrt(np.mean(np.sum(error[window] ** 2, axis=1))))
