@@ -667,7 +667,37 @@ def _odometry_rms_facts(plan_, gains, settle):
             gain = orms.along_track_gain(MECHANISM_LAWS[base][0], g)
             ripple[label] = {"gain_1_s": gain,
                              "ripple_m": orms.sawtooth_ripple(gain, case.trajectory.body_velocity(0.0)[0], T_s)}
-    return {"odometry_rms": {**common, "paths": paths, "ripple": ripple}}
+    return {"odometry_rms": {**common, "paths": paths, "ripple": ripple, "limited": _limited_lead_facts(points, settle)}}
+
+
+def _limited_lead_facts(points, settle):
+    """Eqs. (Q5)-(Q7) of :mod:`rover_cosim.mechanisms.odometry_rms` for the PID's and Kanayama's runs among ``points``
+    (the odometry scenarios'): ``{scenario: {label: {"paths": {path: RMS m after settle, Q4 with the lead at the
+    commands' limits and uniform fractions}, "shares": {path: the lap's predicted share of steps beyond the limit,
+    the PID's only}}}}``, with the case's gains, the controller's wheel base and limit, and on RoverPlantDynamic its
+    driver's parameters (eq. Q5)."""
+    from .mechanisms import odometry_rms as orms
+
+    out = {}
+    for point in points:
+        case, label = point.case, point.coords["controller"]
+        base = Path(case.config.controller).stem
+        if base not in ("PIDController", "KanayamaController"):
+            continue
+        law, names = MECHANISM_LAWS[base]
+        sensor, plant, params = case.parameters["sensor"], case.parameters["plant"], case.parameters["controller"]
+        gains = {n: params[n] for n in names}
+        v_max = min(plant["v_max"], params["v_max"])
+        motors = plant if "V_bat" in plant else None
+        count_m = sensor["r"] * 2.0 * math.pi / sensor["counts_per_rev"]
+        entry = out.setdefault(point.coords["scenario"], {}).setdefault(label, {"paths": {}})
+        entry["paths"][point.coords["path"]] = orms.limited_count_error_rms(
+            case.trajectory, case.time_scale, sensor["T_s"], case.config.step, count_m, sensor["b"], settle,
+            case.stop_time, law, gains, params["b"], v_max, motors)
+        if law == "pid":
+            entry.setdefault("shares", {})[point.coords["path"]] = orms.lap_blocked_share(
+                case.trajectory, case.time_scale, gains, params["b"], v_max, sensor["T_s"], motors)
+    return out
 
 
 def _nominal_mismatch_facts(plan_, gains, settle):

@@ -108,16 +108,24 @@ hold only, and the lead is that part's mean age::
 
 (Q1 when f_c = 0).  Its proportional terms and integrators then give the
 command whatever centre Q5 asks: the lead does not depend on the gains
-except through f_c.  Q4 with L_c in place of L along the path
-(:func:`clipped_count_error_rms`: f_c at each instant from the wheels'
-ramps and needs there, quasi-statically) gives the RMS.  The laws without
-integrators (Kanayama, the sliding mode) instead keep the mean error seen
-at (m - n)/K where a command is clipped; Q6 is the PID's.  Left out: the
-cross-track integrator's own blocked steps (its seen error hardly changes
-over a hold), a wheel at -v_max, and on the kinematic plant the
-odometry's arcs, which are exact only while the tracks' speeds are steady
-over a sample period: with clipped commands they are not, and (tracks that
-jump) the dead reckoning errs by a little every sample.
+except through f_c.  A law without integrators can raise the centre only
+with its proportional terms: Kanayama's speed command v_r cos e_theta +
+K_x e_x puts the wheels' centres at n + K_x e_x' (e_x' the error seen,
+averaged over the hold), so the mean error it sees is (dm_L + dm_R)/(2 K_x),
+dm = m - n of Q5 on each wheel (toward its need's side), and the lead::
+
+    L_k = L - (dm_L + dm_R) / (2 K_x)                                  (Q7)
+
+The sliding mode's gain lambda_x + k_x/phi_x holds only inside its layer,
+and Q7 does not describe it (left out).  Q4 with L_c or L_k in place of L
+along the path (:func:`limited_count_error_rms`: Q5 at each instant from
+the wheels' ramps and needs there, quasi-statically) gives the RMS.  Left
+out: the cross-track integrator's blocked steps and Kanayama's cross-track
+shift (the seen e_y moves by (dm_R - dm_L)/(b v_r K_y); the true one
+hardly), a wheel at -v_max, and on the kinematic plant the odometry's
+arcs, exact only while the tracks' speeds are steady over a sample period:
+with the commands clipped the tracks jump within it (RoverPlantDynamic's
+tracks cannot) and the dead reckoning errs a little at every sample.
 """
 import math
 
@@ -310,20 +318,60 @@ def blocked_share(law, gains, v_r, omega_r, b, v_max, T_s, plant=None):
     return share
 
 
-def clipped_count_error_rms(path, time_scale, T_s, h, count_m, b, settle_time, stop_time, gains, wheel_base,
+def lap_blocked_share(path, time_scale, gains, wheel_base, v_max, T_s, plant=None, samples=2000):
+    """The PID's :func:`blocked_share` averaged over a lap at ``samples`` evenly spaced instants (eq. Q5 along the
+    path, quasi-statically): the lap's predicted share of steps with a command beyond the limit (the outer wheel's),
+    to set beside a run's share of steps with a command at the limit."""
+    trajectory = trajectory_of(path, time_scale)
+    total = 0.0
+    for i in range(samples):
+        v_r, omega_r = trajectory.body_velocity(trajectory.period * i / samples)
+        total += blocked_share("pid", gains, v_r, omega_r, wheel_base, v_max, T_s, plant)
+    return total / samples
+
+
+def centre_raise(slope, T_s, need, v_max, plant=None):
+    """m - n (m/s), eq. (Q5): how far the loop moves a wheel command's centre off the wheel's ``need`` so that the
+    track makes the need on average against the tighter of its limits (:func:`limit_headroom`), toward the need's
+    side of zero: H_e + A - 2 sqrt(A H_e) when A = |S| T_s / 2 > H_e, else 0."""
+    half = 0.5 * abs(slope) * T_s
+    headroom = limit_headroom(need, v_max, plant)
+    if half <= headroom:
+        return 0.0
+    raised = headroom + half - 2.0 * math.sqrt(half * max(headroom, 0.0))
+    return math.copysign(raised, need)
+
+
+def limited_lead(law, gains, v_r, omega_r, b, v_max, T_s, h, plant=None):
+    """The lead (m) at the path's speed ``v_r`` and turn rate ``omega_r`` with the commands' limits, eqs. (Q6)-(Q7):
+    the PID's L_c (:func:`clipped_lead` at :func:`blocked_share`); Kanayama's L - (dm_L + dm_R) / (2 K_x), dm the
+    wheels' :func:`centre_raise` (eq. Q7).  ``b`` the wheel base the law turns omega with, m."""
+    from .held_pose import held_pose_ramp
+
+    if law == "pid":
+        return clipped_lead(v_r, T_s, h, blocked_share(law, gains, v_r, omega_r, b, v_max, T_s, plant))
+    if law != "kanayama":
+        raise ValueError(f"law {law!r} has no limited lead (eqs. Q6-Q7): must be pid or kanayama")
+    raises = [centre_raise(slope, T_s, need, v_max, plant) for slope, need in
+              zip(held_pose_ramp(law, gains, v_r, omega_r, b), (v_r - 0.5 * b * omega_r, v_r + 0.5 * b * omega_r))]
+    return lead_error(v_r, T_s, h) - sum(raises) / (2.0 * along_track_gain(law, gains))
+
+
+def limited_count_error_rms(path, time_scale, T_s, h, count_m, b, settle_time, stop_time, law, gains, wheel_base,
                             v_max, plant=None, f_L=0.5, f_R=0.5, dt=0.005):
-    """The RMS (m) over [``settle_time``, ``stop_time``] of the PID's true error, eq. (Q4) with the lead L_c of
-    eq. (Q6) at each instant: e(t) = L_c(t) t(t) + mu t_0 - beta integral_0^t v n dt, L_c from the share of each
-    hold its integrators are blocked on (:func:`blocked_share`, quasi-statically along the path).
+    """The RMS (m) over [``settle_time``, ``stop_time``] of the true error, eq. (Q4) with the lead of
+    :func:`limited_lead` at each instant (eqs. Q5-Q7, quasi-statically along the path):
+    e(t) = L_c(t) t(t) + mu t_0 - beta integral_0^t v n dt.
 
     Parameters
     ----------
     path, time_scale, T_s, h, count_m, b, settle_time, stop_time, f_L, f_R, dt
         As :func:`count_error_rms` (``b`` the track width the odometry assumes).
+    law : {"pid", "kanayama"}
     gains : dict
-        The PID's FMU parameters (Kp_x, Ki_x, Kp_y, Ki_y, Kd_y).
+        The law's FMU parameters.
     wheel_base : float
-        The wheel base the PID turns omega into wheel commands with, m.
+        The wheel base the law turns omega into wheel commands with, m.
     v_max : float
         The commands' limit, m/s.
     plant : dict or None
@@ -338,8 +386,7 @@ def clipped_count_error_rms(path, time_scale, T_s, h, count_m, b, settle_time, s
         _, _, xd, yd, _, _ = trajectory.evaluate(t)
         v[i], heading[i] = math.hypot(xd, yd), math.atan2(yd, xd)
         v_r, omega_r = trajectory.body_velocity(t)
-        share = blocked_share("pid", gains, v_r, omega_r, wheel_base, v_max, T_s, plant)
-        lead[i] = clipped_lead(v[i], T_s, h, share)
+        lead[i] = limited_lead(law, gains, v_r, omega_r, wheel_base, v_max, T_s, h, plant)
     tangent = np.stack([np.cos(heading), np.sin(heading)], axis=1)
     normal = np.stack([-tangent[:, 1], tangent[:, 0]], axis=1)
     mu, beta = count_fraction_effect(count_m, b, f_L, f_R)
