@@ -1544,7 +1544,16 @@ ODOMETRY_RMS_FRACTIONS_CHECKED = {
     "odometry": ("IntegralController", "KanayamaController", "PIDController", "SlidingModeController",
                  "IntegralController" + RETUNED, "KanayamaController" + RETUNED, "SlidingModeController" + RETUNED),
     "dynamic-odometry": ("KanayamaController", "PIDController", "SlidingModeController",
-                         "SlidingModeController" + RETUNED),
+                         "IntegralController" + RETUNED, "SlidingModeController" + RETUNED),
+}
+#: The runs on path I in which tests/test_mechanisms_odometry_rms.py checks Q4 with the run's own mean fractions and
+#: the lead at the commands' limits (eqs. Q5-Q7 of rover_cosim.mechanisms.odometry_rms) within ODOMETRY_RMS_FRACTIONS,
+#: by scenario: on the motors the retuned Kanayama's and PID's (plain Q4 is 11 % and 46 % above them); without, PID
+#: (retuned)'s is not within it (22 % above: the model leaves out the odometry's arcs, which err while the tracks jump
+#: with its clipped commands).
+ODOMETRY_RMS_FRACTIONS_LIMITED = {
+    "odometry": (),
+    "dynamic-odometry": ("KanayamaController" + RETUNED, "PIDController" + RETUNED),
 }
 
 
@@ -1573,7 +1582,8 @@ def _odometry_rms(results, scenario, f):
         off = measured / predicted - 1.0
         rows.append({"controller": c, "measured_m": measured, "off": off, "agree": abs(off) <= ODOMETRY_RMS_AGREE,
                      "saturated": saturated, "busy": saturated >= HELD_POSE_BUSY,
-                     "fine_off": c in ODOMETRY_RMS_FINE_OFF.get(scenario, ())})
+                     "fine_off": c in ODOMETRY_RMS_FINE_OFF.get(scenario, ()),
+                     "limited": _limited_lead_row(results, scenario, c, m, paths)})
     if not rows:
         return None
     ripple = max((r["ripple_m"] for r in m.get("ripple", {}).values()), default=None)
@@ -1581,6 +1591,7 @@ def _odometry_rms(results, scenario, f):
     against = f.get("against_ratios") or [] if f.get("against") in ODOMETRY_RMS_SCENARIOS else []
     ratios = [r["ratio"] for r in (f.get("retuned_ratios") or []) + against]
     checked = [c for c in ODOMETRY_RMS_FRACTIONS_CHECKED.get(scenario, ()) if c in results["controllers"]]
+    limited = [c for c in ODOMETRY_RMS_FRACTIONS_LIMITED.get(scenario, ()) if c in results["controllers"]]
     first = "I" if "I" in m["paths"] else worst_path
     groups = []
     for p in paths:
@@ -1599,10 +1610,36 @@ def _odometry_rms(results, scenario, f):
             "disagreeing": [r for r in rows if not r["agree"]],
             "least": min(rows, key=lambda r: r["measured_m"]), "most": max(rows, key=lambda r: r["measured_m"]),
             "within": ODOMETRY_RMS_AGREE, "fractions_within": ODOMETRY_RMS_FRACTIONS, "fractions_checked": checked,
-            "fractions_unchecked": [r["controller"] for r in rows if r["controller"] not in checked],
+            "fractions_limited": limited,
+            "fractions_unchecked": [r["controller"] for r in rows if r["controller"] not in checked + limited],
             "exact_within": ODOMETRY_RMS_EXACT, "fine_counts": FINE_COUNTS,
             "ratios_least": min(ratios) if ratios else None, "ratios_most": max(ratios) if ratios else None,
             "motors": bool(scenario_entry(results, scenario).get("plant"))}
+
+
+def _limited_lead_row(results, scenario, controller, m, paths):
+    """A PID's run in an odometry ``scenario`` against eqs. (Q5)-(Q6) of :mod:`rover_cosim.mechanisms.odometry_rms`
+    (``m``'s ``limited`` facts, :func:`rover_cosim.benchmark._limited_lead_facts`): the worst path predicted and
+    measured, agreeing within :data:`ODOMETRY_RMS_AGREE` or not, and on path I (or the first of ``paths``) the
+    predicted share of steps beyond the limit, the measured share at the limit, the predicted and measured RMS.
+    None for a controller without them (only the PID's lead has Q6's share)."""
+    lim = (m.get("limited") or {}).get(scenario, {}).get(controller)
+    if not lim or not lim.get("shares"):
+        return None
+    cases = {x["path"]: x for x in cases_for(results, scenario, controller) if x["status"] == "complete"}
+    known = [p for p in paths if p in lim["paths"] and p in cases]
+    if not known:
+        return None
+    worst = max(known, key=lambda p: lim["paths"][p])
+    measured = max(cases[p]["metrics"]["settled_rms_error_m"] for p in known)
+    first = "I" if "I" in known else known[0]
+    at_first = cases[first]["metrics"]["settled_rms_error_m"]
+    off, first_off = measured / lim["paths"][worst] - 1.0, at_first / lim["paths"][first] - 1.0
+    return {"predicted_m": lim["paths"][worst], "worst_path": worst, "measured_m": measured, "off": off,
+            "agree": abs(off) <= ODOMETRY_RMS_AGREE, "first_path": first, "share": lim["shares"][first],
+            "measured_share": cases[first]["metrics"]["saturated_fraction"] or 0.0,
+            "first_predicted_m": lim["paths"][first], "first_measured_m": at_first, "first_off": first_off,
+            "first_agree": abs(first_off) <= ODOMETRY_RMS_AGREE}
 
 
 # -- 9. a pose held while the reference moves on (the odometry: rover_cosim.mechanisms) -----------------

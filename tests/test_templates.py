@@ -82,6 +82,8 @@ ALLOWED = {
          "next step's index"),
         (r"K v T_s²/√720|r dφ/√12|to be 1\b", "the formulas of rover_cosim.mechanisms.odometry_rms: the sawtooth's "
          "ripple, a uniform fraction's RMS; a ratio predicted to be 1"),
+        (r"v \(\(1 − f_c\) T_s − h\)/2|\(m − n\)/K_x", "the formulas of rover_cosim.mechanisms.odometry_rms: the "
+         "PID's lead with its commands at the limit (Q6), Kanayama's mean error seen with a centre raised (Q7)"),
     ],
 }
 #: A format spec passed to a filter (fmt(".5f"), pct(".2f"), ms(".0f")).
