@@ -112,6 +112,7 @@ SLOW = (
     "tests/test_mechanisms_odometry_rms.py::test_q4_with_the_runs_fractions[odometry-P",
     "tests/test_mechanisms_odometry_rms.py::test_q4_with_the_runs_fractions[odometry-S",
     "tests/test_mechanisms_odometry_rms.py::test_q4_misses_pid_retuned_where_fine_counts_give_the_lead",
+    "tests/test_mechanisms_odometry_rms.py::test_q4_with_the_runs_fractions_and_the_limited_lead",
 )
 
 

@@ -6,7 +6,10 @@ rover_cosim.mechanisms.odometry_rms against runs of the built FMUs and against t
 * (Q2) the sawtooth's ripple K v T_s^2 / sqrt(720), against the parabola it comes from;
 * (Q4) the counts as an offset along the start's heading and a heading bias: with a run's own mean count
   fractions the model gives the run's RMS error after 20 s; with uniform fractions the same for every controller
-  (the committed report's prediction).
+  (the committed report's prediction);
+* (Q5-Q7) the commands at the limit: the ramp's centre the driver's battery or v_max sets, the PID's lead over the
+  fresher part of each hold its conditional integration integrates (the limit raised: Q1's lead again), Kanayama's
+  lead shortened by the mean error that raises its centre.
 
 One full lap of path I (the integral controller, whose fractions move its error most) and three 10 s runs with
 fine counts run by default; the other laps are in tests/conftest.py's SLOW.
@@ -17,12 +20,15 @@ import numpy as np
 import pytest
 
 from rover_cosim import benchmark, benchmark_report
+from rover_cosim.mechanisms import held_pose
 from rover_cosim.mechanisms import odometry_rms as orms
+from rover_cosim.scenario import prepare, run_case
 from rover_models import dynamics, odometry
 from rover_models.kinematics import V_MAX, WHEEL_BASE
 from rover_models.trajectories import Trajectory, auto_time_scale
 
-from mechanism_support import COMMITTED, committed, rover5_run   # noqa: F401 (fixtures)
+from mechanism_support import (COMMITTED, GAINS, committed, retuned, rover5_config,  # noqa: F401 (fixtures)
+                               rover5_run, section)
 
 T_S, H = odometry.SAMPLE_PERIOD, 0.001
 COUNT = dynamics.SPROCKET_RADIUS * odometry.count_angle()
@@ -204,3 +210,149 @@ def test_committed_facts_and_sentences(committed):
         assert [r["controller"] for r in o["disagreeing"]] == ["PIDController" + benchmark.RETUNED], scenario
         assert "not for PID (retuned) (off by" in section, scenario
         assert f"the measured {o['ratios_least']:.3g}× to" in section, scenario
+
+
+# -- the commands at the limit: eqs. (Q5)-(Q7) ---------------------------------------------------------------------
+
+PID_RETUNED = "PIDController" + benchmark.RETUNED
+KANAYAMA_RETUNED = "KanayamaController" + benchmark.RETUNED
+
+
+def _gains(label):
+    base, params = retuned(label)
+    return {**GAINS[base], **params}
+
+
+def _wheels_on_path_I(label):
+    """[(ramp S m/s^2, need m/s)] of both wheels on path I (the held pose's ramp, held_pose_ramp)."""
+    base = label.replace(benchmark.RETUNED, "")
+    v, omega = Trajectory("I", _scale()).body_velocity(0.0)
+    ramps = held_pose.held_pose_ramp(benchmark.MECHANISM_LAWS[base][0], _gains(label), v, omega, WHEEL_BASE)
+    return list(zip(ramps, (v - 0.5 * WHEEL_BASE * omega, v + 0.5 * WHEEL_BASE * omega)))
+
+
+def test_q5_is_the_held_pose_share_without_the_motors_and_balances_with_them():
+    """Without the motors Q5 is held_pose's share (exactly, with and without the dither); on the motors the centre it
+    gives balances E[min(c - n, H_e)] = 0 over a uniform band (a sample of 200000 levels: within 1e-3 of the band),
+    the share beyond v_max is f_c there within 0.005, and the battery's headroom makes the share larger."""
+    plant = dynamics.DEFAULTS
+    for slope, need in _wheels_on_path_I(PID_RETUNED):
+        assert orms.command_limit_share(slope, T_S, need, V_MAX) == pytest.approx(
+            held_pose.held_pose_limit_share(slope, T_S, V_MAX - need), rel=1e-12), (slope, need)
+        assert orms.command_limit_levels(slope, H, T_S, need, V_MAX) == held_pose.held_pose_limit_levels(
+            slope, H, T_S, V_MAX - need), (slope, need)
+        half, headroom = 0.5 * slope * T_S, orms.limit_headroom(need, V_MAX, plant)
+        assert headroom < V_MAX - need, "the battery binds before v_max on path I"
+        raised = orms.centre_raise(slope, T_S, need, V_MAX, plant)
+        band = raised + half * (2.0 * (np.arange(200000) + 0.5) / 200000 - 1.0)
+        assert abs(float(np.mean(np.minimum(band, headroom)))) < 1e-3 * half, (slope, need)
+        share = orms.command_limit_share(slope, T_S, need, V_MAX, plant)
+        assert float(np.mean(band > V_MAX - need)) == pytest.approx(share, abs=0.005), (slope, need)
+        assert share > orms.command_limit_share(slope, T_S, need, V_MAX) + 0.04, (slope, need)
+
+
+def test_q6_and_q7_reduce_to_q1_without_the_limits():
+    """With nothing at the limit Q6 and Q7 are Q1's lead: a share of 0, Kanayama's published gains on path I (A < H);
+    Q6 is the mean age of the hold's first (1 - f) T_s: e + v h i summed over those steps is zero at e = -L_c."""
+    v, omega = Trajectory("I", _scale()).body_velocity(0.0)
+    assert orms.clipped_lead(v, T_S, H, 0.0) == orms.lead_error(v, T_S, H)
+    assert orms.limited_lead("kanayama", GAINS["KanayamaController"], v, omega, WHEEL_BASE, V_MAX, T_S, H,
+                             dynamics.DEFAULTS) == pytest.approx(orms.lead_error(v, T_S, H), rel=1e-12)
+    for kept in range(1, 11):
+        lead = orms.clipped_lead(v, T_S, H, 1.0 - kept / 10)
+        assert sum(-lead + v * H * i for i in range(kept)) == pytest.approx(0.0, abs=1e-15), kept
+    with pytest.raises(ValueError, match="sliding_mode"):
+        orms.limited_lead("sliding_mode", GAINS["SlidingModeController"], v, omega, WHEEL_BASE, V_MAX, T_S, H)
+
+
+def _levels_lead(label, plant):
+    """Q6 without the dither (fine counts: the hold's levels, command_limit_levels) on path I."""
+    v = Trajectory("I", _scale()).body_velocity(0.0)[0]
+    share = max(orms.command_limit_levels(s, H, T_S, n, V_MAX, plant) for s, n in _wheels_on_path_I(label)
+                if s > 0 and n > 0)
+    return orms.clipped_lead(v, T_S, H, share), share
+
+
+def _pid_retuned_fine(fmu_dir, sets):
+    """PID (retuned) on the motors with counts FINE_COUNTS times finer for 10 s on path I, the controller's parameters
+    ``sets`` changed: (RMS error over 5..10 s, share of those steps with the outer (left) command at its limit)."""
+    _, _, config = rover5_config(fmu_dir, PID_RETUNED, "dynamic-odometry", "I", 10.0, H)
+    config.sensor.update(FINE)
+    config.sets.update(sets)
+    result, _, meta = run_case(prepare(config))
+    assert result.status == "complete", (sets, result.reason)
+    assert all(meta["parameters"]["controller"][k.split(".", 1)[1]] == v for k, v in sets.items()), sets
+    r = {c: result.data[:, i] for i, c in enumerate(result.columns)}
+    window = r["time"] >= 5.0 - 1e-9
+    limit = meta["parameters"]["controller"]["v_max"]
+    at_limit = np.abs(r["v_L_cmd"][window]) >= limit - 1e-9
+    return _rms(r, 5.0), float(np.mean(at_limit))
+
+
+def test_pid_retuned_leads_by_the_fresher_part_of_the_hold_on_the_motors(fmu_dir):
+    """The cause of PID (retuned)'s small error on the motors, with the counts made fine (10 s each): its outer command
+    is beyond v_max on the last half of each hold (Q5 on the levels: the driver at the battery; measured within
+    HELD_POSE_AGREE), and its error is Q6's lead, the mean age of the first half, within ODOMETRY_RMS_EXACT; with
+    the controller's limit raised to twice v_max (the battery still limits the voltage) no command is clipped, its
+    integrators step at every step, and its error is Q1's lead within ODOMETRY_RMS_EXACT: 2.25 times as large."""
+    lead_c, share = _levels_lead(PID_RETUNED, dynamics.DEFAULTS)
+    got, at_limit = _pid_retuned_fine(fmu_dir, {})
+    assert at_limit == pytest.approx(share, abs=benchmark_report.HELD_POSE_AGREE), (at_limit, share)
+    assert got == pytest.approx(lead_c, rel=benchmark_report.ODOMETRY_RMS_EXACT), ("Q6 on the motors", got, lead_c)
+    raised, at_limit_raised = _pid_retuned_fine(fmu_dir, {"controller.v_max": 2 * V_MAX})
+    lead = orms.lead_error(Trajectory("I", _scale()).body_velocity(0.0)[0], T_S, H)
+    assert at_limit_raised == 0.0
+    assert raised == pytest.approx(lead, rel=benchmark_report.ODOMETRY_RMS_EXACT), ("the limit raised", raised, lead)
+    assert raised / got > 2.0, (raised, got)
+
+
+LIMITED_RUNS = [(s, c) for s, cs in benchmark_report.ODOMETRY_RMS_FRACTIONS_LIMITED.items() for c in cs]
+
+
+@pytest.mark.parametrize("scenario,label", LIMITED_RUNS)
+def test_q4_with_the_runs_fractions_and_the_limited_lead(fmu_dir, committed, scenario, label):
+    """A lap of path I as the benchmark runs it (slow): Q4 with the run's own mean fractions and the lead the commands'
+    limits leave (Q5-Q7) gives its RMS error after 20 s within ODOMETRY_RMS_FRACTIONS, where Q4 with Q1's lead is
+    off by more than that."""
+    r = _run(fmu_dir, label, scenario, _scale())
+    got = _rms(r, SETTLE)
+    case = next(c for c in committed["cases"] if c["scenario"] == scenario and c["controller"] == label
+                and c["path"] == "I")
+    assert got == pytest.approx(case["metrics"]["settled_rms_error_m"], rel=1e-6), ("the benchmark's run", label)
+    f_L, f_R = _fractions(r)
+    base = label.replace(benchmark.RETUNED, "")
+    law = benchmark.MECHANISM_LAWS[base][0]
+    plant = dynamics.DEFAULTS if scenario == "dynamic-odometry" else None
+    predicted = orms.limited_count_error_rms("I", _scale(), T_S, H, COUNT, B, SETTLE, _scale(), law, _gains(label),
+                                             WHEEL_BASE, V_MAX, plant, f_L, f_R)
+    plain = orms.count_error_rms("I", _scale(), T_S, H, COUNT, B, SETTLE, _scale(), f_L, f_R)
+    assert got == pytest.approx(predicted, rel=benchmark_report.ODOMETRY_RMS_FRACTIONS), \
+        (scenario, label, got, predicted, f_L, f_R)
+    assert abs(got / plain - 1) > benchmark_report.ODOMETRY_RMS_FRACTIONS, (scenario, label, got, plain)
+
+
+def test_committed_limited_facts_and_sentences(committed):
+    """The committed Q5-Q6 facts are the module's for PID (retuned) on path I (both scenarios), the predicted share
+    beyond the limit on path I is the measured share at the limit within HELD_POSE_AGREE, the worst path's prediction
+    agrees with the measured within ODOMETRY_RMS_AGREE, and each section says so with the numbers."""
+    facts = committed["mechanisms"]["odometry_rms"]["limited"]
+    for scenario in benchmark_report.ODOMETRY_RMS_SCENARIOS:
+        plant = dynamics.DEFAULTS if scenario == "dynamic-odometry" else None
+        lim = facts[scenario][PID_RETUNED]
+        assert lim["paths"]["I"] == pytest.approx(orms.limited_count_error_rms(
+            "I", _scale(), T_S, H, COUNT, B, SETTLE, _scale(), "pid", _gains(PID_RETUNED), WHEEL_BASE, V_MAX, plant),
+            rel=1e-9), scenario
+        o = benchmark_report.rover5_findings(committed, scenario)["odometry_rms"]
+        (row,) = [r for r in o["rows"] if r["controller"] == PID_RETUNED]
+        l = row["limited"]
+        assert l["share"] == pytest.approx(l["measured_share"], abs=benchmark_report.HELD_POSE_AGREE), (scenario, l)
+        assert l["agree"], (scenario, l)
+        text = section(scenario)
+        assert f"with Q4 that gives {l['predicted_m']:.2e} m on its worst path against the measured " \
+               f"{l['measured_m']:.2e} m, within" in text, scenario
+        assert "which rises because the driver's voltage reaches the battery" in text \
+            if plant else "which rises because" not in text, scenario
+    # the published Kanayama has nothing at the limit on the motors: Q7 is Q1 there
+    for path, value in facts["dynamic-odometry"]["KanayamaController"]["paths"].items():
+        assert value == pytest.approx(committed["mechanisms"]["odometry_rms"]["paths"][path]["uniform_rms_m"],
+                                      rel=1e-9), path
