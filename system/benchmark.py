@@ -637,7 +637,8 @@ ODOMETRY_RMS = ("odometry", "dynamic-odometry")
 def _odometry_rms_facts(plan_, gains, settle):
     """What :mod:`rover_cosim.mechanisms.odometry_rms` predicts for the runs of :data:`ODOMETRY_RMS`:
     ``{"odometry_rms": {"paths": {path: {"lead_m", "lead_rms_m", "uniform_rms_m", "speed_m_s"}}, "count_m",
-    "count_noise_m", "T_s", "step_s", "ripple": {label: {"gain_1_s", "ripple_m"}}}}``, from the cases' own
+    "count_noise_m", "T_s", "step_s", "ripple": {label: {"gain_1_s", "ripple_m"}}, "limited": ...}}`` (``limited``:
+    :func:`_limited_lead_facts`, eqs. Q5-Q7 for the PID's and Kanayama's runs), from the cases' own
     parameters (the odometry's, the controller's as it ran); {} when neither scenario is planned.  The paths'
     predictions do not depend on the gains or the plant (eq. Q1, Q4 with uniform fractions); the ripple (Q2) is
     each controller's at path I's first speed.  ``gains`` is unused (the cases carry their gains)."""

@@ -1538,8 +1538,9 @@ ODOMETRY_RMS_FINE_OFF = {"odometry": (), "dynamic-odometry": ("PIDController" + 
 #: The scenarios of rover_cosim.mechanisms.odometry_rms (rover_cosim.benchmark.ODOMETRY_RMS).
 ODOMETRY_RMS_SCENARIOS = ("odometry", "dynamic-odometry")
 #: The runs on path I in which tests/test_mechanisms_odometry_rms.py checks Q4 with the run's own mean fractions (within
-#: ODOMETRY_RMS_FRACTIONS), by scenario: on the motors the integral controller's and the retuned Kanayama's are not
-#: within it (they are 16 % and 11 % below it), nor anywhere PID (retuned)'s, whose commands are clipped.
+#: ODOMETRY_RMS_FRACTIONS), by scenario: on the motors the integral controller's is not within it (16 % below it), nor
+#: are the retuned Kanayama's and PID's, whose commands are clipped (ODOMETRY_RMS_FRACTIONS_LIMITED checks them with the
+#: lead at the limits), nor PID (retuned)'s without the motors.
 ODOMETRY_RMS_FRACTIONS_CHECKED = {
     "odometry": ("IntegralController", "KanayamaController", "PIDController", "SlidingModeController",
                  "IntegralController" + RETUNED, "KanayamaController" + RETUNED, "SlidingModeController" + RETUNED),

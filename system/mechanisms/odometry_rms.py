@@ -75,8 +75,8 @@ differ by less than this.  With counts 100 times finer the fractions' part
 is 100 times smaller and every published controller's error is the lead
 (Q1-Q2), with the motors as without.
 
-Commands at the limit: the PID's conditional integration (Q5, Q6)
------------------------------------------------------------------
+Commands at the limit: the PID's conditional integration (Q5-Q7)
+----------------------------------------------------------------
 Q1 needs the commands unclipped.  Over a hold each wheel command ramps at S
 (``held_pose_ramp``), a band [m - A, m + A], A = |S| T_s / 2, which the
 counts' dither spreads evenly (``held_pose``).  On the kinematic plant the
@@ -108,7 +108,13 @@ hold only, and the lead is that part's mean age::
 
 (Q1 when f_c = 0).  Its proportional terms and integrators then give the
 command whatever centre Q5 asks: the lead does not depend on the gains
-except through f_c.  A law without integrators can raise the centre only
+except through f_c.  PID (retuned) on path I: f_c = 0.533 on the motors
+(0.538 in the benchmark's run; 0.470 and 0.474 without them), L_c = 0.43 mm
+against Q1's 1.05 mm; with fine counts (no dither) the hold's levels put 5
+of its 10 steps beyond v_max, L_c = 2 v h = 0.468 mm against 0.465 mm
+measured, and with the controller's limit doubled (nothing clipped, the
+battery still limiting the voltage) the run has Q1's lead, 1.049 mm
+(tests/test_mechanisms_odometry_rms.py).  A law without integrators can raise the centre only
 with its proportional terms: Kanayama's speed command v_r cos e_theta +
 K_x e_x puts the wheels' centres at n + K_x e_x' (e_x' the error seen,
 averaged over the hold), so the mean error it sees is (dm_L + dm_R)/(2 K_x),
@@ -117,7 +123,8 @@ dm = m - n of Q5 on each wheel (toward its need's side), and the lead::
     L_k = L - (dm_L + dm_R) / (2 K_x)                                  (Q7)
 
 The sliding mode's gain lambda_x + k_x/phi_x holds only inside its layer,
-and Q7 does not describe it (left out).  Q4 with L_c or L_k in place of L
+and Q7 does not describe it (for its retuned gains on the motors it gives
+0.75 mm on path I against the run's 0.99 mm: left out).  Q4 with L_c or L_k in place of L
 along the path (:func:`limited_count_error_rms`: Q5 at each instant from
 the wheels' ramps and needs there, quasi-statically) gives the RMS.  Left
 out: the cross-track integrator's blocked steps and Kanayama's cross-track
@@ -125,7 +132,13 @@ shift (the seen e_y moves by (dm_R - dm_L)/(b v_r K_y); the true one
 hardly), a wheel at -v_max, and on the kinematic plant the odometry's
 arcs, exact only while the tracks' speeds are steady over a sample period:
 with the commands clipped the tracks jump within it (RoverPlantDynamic's
-tracks cannot) and the dead reckoning errs a little at every sample.
+tracks cannot) and the dead reckoning errs a little at every sample.  For
+PID (retuned) on path I that is 0.56 um across the track per sample, which
+carried round the circle is a lead of about 0.48 mm more (and as much along
+the start's heading, the other way): Q4 with it is 10 % and 13 % above the
+runs with fine and with the Rover 5's counts, a first estimate only; the
+model leaves it out, so without the motors Q6 is 22 % below PID (retuned)'s
+run on path I (on its worst path, II, 8 % above).
 """
 import math
 
