@@ -548,6 +548,7 @@ def mechanism_facts(plan_, monitor=MONITOR):
     out.update(_odometry_motors_facts(plan_, gains, settle))
     out.update(_odometry_voltage_facts(plan_, gains, settle))
     out.update(_odometry_count_noise_facts(plan_, gains, settle))
+    out.update(_odometry_count_loop_facts(plan_, gains, settle))
     sliding = gains.get("SlidingModeController")
     if sliding is not None and _cases_of(plan_, "noise"):
         out["sliding_mode_hold"] = {"along_track_floor_m": sliding["k_x"] / sliding["lambda_x"],
@@ -1100,6 +1101,34 @@ def _odometry_count_noise_facts(plan_, gains, settle):
             "limited": ov.normal_share(p, need, sigma_u),
             "peak_V": ov.normal_peak(p, need, sigma_u, case.stop_time / case.config.step)}
     return {"odometry_count_noise": out} if out else {}
+
+
+def _odometry_count_loop_facts(plan_, gains, settle):
+    """The integral controller's linearised steering loop with the counts as the odometry counts them (eqs. V7, V8 of
+    :mod:`rover_cosim.mechanisms.odometry_voltage`) for the runs of :data:`ODOMETRY_MOTORS`, over each run's steps:
+    ``{"odometry_count_loop": {label: {path: {"counts": count_loop_prediction, "fresh": the same with fresh
+    fractions}}}}`` from the case's own parameters; {} when the scenario is not planned.  ``gains`` and ``settle``
+    are :func:`mechanism_facts`'s (unused: the cases carry their gains)."""
+    from rover_models import dynamics
+
+    from .mechanisms import odometry_voltage as ov
+
+    out = {}
+    for point in _cases_of(plan_, ODOMETRY_MOTORS):
+        case, path, label = point.case, point.coords["path"], point.coords["controller"]
+        base = next((c for c in MECHANISM_LAWS if Path(case.config.controller).stem == c), None)
+        if base is None or MECHANISM_LAWS[base][0] != "integral":
+            continue
+        params, plant = case.parameters["controller"], case.parameters["plant"]
+        p = {k: plant.get(k, v) for k, v in dynamics.DEFAULTS.items()}
+        sensor = case.parameters.get("sensor", {})
+        count_m = sensor["r"] * 2.0 * math.pi / sensor["counts_per_rev"]
+        b = params.get("b", plant["b"])
+        args = (p, params["omega_n"], params["zeta"], sensor["T_s"], b, count_m, case.trajectory, case.config.step,
+                case.stop_time)
+        out.setdefault(label, {})[path] = {"counts": ov.count_loop_prediction(*args),
+                                           "fresh": ov.count_loop_prediction(*args, counts="fresh")}
+    return {"odometry_count_loop": out} if out else {}
 
 
 def _motor_speedup_facts(plan_, gains, settle):

@@ -1886,6 +1886,10 @@ VOLTAGE_SHARE_AGREE = ODOMETRY_VOLTAGE_AGREE
 COUNT_NOISE_SHARE_AGREE = 0.002
 #: tests/test_mechanisms_dynodo_volts.py checks that a start's steps at the battery all lie within this of the start, s.
 VOLTAGE_START_SPAN = 0.1
+#: The integral controller's share at the battery on a path against its share on the first path, from the loop with
+#: the counts (eq. V7 of rover_cosim.mechanisms.odometry_voltage), agrees with the runs' ratio within this (relative;
+#: set after the first comparison: the runs' shares on paths II and III are a few dozen steps in a handful of bursts).
+COUNT_LOOP_RATIO_AGREE = 0.25
 
 
 def _odometry_voltage(results, done):
@@ -1929,7 +1933,7 @@ def _odometry_voltage(results, done):
     margins = [{"controller": c, "path": p, "phase_margin_deg": x["phase_margin_deg"]} for c, by in m.items()
                for p, x in by.items() if p == results["paths"][0] and x.get("phase_margin_deg") is not None]
     window = next(iter(next(iter(m.values())).values()))["window_s"]
-    return {"count_noise": _count_noise(results, done, V),
+    return {"count_noise": _count_noise(results, done, V), "count_loop": _count_loop(results, done, V),
             "battery_V": V, "path": results["paths"][0], "rows": rows, "within_V": VOLTAGE_PEAK_AGREE,
             "window_s": window, "start_span_s": VOLTAGE_START_SPAN,
             "within_A": VOLTAGE_CURRENT_AGREE, "within_share": VOLTAGE_SHARE_AGREE,
@@ -1970,6 +1974,62 @@ def _count_noise(results, done, V):
     return {"rows": rows, "sigmas": sigmas, "within_share": COUNT_NOISE_SHARE_AGREE, "within_V": VOLTAGE_PEAK_AGREE,
             "agree": [r for r in rows if r["share_agrees"] and r["peak_agrees"]],
             "disagree": [r for r in rows if not (r["share_agrees"] and r["peak_agrees"])]}
+
+
+def _count_loop(results, done, V):
+    """The integral controller's steering loop with the counts as the odometry counts them (eqs. V7, V8 of
+    :mod:`rover_cosim.mechanisms.odometry_voltage`, ``results["mechanisms"]["odometry_count_loop"]``): per run, the
+    predicted share of steps at the battery, peak voltage and peak current against the measured, the same loop's with
+    fresh fractions (V5's assumption) and V6's; each path's share against the first path's; None without the facts."""
+    m = (results.get("mechanisms") or {}).get("odometry_count_loop")
+    if not m:
+        return None
+    normal = (results.get("mechanisms") or {}).get("odometry_count_noise") or {}
+    first_path = results["paths"][0]
+    rows = []
+    for c in done:
+        pred = m.get(c["controller"], {}).get(c["path"])
+        if pred is None or "motors" not in c:
+            continue
+        got, loop, fresh = c["motors"], pred["counts"], pred["fresh"]
+        v6 = normal.get(c["controller"], {}).get(c["path"])
+        rows.append({"controller": c["controller"], "path": c["path"], "predicted_share": loop["limited"],
+                     "predicted_V": loop["peak_V"], "predicted_A": loop["peak_A"], "sigma_V": loop["sigma_V"],
+                     "sigma_top_V": loop["sigma_top_V"], "fresh_sigma_top_V": fresh["sigma_top_V"],
+                     "fresh_V": fresh["peak_V"], "top_m_s": loop["top_m_s"], "top_counts": loop["top_counts"],
+                     "other_counts": loop["other_counts"], "top_band_m_s": loop["top_band_m_s"],
+                     "normal_share": v6["limited"] if v6 else None,
+                     "normal_V": v6["peak_V"] if v6 else None,
+                     "measured_share": got["voltage_limited_fraction"] or 0.0, "measured_V": got["max_voltage_V"],
+                     "measured_A": got["max_current_A"],
+                     "peak_agrees": abs(loop["peak_V"] - got["max_voltage_V"]) <= VOLTAGE_PEAK_AGREE,
+                     "current_agrees": abs(loop["peak_A"] - got["max_current_A"]) <= VOLTAGE_CURRENT_AGREE})
+    if not rows:
+        return None
+    # each path's share against the first path's, for the controllers at the battery on the first path
+    ratios = []
+    for r in rows:
+        base = next((x for x in rows if x["controller"] == r["controller"] and x["path"] == first_path), None)
+        if r["path"] == first_path or base is None or not (base["measured_share"] and base["predicted_share"]):
+            continue
+        measured = r["measured_share"] / base["measured_share"]
+        predicted = r["predicted_share"] / base["predicted_share"]
+        normal_ratio = (r["normal_share"] / base["normal_share"]) if r["normal_share"] is not None and \
+            base["normal_share"] else None
+        ratios.append({**r, "measured_ratio": measured, "predicted_ratio": predicted, "normal_ratio": normal_ratio,
+                       "ratio_agrees": measured > 0 and abs(predicted / measured - 1.0) <= COUNT_LOOP_RATIO_AGREE})
+    at_battery = [r for r in rows if r["measured_share"] > 0]
+    published = [r for r in rows if r["controller"] == next(x["controller"] for x in at_battery)] if at_battery else []
+    reversing = {p for p, x in ((results.get("mechanisms") or {}).get("odometry_motors") or {}).get("paths", {}).items()
+                 if x.get("reversals")}
+    return {"rows": rows, "first_path": first_path, "published": published, "top_band_m_s": rows[0]["top_band_m_s"],
+            "at_battery": at_battery, "ratios": ratios, "within_ratio": COUNT_LOOP_RATIO_AGREE,
+            "within_V": VOLTAGE_PEAK_AGREE, "within_A": VOLTAGE_CURRENT_AGREE,
+            "peaks": [r for r in rows if r["predicted_V"] < V * (1 - 1e-9) or r["measured_V"] < V * (1 - 1e-9)],
+            "peaks_agree": [r for r in rows if r["peak_agrees"]],
+            "currents_agree": [r for r in rows if r["current_agrees"]],
+            "currents_disagree": [r for r in rows if not r["current_agrees"] and r["path"] not in reversing],
+            "currents_released": [r for r in rows if not r["current_agrees"] and r["path"] in reversing]}
 
 
 def _slip(facts, paths, done, chi):

@@ -78,10 +78,37 @@ driver's voltage deviation is u = (K_p + K_i/s)(1 - T_m) C e^(-s T_s/2) / (1 + L
 :func:`count_noise_voltage`), and on each track's steady voltage u_ss(n_j) over the lap its normal tail beyond
 V_bat gives the share of steps at the battery and the level a lap's steps pass once, the peak (V6,
 :func:`normal_share`, :func:`normal_peak`).
+
+The same loop with the counts themselves (V7, V8)
+-------------------------------------------------
+(V5) takes each fraction q_j as a fresh uniform draw at every sample.  It is not one: q_j is the fraction of a
+count of the track's own travel, q_j(t_k) = frac(x_j(t_k) / (r dphi)), so at a steady track speed n_j it advances
+by a_j = n_j T_s / (r dphi) counts a sample, and the sequence's fraction of a count frac(a_j) sets where its power
+lies: a sawtooth at frac(a_j) cycles a sample, aliased to min(frac(a_j), 1 - frac(a_j)) / T_s, with its harmonics.
+At 0.25 m/s a track runs a_j = 4.42 counts a sample, so q_j repeats at about 42 Hz, far above the loop's resonance
+(57 rad/s = 9 Hz), and passes less than fresh draws would; at 3.9 counts a sample (0.1 of a count short of a
+whole) it repeats at 10 Hz, on the resonance, and passes more.  The loop's own swing of the tracks' speed (a few
+mm/s) moves the phases, so neither the pure lines nor fresh draws hold; :func:`count_loop_run` integrates the
+loop with the counts as the odometry counts them (V7): (V5)'s linearised loop in the time domain, step by step
+under the master's Gauss-Seidel order (the odometry samples the counts of t_k at each multiple of T_s, the law
+steps its half-difference D explicitly, eq. 17 linearised, D' = -2 zeta omega_n D + (omega_n^2 b/2) e_theta, and
+the tracks' PI speed loop in the turning mode then steps with D held, exactly, :func:`differential_step`), with
+each track's travel the path's, x_j = int n_j dt, plus the loop's own deviation, -/+ s, and the heading seen
+r dphi (floor(x_R / r dphi) - floor(x_L / r dphi)) / b, held between samples.  Each driver's voltage and current
+are then the track's steady values plus the loop's deviation, (V8)::
+
+    u_j = u_ss(n_j) -/+ u_D,   i_j = i_ss(n_j) -/+ i_D,   u_D = K_p (D - v_D) + K_i xi,   L i_D' = u_D - R i_D - k_m N v_D / r
+
+(left -, right +: D is the right wheel's half of the difference), read after each step as the benchmark's monitor
+reads them (:func:`count_loop_prediction`: the share of steps with |u_j| >= V_bat, the peak voltage, clipped at
+V_bat, and the peak current).  ``counts="fresh"`` draws the fractions instead (V5's assumption, seeded),
+``counts="exact"`` removes them.  Left out: the loop's nonlinearity (the battery's clipping, the friction where a
+track is held: a held track's release is not in it), the along-track channel, and the law's guidance terms.
 """
 import math
 
 import numpy as np
+from scipy.linalg import expm
 
 from rover_models import control_law, dynamics
 from rover_models.kanayama import error_posture, reference_posture
@@ -358,3 +385,123 @@ def lap_demand(trajectory, b, points=4000):
     t = np.linspace(0.0, trajectory.period, points, endpoint=False)
     vel = np.array([trajectory.body_velocity(x) for x in t])
     return np.column_stack([vel[:, 0] - 0.5 * b * vel[:, 1], vel[:, 0] + 0.5 * b * vel[:, 1]])
+
+
+#: The band (m/s) below the lap's top track speed in which :func:`count_loop_prediction` reads the voltage's
+#: standard deviation "at the top".
+TOP_BAND = 0.01
+
+
+def differential_step(p, h):
+    """(A_d, B_d): the tracks' PI speed loop in the differential (turning) mode, linearised and moving, over one
+    step h with the half-difference command D held, exactly (the matrix exponential of the augmented system).
+
+    The state is (xi, i_D, v_D, s): the PI's integrator of the speed error, the current's and the track speed's
+    deviation from their steady values (right track +, left -) and the track's travel's, with (D1), (D2) of
+    ``rover_models.dynamics`` about a steady motion (the Coulomb friction a constant the steady state carries)::
+
+        xi' = D - v_D,  L i_D' = K_p (D - v_D) + K_i xi - R i_D - k_m N v_D / r,
+        J_side v_D' / r = eta N k_m i_D - c_v v_D / r,  s' = v_D,
+
+    J_side = J_d + 2 J r^2 / (chi b)^2 (``dynamics.speed_loop_response``'s turning mode).  x_{k+1} = A_d x_k +
+    B_d D_k.
+    """
+    J_side = p["eta"] * p["N"] ** 2 * p["J_m"] + 2.0 * p["J"] * p["r"] ** 2 / (p["chi"] * p["b"]) ** 2
+    r, L = p["r"], p["L"]
+    A = np.zeros((4, 4))
+    B = np.array([1.0, p["K_p"] / L, 0.0, 0.0])
+    A[0, 2] = -1.0
+    A[1, 0], A[1, 1], A[1, 2] = p["K_i"] / L, -p["R"] / L, -(p["K_p"] + p["k_m"] * p["N"] / r) / L
+    A[2, 1], A[2, 2] = r * p["eta"] * p["N"] * p["k_m"] / J_side, -p["c_v"] / J_side
+    A[3, 2] = 1.0
+    M = np.zeros((5, 5))
+    M[:4, :4], M[:4, 4] = A * h, B * h
+    E = expm(M)
+    return E[:4, :4], E[:4, 4]
+
+
+def count_loop_run(p, omega_n, zeta, T_s, b, count_m, need, h, counts="floor", seed=1):
+    """(u_D, i_D), each n: the integral controller's linearised steering loop against the counts, eq. (V7).
+
+    Parameters
+    ----------
+    p : dict
+        The plant's parameters (``rover_models.dynamics``).
+    omega_n, zeta : float
+        The integral controller's gains.
+    T_s, b, count_m : float
+        The odometry's sample period (s), the wheel base (m) and a count of track, r dphi (m).
+    need : ndarray
+        n x 2: the tracks' speeds (m/s) at the steps' starts t_k = k h, k = 0 .. n-1 (the path's).
+    h : float
+        The communication step (s).
+    counts : {"floor", "fresh", "exact"}
+        The heading seen: from the counts of the tracks' own travel (the odometry's), from fresh uniform fractions
+        at each sample (V5's assumption; ``seed`` seeds them), or exact (no counts).
+
+    Returns
+    -------
+    (ndarray, ndarray)
+        The right driver's voltage and current deviation after each step (the left's is their negative).
+    """
+    A, B = differential_step(p, h)
+    a = [[float(x) for x in row] for row in A]
+    bb = [float(x) for x in B]
+    every = max(1, int(round(T_s / h)))
+    travel = np.vstack([np.zeros((1, 2)), np.cumsum(need, axis=0)[:-1] * h])    # x_j(t_k) of the path, from 0
+    rng = np.random.default_rng(seed)
+    K_p, K_i = p["K_p"], p["K_i"]
+    xi = i = v = s = D = 0.0
+    error = 0.0
+    n = len(need)
+    u_out, i_out = np.empty(n), np.empty(n)
+    for k in range(n):
+        nominal = (travel[k, 1] - travel[k, 0]) / b
+        if k % every == 0:                                   # OdometrySensor: the counts of t_k, held to the next
+            x_L, x_R = travel[k, 0] - s, travel[k, 1] + s
+            if counts == "floor":
+                seen = count_m * (math.floor(x_R / count_m) - math.floor(x_L / count_m)) / b
+            elif counts == "fresh":
+                seen = (x_R - x_L - count_m * (rng.random() - rng.random())) / b
+            else:
+                seen = (x_R - x_L) / b
+        error = nominal - seen                               # the reference's heading less the heading seen
+        D += h * (-2.0 * zeta * omega_n * D + 0.5 * omega_n ** 2 * b * error)     # eq. (17), one explicit step
+        xi, i, v, s = (a[0][0] * xi + a[0][1] * i + a[0][2] * v + a[0][3] * s + bb[0] * D,
+                       a[1][0] * xi + a[1][1] * i + a[1][2] * v + a[1][3] * s + bb[1] * D,
+                       a[2][0] * xi + a[2][1] * i + a[2][2] * v + a[2][3] * s + bb[2] * D,
+                       a[3][0] * xi + a[3][1] * i + a[3][2] * v + a[3][3] * s + bb[3] * D)
+        u_out[k], i_out[k] = K_p * (D - v) + K_i * xi, i
+    return u_out, i_out
+
+
+def count_loop_prediction(p, omega_n, zeta, T_s, b, count_m, trajectory, h, stop_time, counts="floor", seed=1):
+    """Eq. (V8) over a run of ``stop_time`` s: {"limited", "peak_V", "peak_A", "sigma_V", "sigma_top_V", "top_m_s",
+    "top_counts", "other_counts", "top_band_m_s"}.
+
+    Each track's voltage and current are its steady values at the path's speed (``dynamics.steady_state``) plus
+    :func:`count_loop_run`'s deviation (left -, right +), read after each step: ``limited`` the share of steps with
+    a |u_j| >= V_bat (1 - 1e-9), ``peak_V`` the largest |u_j| (at most V_bat), ``peak_A`` the largest |i_j|;
+    ``sigma_V`` the deviation's standard deviation over the run, ``sigma_top_V`` over the steps where a track's
+    speed is within :data:`TOP_BAND` (``top_band_m_s``) of the run's top track speed ``top_m_s``; there the faster
+    track runs ``top_counts`` counts a sample and the other ``other_counts`` (at the step of the top speed).
+    """
+    steps = int(round(stop_time / h))
+    t = h * np.arange(steps)
+    vel = np.array([trajectory.body_velocity(x) for x in t])
+    need = np.column_stack([vel[:, 0] - 0.5 * b * vel[:, 1], vel[:, 0] + 0.5 * b * vel[:, 1]])
+    u_D, i_D = count_loop_run(p, omega_n, zeta, T_s, b, count_m, need, h, counts, seed)
+    steady = np.vectorize(lambda x: dynamics.steady_state(p, float(x) / p["r"]))
+    i_ss, u_ss = steady(need)
+    sign = np.array([-1.0, 1.0])
+    u = u_ss + sign * u_D[:, None]
+    i = i_ss + sign * i_D[:, None]
+    au = np.abs(u).max(axis=1)
+    fastest = np.abs(need).max(axis=1)
+    k = int(np.argmax(fastest))
+    top = float(fastest[k])
+    near = fastest >= top - TOP_BAND
+    return {"limited": float(np.mean(au >= p["V_bat"] * (1.0 - 1e-9))), "peak_V": float(min(au.max(), p["V_bat"])),
+            "peak_A": float(np.abs(i).max()), "sigma_V": float(np.std(u_D)), "sigma_top_V": float(np.std(u_D[near])),
+            "top_m_s": top, "top_counts": top * T_s / count_m,
+            "other_counts": float(np.abs(need[k]).min()) * T_s / count_m, "top_band_m_s": TOP_BAND}
