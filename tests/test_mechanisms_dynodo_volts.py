@@ -8,7 +8,10 @@ odometry_voltage against runs of the built FMUs and against the committed report
   7.46 V before clipping;
 * the peak current on path II comes at the lap's start (PID (retuned)), which the model's window leaves out;
 * the integral controller's tracks swing several times as much as Kanayama's (the loop's reaction the open-loop
-  model leaves out).
+  model leaves out);
+* (V7, V8) the integral controller's loop with the counts as the odometry counts them: it follows a run's first
+  samples step by step, its voltage's swing at path II's top speed follows the run's when the count size changes
+  (slow), and the retuned gains' peak current on path II comes where a held track breaks free, which it leaves out.
 
 The runs are short (path I's first 3 s; path II's first 10 s, which hold the left track at 5.3 and 7.9 s).
 """
@@ -225,4 +228,136 @@ def test_the_committed_count_noise_sentence_states_its_numbers(committed):
     text = _section((COMMITTED / benchmark.REPORT_NAME).read_text(), "dynamic-odometry")
     assert "(eqs. V5 and V6 of `rover_cosim.mechanisms.odometry_voltage`)" in text
     assert f"{first['sigma_V']:.3f} V (Integral, resonant at" in text
-    assert f"for {len(n['agree'])} of {len(n['rows'])}" in text
+    # the V6 rows stated are path I's (on paths II and III the loop with the counts, V7, takes over)
+    on_first = [r for r in n["rows"] if r["path"] == "I"]
+    assert all(r["share_agrees"] and r["peak_agrees"] for r in on_first), on_first
+    assert "predicts on path I 1.4 % of the steps at the battery" in text and "each within 0.2 percentage points" in text
+
+
+# -- the same loop with the counts as the odometry counts them (eqs. V7, V8) ------------------------------------------
+
+
+def _path_need(path, stop_time):
+    """The path's track speeds (n x 2, m/s) at the steps' starts t_k = k H over ``stop_time`` s, and t_k."""
+    from rover_cosim.mechanisms.laws import trajectory_of
+
+    trajectory = trajectory_of(path, _scale(path))
+    t = H * np.arange(int(round(stop_time / H)))
+    vel = np.array([trajectory.body_velocity(x) for x in t])
+    return np.column_stack([vel[:, 0] - 0.5 * WHEEL_BASE * vel[:, 1], vel[:, 0] + 0.5 * WHEEL_BASE * vel[:, 1]]), t
+
+
+def _half_difference(r, need):
+    """Per step after the first: the run's half-difference of the two voltages less the steady voltages' (the
+    right driver's deviation u_D of eq. V8, the common mode removed)."""
+    steady = np.vectorize(lambda x: dynamics.steady_state(P, float(x) / P["r"])[1])(need)
+    return 0.5 * (r["u_R"][1:] - r["u_L"][1:]) - 0.5 * (steady[:, 1] - steady[:, 0])
+
+
+def test_the_loop_with_the_counts_follows_a_runs_first_samples_and_swings_less(fmu_dir):
+    """(V7) Integral, path I, 3 s: over the first 60 ms (six samples, the phases of the counts still the path's) the
+    model's voltage deviation is the run's within 0.01 V at every step (seen 0.004 V; it swings by 0.22 V there), so
+    it is the FMUs' loop; after SETTLED s its standard deviation is below the run's by 5 to 25 % (seen 0.171 V against
+    0.193 V): what the report says ("below the runs'").  With the counts removed it falls by more than 5 times (seen
+    0.017 V)."""
+    need, _ = _path_need("I", 3.0)
+    u_D, _ = ov.count_loop_run(P, 100.0, 0.7, T_S, WHEEL_BASE, COUNT, need, H)
+    run = _half_difference(_run(fmu_dir, "IntegralController"), need)
+    early = slice(0, 60)
+    assert np.abs(run[early]).max() > 0.15, "the counts' steps move the voltage at the start"
+    assert np.abs(u_D[early] - run[early]).max() < 0.01, np.abs(u_D[early] - run[early]).max()
+    after = H * np.arange(1, len(need) + 1) > SETTLED
+    ratio = np.std(u_D[after]) / np.std(run[after])
+    assert 0.75 <= ratio <= 0.95, (np.std(u_D[after]), np.std(run[after]))
+    exact, _ = ov.count_loop_run(P, 100.0, 0.7, T_S, WHEEL_BASE, COUNT, need, H, counts="exact")
+    assert np.std(exact[after]) < np.std(u_D[after]) / 5, ("without the counts", np.std(exact[after]))
+
+
+def _top_sigma(u, need, band=ov.TOP_BAND):
+    """The standard deviation of u over the steps after SETTLED s where the faster track is within ``band`` of its top."""
+    fastest = np.abs(need).max(axis=1)
+    t = H * np.arange(1, len(need) + 1)
+    near = (fastest >= fastest.max() - band) & (t > SETTLED)
+    return float(np.std(u[near]))
+
+
+def test_at_path_iis_top_speed_the_counts_order_sets_the_swing_as_the_loop_with_the_counts_predicts(fmu_dir):
+    """(V7) Integral, path II, 25 s (its first pass through the top speed, 0.25 m/s, at about 21 s): there both tracks
+    run about 4.4 counts a sample, so their fractions repeat fast, far above the loop's resonance, and the run's
+    voltage swings less there than fresh fractions (V5's assumption) would make it: the loop with the counts predicts
+    the run's standard deviation at the top within 20 % (seen 0.139 V against 0.167 V), below the fresh fractions'
+    and below the run's own over the rest of the 25 s.  With 294 counts a revolution instead of 333.3 (the
+    tracks at 3.9 counts a sample, 0.1 of a count short of a whole: the fractions repeat near the resonance) the run's
+    swing at the top rises by more than 1.3 times (seen 1.47 times; fresh fractions scale with the count, 1.13
+    times), and the loop with the counts predicts it within 20 % again (seen 0.251 V against 0.245 V)."""
+    need, _ = _path_need("II", 25.0)
+    seen = {}
+    for cpr in (odometry.COUNTS_PER_REV, 294.0):
+        count = dynamics.SPROCKET_RADIUS * odometry.count_angle(cpr)
+        run = _half_difference(_run_counts(fmu_dir, cpr), need)
+        model, _ = ov.count_loop_run(P, 100.0, 0.7, T_S, WHEEL_BASE, count, need, H)
+        fresh, _ = ov.count_loop_run(P, 100.0, 0.7, T_S, WHEEL_BASE, count, need, H, counts="fresh")
+        seen[cpr] = {"run": _top_sigma(run, need), "model": _top_sigma(model, need), "fresh": _top_sigma(fresh, need)}
+        assert seen[cpr]["model"] == pytest.approx(seen[cpr]["run"], rel=0.2), (cpr, seen[cpr])
+    default = seen[odometry.COUNTS_PER_REV]
+    assert default["run"] < default["fresh"] and default["model"] < 0.9 * default["fresh"], default
+    t = H * np.arange(1, len(need) + 1)
+    run = _half_difference(_run_counts(fmu_dir, odometry.COUNTS_PER_REV), need)
+    below = (np.abs(need).max(axis=1) < np.abs(need).max() - 0.03) & (t > SETTLED)
+    assert default["run"] < 0.9 * float(np.std(run[below])), ("the rest of the 25 s", float(np.std(run[below])))
+    assert seen[294.0]["run"] > 1.3 * default["run"], seen
+
+
+@functools.lru_cache(maxsize=None)
+def _run_counts(fmu_dir, counts_per_rev):
+    """Integral, path II, 25 s, with ``counts_per_rev`` counts a sprocket revolution: (columns by name, as arrays)."""
+    _, _, config = rover5_config(fmu_dir, "IntegralController", "dynamic-odometry", "II", 25.0, H)
+    config.sensor.update({"counts_per_rev": counts_per_rev})
+    result, _, meta = run_case(prepare(config))
+    assert result.status == "complete", (counts_per_rev, result.reason)
+    assert meta["parameters"]["sensor"]["counts_per_rev"] == counts_per_rev
+    return {c: result.data[:, i] for i, c in enumerate(result.columns)}
+
+
+def test_the_retuned_integral_controllers_peak_current_on_path_ii_comes_where_a_held_track_breaks_free(fmu_dir):
+    """Integral (retuned), path II, 6 s (the left track held from 5.35 to 5.65 s): the largest current comes within
+    50 ms after a held track moves again (seen 30 ms after), where the linear loop (V7, V8) has no hold: above the
+    loop's peak over the same 6 s by more than 0.05 A (seen 1.127 A against 1.036 A)."""
+    run = _run(fmu_dir, "IntegralController (retuned)", path="II", stop_time=6.0)
+    i = np.maximum(np.abs(run["i_L"]), np.abs(run["i_R"]))
+    k = int(np.argmax(i))
+    held = (run["v_L"] == 0.0) | (run["v_R"] == 0.0)
+    released = [j for j in range(1, len(held)) if held[j - 1] and not held[j]]
+    assert any(0 <= k - j <= 50 for j in released), (run["time"][k], [run["time"][j] for j in released])
+    from rover_cosim.mechanisms.laws import trajectory_of
+
+    omega_n = rover5_config(fmu_dir, "IntegralController (retuned)", "dynamic-odometry", "II", 6.0, H)[1]["omega_n"]
+    model = ov.count_loop_prediction(P, omega_n, 0.7, T_S, WHEEL_BASE, COUNT, trajectory_of("II", _scale("II")), H, 6.0)
+    assert i[k] > model["peak_A"] + benchmark_report.VOLTAGE_CURRENT_AGREE, (i[k], model["peak_A"])
+
+
+def test_the_committed_count_loop_sentence_states_its_numbers(committed):
+    """The report's V7 rows: the share on paths II and III against path I's within COUNT_LOOP_RATIO_AGREE (V6's fresh
+    fractions: 3.8 times too high), the retuned peaks within VOLTAGE_PEAK_AGREE, the peak currents within
+    VOLTAGE_CURRENT_AGREE but for the retuned gains' on the reversing paths; the sentence says so."""
+    c = benchmark_report.rover5_findings(committed, "dynamic-odometry")["odometry_voltage"]["count_loop"]
+    rows = {(r["controller"], r["path"]): r for r in c["rows"]}
+    assert {(r["controller"], r["path"]) for r in c["ratios"]} == {("IntegralController", "II"),
+                                                                   ("IntegralController", "III")}
+    for r in c["ratios"]:
+        assert r["ratio_agrees"] and r["normal_ratio"] > 3 * r["measured_ratio"], r
+    for p in ("I", "II", "III"):
+        r = rows[("IntegralController (retuned)", p)]
+        assert r["peak_agrees"] and r["measured_V"] < P["V_bat"], r
+        assert rows[("IntegralController", p)]["current_agrees"], p
+    assert {(r["controller"], r["path"]) for r in c["currents_released"]} == {
+        ("IntegralController (retuned)", "II"), ("IntegralController (retuned)", "III")}
+    assert not c["currents_disagree"]
+    text = _section((COMMITTED / benchmark.REPORT_NAME).read_text(), "dynamic-odometry")
+    assert "The fractions are not fresh draws, though (eq. V7, `count_loop_run`" in text
+    r = c["ratios"][0]
+    assert f"{r['predicted_ratio']:.3f} on path {r['path']} against {r['measured_ratio']:.3f} measured" in text
+    assert f"within {c['within_ratio'] * 100:.0f} %; the shares themselves it puts low" in text
+    r = rows[("IntegralController (retuned)", "II")]
+    assert f"{r['predicted_V']:.2f} V against {r['measured_V']:.2f} V (Integral (retuned), path II" in text
+    assert "which comes just after a held track breaks free" in text
