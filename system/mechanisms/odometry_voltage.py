@@ -104,6 +104,21 @@ reads them (:func:`count_loop_prediction`: the share of steps with |u_j| >= V_ba
 V_bat, and the peak current).  ``counts="fresh"`` draws the fractions instead (V5's assumption, seeded),
 ``counts="exact"`` removes them.  Left out: the loop's nonlinearity (the battery's clipping, the friction where a
 track is held: a held track's release is not in it), the along-track channel, and the law's guidance terms.
+
+What it finds (the published gains, tests/test_mechanisms_dynodo_volts.py): it follows a run's first 60 ms step by
+step (within 0.004 V of a 0.22 V swing), so it is the FMUs' loop; where path II's tracks are at their top speed both
+run about 4.4 counts a sample (the robot runs nearly straight) and its voltage's standard deviation there is 0.147 V
+against 0.182 V with fresh fractions (path I, the inner track at 3.85 counts a sample: 0.177 V against 0.187 V), as
+in the runs (0.167 V at path II's top over its first 25 s); with 294 counts a revolution (3.9 counts a sample) the
+run's swing at the top rises 1.47 times and the loop follows it.  That is why the integral controller's share at the
+battery on paths II and III is 0.024 of path I's (V7: 0.022; V6, the fresh fractions' normal tail: 0.091) and
+the retuned gains' peak there 6.84 V (V7: 6.84 V, V6: 6.90 V).  Over a whole run its standard deviation is below
+the runs', by about 12 % on path I (0.171 V against 0.193 V over 1-3 s: the runs' loop is less damped about its
+resonance than this linearisation, and that is not found), so its shares themselves, tails beyond 2 to 3 standard
+deviations, come out 2 to 3 times low (path I: 0.62 % against 1.40 %).  Its peak currents are the runs' within
+0.05 A but the retuned gains' on paths II and III, 1.13 A in the runs, which comes just after a held track breaks
+free (the release, which it leaves out; ``currents.peak_after_hold`` with the run's hold before it, 0.30 s, gives
+1.10 A as a lower bound).
 """
 import math
 
