@@ -114,7 +114,9 @@ run's swing at the top rises 1.47 times and the loop follows it.  That is why th
 battery on paths II and III is 0.024 of path I's (V7: 0.022; V6, the fresh fractions' normal tail: 0.091) and
 the retuned gains' peak there 6.84 V (V7: 6.84 V, V6: 6.90 V).  Over a whole run its standard deviation is below
 the runs', by about 12 % on path I (0.171 V against 0.193 V over 1-3 s: the runs' loop is less damped about its
-resonance than this linearisation, and that is not found), so its shares themselves, tails beyond 2 to 3 standard
+resonance than this linearisation; over 1-6 s of path I the ratio is 0.91 at T_s = 10 ms, 0.95 at 5 ms and 0.98
+with the odometry sampled every step, for both gains, so what it misses is in how the hold enters the loop, not in
+the tracks' linearisation; not found), so its shares themselves, tails beyond 2 to 3 standard
 deviations, come out 2 to 3 times low (path I: 0.62 % against 1.40 %).  Its peak currents are the runs' within
 0.05 A but the retuned gains' on paths II and III, 1.13 A in the runs, which comes just after a held track breaks
 free (the release, which it leaves out; ``currents.peak_after_hold`` with the run's hold before it, 0.30 s, gives
