@@ -568,7 +568,25 @@ def mechanism_facts(plan_, monitor=MONITOR):
     out.update(_slip_facts(plan_, gains, settle))
     out.update(_step_loss_facts(plan_, gains, monitor))
     out.update(_path_effort_facts(plan_))
+    out.update(_hold_delay_step_facts(plan_, gains, settle))
     return out
+
+
+def _hold_delay_step_facts(plan_, gains, settle):
+    """The sample-and-hold delay's settled RMS error (:func:`rover_cosim.mechanisms.hold_delay_error`) at the coarser
+    steps of the scenarios h5 and h20, for the laws it models: ``{"hold_delay_steps": {scenario: {controller:
+    {path: m}}}}``."""
+    from . import mechanisms as mm
+
+    out = {}
+    for scenario in ("h5", "h20"):
+        for point in _cases_of(plan_, scenario):
+            controller, case = point.coords["controller"], point.case
+            if controller in gains and MECHANISM_LAWS[controller][0] != "integral":
+                out.setdefault(scenario, {}).setdefault(controller, {})[point.coords["path"]] = mm.hold_delay_error(
+                    case.trajectory, case.time_scale, MECHANISM_LAWS[controller][0], gains[controller],
+                    case.config.step, settle, case.stop_time)
+    return {"hold_delay_steps": out} if out else {}
 
 
 def _step_loss_facts(plan_, gains, monitor):

@@ -353,27 +353,10 @@ def _worst_path(results, scenario, controller):
 def _hold_delay(results, scenario, facts):
     """The sample-and-hold delay against the settled errors of nominal: the paths where it is zero (round-off),
     and each controller's worst path, predicted and measured."""
-    delay = facts.get("hold_delay")
-    if not delay:
+    found = _delay_against_runs(results, scenario, facts.get("hold_delay"))
+    if found is None:
         return None
-    rows = []
-    for controller, by_path in delay.items():
-        for path, predicted in by_path.items():
-            m = _metrics_of(results, scenario, controller, path)
-            if predicted is not None:
-                rows.append((controller, path, predicted, m["settled_rms_error_m"] if m else None))
-    if not rows:
-        return None
-    zero = sorted({p for _, p, pred, meas in rows if pred < ROUND_OFF_M})
-    if any(meas is None or meas >= ROUND_OFF_M for _, p, _, meas in rows if p in zero):
-        zero = []
-    modelled = [r for r in rows if r[2] >= ROUND_OFF_M]
-    dev = _agreement([(pred, meas) for _, _, pred, meas in modelled])
-    worst = {}
-    if dev is not None:
-        for controller, path, pred, meas in modelled:
-            if controller not in worst or meas > worst[controller][2]:
-                worst[controller] = (path, pred, meas)
+    zero, dev, worst = found
     return {"round_off_paths": zero, "deviation": dev, "agree": dev is not None and dev <= AGREE,
             "worst": [{"controller": c, "path": path, "predicted_m": p, "measured_m": m}
                       for c, (path, p, m) in sorted(worst.items(), key=lambda kv: kv[1][2])],
@@ -400,6 +383,49 @@ def _path_effort(results, scenario, facts):
     dev = _agreement(pairs)
     return {"paths": [{"path": p, "effort_m2_s3": f[p]} for p in results["paths"] if p not in zero],
             "round_off_paths": zero, "deviation": dev, "agree": dev is not None and dev <= AGREE}
+
+
+def _delay_against_runs(results, scenario, delay):
+    """``delay`` ({controller: {path: predicted settled RMS error}}, rover_cosim.mechanisms.hold_delay_error) against
+    the runs of ``scenario``: (the paths where it is round-off, the largest relative difference elsewhere, each
+    controller's worst path as (path, predicted, measured)), or None without a prediction."""
+    rows = []
+    for controller, by_path in (delay or {}).items():
+        for path, predicted in by_path.items():
+            m = _metrics_of(results, scenario, controller, path)
+            if predicted is not None:
+                rows.append((controller, path, predicted, m["settled_rms_error_m"] if m else None))
+    if not rows:
+        return None
+    zero = sorted({p for _, p, pred, meas in rows if pred < ROUND_OFF_M})
+    if any(meas is None or meas >= ROUND_OFF_M for _, p, _, meas in rows if p in zero):
+        zero = []
+    modelled = [r for r in rows if r[2] >= ROUND_OFF_M]
+    dev = _agreement([(pred, meas) for _, _, pred, meas in modelled])
+    worst = {}
+    if dev is not None:
+        for controller, path, pred, meas in modelled:
+            if controller not in worst or meas > worst[controller][2]:
+                worst[controller] = (path, pred, meas)
+    return zero, dev, worst
+
+
+def _step_hold_delay(results, scenario, facts):
+    """The other laws at a coarser step: the sample-and-hold delay (as in nominal) at the scenario's step against
+    their settled errors, with each controller's worst path and its ratio to nominal's error there; None without
+    the facts."""
+    found = _delay_against_runs(results, scenario, (facts.get("hold_delay_steps") or {}).get(scenario))
+    if found is None or found[1] is None:
+        return None
+    _, dev, worst = found
+    rows = []
+    for c, (path, p, m) in sorted(worst.items(), key=lambda kv: kv[1][2]):
+        base = _metrics_of(results, "nominal", c, path)
+        nominal = (facts.get("hold_delay") or {}).get(c, {}).get(path)
+        rows.append({"controller": c, "path": path, "predicted_m": p, "measured_m": m,
+                     "predicted_ratio": p / nominal if nominal else None,
+                     "measured_ratio": m / base["settled_rms_error_m"] if base else None})
+    return {"deviation": dev, "agree": dev <= AGREE, "worst": rows}
 
 
 def _integral_action(facts, worst):
@@ -1169,7 +1195,8 @@ def _step_stability(results, scenario, facts):
     entry = next((e for e in f["steps"] if e["step_s"] == s["step"]), None)
     if entry is None:
         return None
-    out = {**f, **entry, "stable": entry["root_modulus"] < 1.0, "max_saturated": None}
+    out = {**f, **entry, "stable": entry["root_modulus"] < 1.0, "max_saturated": None,
+           "hold": _step_hold_delay(results, scenario, facts)}
     if out["stable"]:
         return out
     m = [_metrics_of(results, scenario, "IntegralController", p) for p in results["paths"]]

@@ -87,3 +87,18 @@ def test_the_committed_nominal_efforts_are_the_paths_own(committed):
             else:
                 assert measured == pytest.approx(own[path], rel=1e-3), (controller, path)
     assert "The effort is the path's own" in section("nominal")
+
+
+@pytest.mark.parametrize("scenario", ["h5", "h20"])
+def test_the_committed_coarse_step_errors_are_the_sample_and_holds(committed, scenario):
+    """At h = 5 and 20 ms the other laws' settled RMS errors are hold_delay_error's at that step within AGREE on
+    every path (1.3 % at most, sliding mode at 20 ms), and the section says so."""
+    facts = committed["mechanisms"]["hold_delay_steps"][scenario]
+    for controller, by_path in facts.items():
+        for path, predicted in by_path.items():
+            measured = metrics_of(committed, scenario, controller, path)["settled_rms_error_m"]
+            if predicted < benchmark.ROUND_OFF_M:
+                assert measured < 1e-9, (scenario, controller, path)   # path I: a circle at constant speed
+            else:
+                assert measured == pytest.approx(predicted, rel=benchmark_report.AGREE), (scenario, controller, path)
+    assert "For Kanayama, PID and sliding mode the error is the sample-and-hold's" in section(scenario)
