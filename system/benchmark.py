@@ -564,6 +564,7 @@ def mechanism_facts(plan_, monitor=MONITOR):
     out.update(_odometry_holds_facts(plan_, gains, settle))
     out.update(_retune_holds_facts(plan_, gains, settle))
     out.update(_tube_current_facts(plan_, gains, monitor))
+    out.update(_offset_clipped_facts(plan_, gains, monitor))
     return out
 
 
@@ -898,6 +899,40 @@ def _offset_start_facts(plan_, gains, monitor):
         found.setdefault(point.coords["path"], {})[controller] = {"wide_tube_s": wide, "tube_s": tube,
                                                                   "peak_command_m_s": peak}
     return found
+
+
+#: The PID's integral gains, set to 0 to show that its integral action sets its place in scenario offset.
+PID_INTEGRAL_GAINS = ("Ki_x", "Ki_y")
+
+
+def _offset_clipped_facts(plan_, gains, monitor):
+    """Scenario offset, per path and clipping law: its continuous loop with the wheels clipped from the offset start
+    (rover_cosim.mechanisms.offset_start.clipped_tube_times), the times into the wide tube and the tube and the share
+    of the steps at the limit, as run; for the PID the same with its integral gains at 0, and with its integrators
+    left free while a wheel is clipped."""
+    from .mechanisms.offset_start import clipped_tube_times
+
+    found = {}
+    for point in _cases_of(plan_, "offset"):
+        controller, case = point.coords["controller"], point.case
+        if controller not in gains or case.config.offset is None or MECHANISM_LAWS[controller][0] == "integral":
+            continue
+        law, g = MECHANISM_LAWS[controller][0], gains[controller]
+        params, plant = case.parameters["controller"], case.parameters["plant"]
+        b = params.get("b", plant["b"])
+        v_max = min(plant["v_max"], params.get("v_max", plant["v_max"]))
+        args = (case.trajectory, case.time_scale, law)
+        rest = (b, v_max, *case.config.offset, (monitor.wide * monitor.tube, monitor.tube), case.config.step,
+                min(monitor.settle_time, case.stop_time), case.stop_time)
+        (wide, tube), share = clipped_tube_times(*args, g, *rest)
+        entry = {"wide_tube_s": wide, "tube_s": tube, "saturated_fraction": share}
+        if law == "pid":
+            (_, tube), share = clipped_tube_times(*args, {**g, **{k: 0.0 for k in PID_INTEGRAL_GAINS}}, *rest)
+            entry["without_integral"] = {"tube_s": tube, "saturated_fraction": share}
+            (_, tube), share = clipped_tube_times(*args, g, *rest, conditional=False)
+            entry["integrators_free"] = {"tube_s": tube, "saturated_fraction": share}
+        found.setdefault(point.coords["path"], {})[controller] = entry
+    return {"offset_clipped": found} if found else {}
 
 
 #: The scenario whose runs :func:`_odometry_motors_facts` predicts (motors and odometry together).

@@ -23,12 +23,32 @@ limit is out of reach (tests/test_mechanisms_offset.py raises v_max, keeping
 the path's time scale).  Their rates are per metre travelled
 (Kanayama's double pole at -v_r sqrt(K_y)), so on a slower start the
 same offset takes longer.
+
+**As run, the wheels clipped.**  :func:`clipped_tube_times` integrates the
+same laws with the wheels clipped at +/- v_max, the robot's pose in the world
+frame, the PID's conditional integration and the sliding mode's
+re-initialisation (:func:`rover_cosim.mechanisms.tight_laws.clipped_loop`,
+as :func:`rover_cosim.mechanisms.efforts.clipped_start_effort` steps it), by
+Runge-Kutta steps of h from the offset start, and takes the time into each
+tube as the benchmark's monitor does (t_{J+1}, J the last step outside) and
+the share of the steps at which a clipped command is at the limit: no
+sample-and-hold, no FMU.  Where it gives the runs' times, the law and the clip
+make them.  The PID's integrators then answer for its place: from the start
+its xi_x, xi_y wind up on the 10 cm error, and the wind-up decays at the
+cross-track loop's rate per metre, slowest on the slow paths II and III; with
+Ki_x = Ki_y = 0 (``gains`` changed, nothing else) the same loop is the PID's
+proportional-derivative law alone.  Clipped, its conditional integration stops
+an integrator while it pushes a clipped wheel further out, so part of the
+wind-up never builds, and the clipped loop enters the tube sooner than the
+unclipped law (:func:`tube_times`); with its integrators left free while
+clipped (``conditional=False``) it enters later than both.
 """
 import math
 
 import numpy as np
 
 from .laws import law_command, reference, trajectory_of
+from .tight_laws import _reinitialised, clipped_loop, rk4_step, wheel_clip_motion
 
 
 def offset_errors(offset_y, offset_theta):
@@ -92,3 +112,84 @@ def tube_times(path, time_scale, law, gains, b, offset_y, offset_theta, tubes, s
         v, omega, _, _ = law_command(law, gains, *sol.y[:, k], v_r, omega_r)
         peak = max(peak, abs(v - 0.5 * b * omega), abs(v + 0.5 * b * omega))
     return [float(sol.t[out[-1]]) if out.size else None for out in outs], peak
+
+
+def offset_start_state(trajectory, law, gains, offset_y, offset_theta):
+    """The clipped loop's state (x, y, theta, integrator 1, integrator 2) at the offset start: ``offset_y`` m to the
+    left of the path's direction at t0, heading ``offset_theta`` rad further left; the PID's integrators at 0, the
+    sliding mode's with s = 0 (I = -sigma(0)/lambda, the FMU's initial re-initialisation)."""
+    x_d, y_d, xd, yd, _, _ = trajectory.evaluate(0.0)
+    heading = math.atan2(yd, xd)
+    state = np.array([x_d - math.sin(heading) * offset_y, y_d + math.cos(heading) * offset_y,
+                      heading + offset_theta, 0.0, 0.0])
+    if law == "sliding_mode":
+        e_x, e_y, e_theta = offset_errors(offset_y, offset_theta)
+        state[3] = -e_x / gains["lambda_x"]
+        state[4] = -(e_theta + math.atan(gains["k_y"] * e_y)) / gains["lambda_theta"]
+    return state
+
+
+def clipped_tube_times(path, time_scale, law, gains, b, v_max, offset_y, offset_theta, tubes, h, stop_time,
+                       lap_time=None, conditional=True):
+    """A clipping law's continuous loop with the wheels clipped, from the offset start (module docstring, "As run"):
+    for each tube radius in ``tubes`` (m) the time from which the error |p - p_d| stays inside it, t_{J+1} with J
+    the last step of ``h`` at which it is outside (0 if never outside; None if outside at ``stop_time``), s, and the
+    share of the steps at which a clipped wheel command is at +/- v_max.
+
+    Parameters
+    ----------
+    path : str or trajectory
+    time_scale : float
+    law : {"kanayama", "pid", "sliding_mode"}
+    gains : dict
+        The law's FMU parameters (the PID without integral action: ``Ki_x = Ki_y = 0``).
+    b, v_max : float
+        Wheel base, m; wheel limit, m/s.
+    offset_y, offset_theta : float
+        The start, as :func:`offset_errors`.
+    tubes : sequence of float
+    h : float
+        Runge-Kutta step, s: the runs' communication step.
+    stop_time : float
+        End of the integration, s (the steps at the limit are counted up to it).
+    lap_time : float, optional
+        The share's denominator, the run's length (the benchmark's measure: steps at the limit over the run's
+        steps); default ``stop_time``.
+    conditional : bool
+        False: the PID's integrators left free while a wheel is clipped (the clip kept; to show what its
+        conditional integration does).
+
+    Returns
+    -------
+    (list of float or None, float)
+    """
+    trajectory = trajectory_of(path, time_scale)
+    state = offset_start_state(trajectory, law, gains, offset_y, offset_theta)
+    command, rhs = clipped_loop(trajectory, law, gains, b, v_max)
+    if not conditional:
+        def rhs(t, s):
+            _, u_L, u_R, d_1, d_2 = command(t, s)
+            v_a, omega_a = wheel_clip_motion(u_L, u_R, b, v_max)
+            return np.array([v_a * math.cos(s[2]), v_a * math.sin(s[2]), omega_a, d_1, d_2])
+    clipped_for = [0.0, 0.0]
+    last_out = [-1] * len(tubes)
+    tubes2 = [r * r for r in tubes]
+    steps = int(round(stop_time / h))
+    saturated = 0
+    for k in range(steps + 1):
+        t = k * h
+        _, u_L, u_R, _, _ = command(t, state)
+        at_limit = max(abs(u_L), abs(u_R)) >= v_max
+        saturated += at_limit
+        x_d, y_d = trajectory.evaluate(t)[:2]
+        e2 = (state[0] - x_d) ** 2 + (state[1] - y_d) ** 2
+        for i, r2 in enumerate(tubes2):
+            if e2 > r2:
+                last_out[i] = k
+        if k == steps:
+            break
+        state = rk4_step(rhs, t, state, h)
+        if law == "sliding_mode":
+            state = _reinitialised(state, clipped_for, at_limit, h, gains, command(t + h, state)[0])
+    times = [None if j == steps else (0.0 if j < 0 else (j + 1) * h) for j in last_out]
+    return times, saturated / max(1, round((stop_time if lap_time is None else lap_time) / h))
