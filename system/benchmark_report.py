@@ -456,7 +456,8 @@ def _offset_decay(results, scenario, facts):
         return None
     dev = _agreement([(f["decay_time_s"], t[1]) for t in mine])
     out = {"wide_tube_m": wide, "decays_s": [t[1] for t in mine], "deviation": dev, "agree": dev <= AGREE,
-           "ratio": f["ratio"], "decay_time_s": f["decay_time_s"], "k_p": f["k_p"], "per_metre": [], "start": None}
+           "ratio": f["ratio"], "decay_time_s": f["decay_time_s"], "k_p": f["k_p"], "per_metre": [], "start": None,
+           "clipped": _offset_clipped(results, scenario, facts)}
     if not out["agree"]:
         return out
     others = [c for c in results["controllers"] if c != "IntegralController"]
@@ -481,6 +482,52 @@ def _offset_decay(results, scenario, facts):
                                                            times, start),
                             "ranking": _offset_ranking(results["controllers"],
                                                        (facts.get("offset_start") or {}).get(start), times, start)}
+    return out
+
+
+def _offset_clipped(results, scenario, facts):
+    """The clipping laws' clipped continuous loops from the offset start (``mechanisms["offset_clipped"]``) against
+    the runs on every path: the times into the tube and the shares of the steps at the limit; and, when the loops
+    give the runs' times within AGREE, the PID's without its integral action and with its integrators left free
+    while clipped, on its worst path, beside its law unclipped (``mechanisms["offset_start"]``).  None without the
+    facts or a run."""
+    f = facts.get("offset_clipped")
+    laws = [c for c in results["controllers"] if c in MECHANISM_LAWS and MECHANISM_LAWS[c][0] != "integral"]
+    if not f or not laws:
+        return None
+    rows, pairs, shares = [], [], []
+    for c in laws:
+        paths = []
+        for p in results["paths"]:
+            m, x = _metrics_of(results, scenario, c, p), (f.get(p) or {}).get(c)
+            if m is None or x is None or m["tube_time_s"] is None or x["tube_s"] is None:
+                return None
+            paths.append({"path": p, "predicted_s": x["tube_s"], "measured_s": m["tube_time_s"],
+                          "predicted_share": x["saturated_fraction"], "measured_share": m["saturated_fraction"]})
+            pairs.append((x["tube_s"], m["tube_time_s"]))
+            shares.append(abs(x["saturated_fraction"] - m["saturated_fraction"]))
+        rows.append({"controller": c, "paths": paths})
+    dev = _agreement(pairs)
+    out = {"rows": rows, "deviation": dev, "agree": dev <= AGREE, "share_deviation": max(shares), "pid": None}
+    ranking = {r["controller"]: r for r in results["rankings"].get(scenario, [])}
+    pid = ranking.get("PIDController")
+    if not out["agree"] or pid is None or pid["worst"] is None:
+        return out
+    worst = pid["worst_path"]
+    x = f[worst]["PIDController"]
+    without = [f[p]["PIDController"]["without_integral"]["tube_s"] for p in results["paths"]]
+    if None in without:
+        return out
+    top = max(zip(without, results["paths"]))
+    others = [r for c, r in ranking.items() if c != "PIDController" and r["worst"] is not None]
+    unclipped = ((facts.get("offset_start") or {}).get(worst) or {}).get("PIDController", {}).get("tube_s")
+    out["pid"] = {"path": worst, "run_s": pid["worst"], "predicted_s": x["tube_s"],
+                  "without_s": x["without_integral"]["tube_s"], "without_paths": without,
+                  "without_worst_s": top[0], "without_worst_path": top[1],
+                  "last": all(pid["worst"] >= r["worst"] for r in others),
+                  "would_be_first": all(top[0] < r["worst"] for r in others),
+                  "ahead_of": sorted((r for r in others if top[0] < r["worst"]), key=lambda r: r["worst"])[:1],
+                  "unclipped_s": unclipped, "free_s": x["integrators_free"]["tube_s"]}
     return out
 
 
