@@ -457,7 +457,7 @@ def _offset_decay(results, scenario, facts):
     dev = _agreement([(f["decay_time_s"], t[1]) for t in mine])
     out = {"wide_tube_m": wide, "decays_s": [t[1] for t in mine], "deviation": dev, "agree": dev <= AGREE,
            "ratio": f["ratio"], "decay_time_s": f["decay_time_s"], "k_p": f["k_p"], "per_metre": [], "start": None,
-           "clipped": _offset_clipped(results, scenario, facts)}
+           "clipped": _offset_clipped(results, scenario, facts), "tail": _offset_tail(results, scenario, f)}
     if not out["agree"]:
         return out
     others = [c for c in results["controllers"] if c != "IntegralController"]
@@ -529,6 +529,36 @@ def _offset_clipped(results, scenario, facts):
                   "ahead_of": sorted((r for r in others if top[0] < r["worst"]), key=lambda r: r["worst"])[:1],
                   "unclipped_s": unclipped, "free_s": x["integrators_free"]["tube_s"]}
     return out
+
+
+def _offset_tail(results, scenario, f):
+    """The integral controller on its worst path after the offset start: its settled error against its decay's tail
+    from the tube's edge at its run's tube time (rover_cosim.mechanisms.offset_start.decay_tail), with the delay
+    against its ideal decay; None unless the tail is above its nominal run's settled RMS error (else it is not
+    seen)."""
+    from .mechanisms.offset_start import decay_tail
+
+    path = _worst_path(results, scenario, "IntegralController")
+    case = next(iter(cases_for(results, scenario, "IntegralController", path)), None) if path else None
+    m = _metrics_of(results, scenario, "IntegralController", path) if path else None
+    start = ((results["mechanisms"].get("offset_start") or {}).get(path) or {}).get("IntegralController")
+    if not m or not start or m["tube_time_s"] is None or m["settled_rms_error_m"] is None:
+        return None
+    st = results["settings"]
+    tail = decay_tail(f["k_p"], start["start_error_m"], st["tube_m"], m["tube_time_s"], st["settle_time_s"],
+                      case["stop_time"])
+    nominal = _settled(results, "nominal", "IntegralController", path)
+    if nominal is None or tail["rms_m"] <= nominal:
+        return None
+    dev = _agreement([(tail["max_m"], m["settled_max_error_m"]), (tail["rms_m"], m["settled_rms_error_m"])])
+    if (((results["mechanisms"].get("efforts") or {}).get(scenario) or {}).get("IntegralController") or {}).get(
+            path, {}).get("release_s") is None:
+        return None
+    return {"path": path, **tail, "tube_s": m["tube_time_s"], "measured_max_m": m["settled_max_error_m"],
+            "measured_rms_m": m["settled_rms_error_m"], "deviation": dev, "agree": dev <= AGREE,
+            "decay_s": start["tube_s"], "nominal_m": nominal,
+            "release_s": (((results["mechanisms"].get("efforts") or {}).get(scenario) or {}).get("IntegralController")
+                          or {}).get(path, {}).get("release_s")}
 
 
 def _offset_ranking(controllers, facts, times, path):

@@ -7,6 +7,8 @@ benchmark's time scale kept) come within 5 cm when the laws' continuous error
 equations, unclipped, say; with the limit they take several times as long.
 Into the 1 cm tube too, and the integral controller (its limit out of reach at
 5 m/s) as its exp(-k_p t) decay says: unclipped the order is not the one run.
+As run, the laws' continuous loops with the wheels clipped give every run's time into the tube, and the PID
+without integral action (Ki_x = Ki_y = 0) enters on path II when its loop says, three times sooner.
 Then the committed report's sentence against the committed numbers.
 """
 
@@ -14,7 +16,7 @@ import pytest
 
 from rover_cosim import benchmark, benchmark_report
 from rover_cosim.mechanisms.offset import decay_time
-from rover_cosim.mechanisms.offset_start import offset_errors, tube_times, wide_tube_time
+from rover_cosim.mechanisms.offset_start import clipped_tube_times, offset_errors, tube_times, wide_tube_time
 from rover_cosim.monitors import BenchmarkMonitor
 from rover_cosim.scenario import RunConfig, apply_scenario, prepare, run_case
 from rover_models.kinematics import V_MAX, WHEEL_BASE
@@ -106,7 +108,7 @@ def test_the_committed_offset_sentence_states_the_unclipped_ranking(committed):
     text = _section("offset")
     assert f"the order on path I is {listed(unclipped, {c: facts[c]['tube_s'] for c in facts})}" in text
     assert f"as run it is {listed(ran, measured)}" in text
-    assert (unclipped != ran) == ("the order there is the wheel limit's, not the laws'" in text)
+    assert (unclipped != ran) == ("on path I the wheel limit reorders them" in text)
 
 
 def test_the_committed_offset_sentence_states_the_unclipped_times(committed):
@@ -124,3 +126,70 @@ def test_the_committed_offset_sentence_states_the_unclipped_times(committed):
             "(`rover_cosim.mechanisms.offset_start.wide_tube_time`) come within 5 cm of the path at 1.03 s (Kanayama), "
             "0.45 s (PID) and 0.77 s (Sliding mode)") in text
     assert "tests/test_mechanisms_offset.py" in text
+
+
+# -- as run: the clipped loops (rover_cosim.mechanisms.offset_start.clipped_tube_times) -------------------------
+
+#: Path II, the PID's worst path in the offset ranking.
+SCALE_II = auto_time_scale("II", WHEEL_BASE, V_MAX)
+#: The PID without integral action: what the model and the run set, and nothing else.
+NO_INTEGRAL = {"Ki_x": 0.0, "Ki_y": 0.0}
+
+
+def test_without_integral_action_the_pid_enters_the_tube_on_path_ii_when_the_clipped_loop_says(fmus, committed):
+    """Path II, the offset start, the first 8 s, the wheel limit kept, Ki_x = Ki_y = 0 in the FMU: the run enters the
+    1 cm tube when the clipped continuous loop without integral action says, within 2 % (tolerance set before the
+    run; seen 2.209 s against 2.210 s), at the limit on its share of the steps within 0.1 percentage points; the
+    committed run with its integral action (6.755 s) takes more than 2.5 times as long (seen 3.06x)."""
+    law, gains = LAWS["PIDController"]
+    (predicted,), share = clipped_tube_times("II", SCALE_II, law, {**gains, **NO_INTEGRAL}, WHEEL_BASE, V_MAX, 0.1,
+                                             0.3, (TUBE,), 0.001, 8.0)
+    config = apply_scenario("offset", RunConfig(path="II", plant=fmus["RoverPlant"], controller=fmus["PIDController"],
+                                                time_scale=SCALE_II, output_interval=1.0, stop_time=8.0,
+                                                sets={f"controller.{k}": v for k, v in NO_INTEGRAL.items()},
+                                                monitor=BenchmarkMonitor(settle_time=20.0, tube=TUBE, bins=300)))
+    _, metrics, _ = run_case(prepare(config))
+    run = metrics.as_dict()
+    assert run["tube_time_s"] == pytest.approx(predicted, rel=0.02), ("PID, Ki = 0, path II", run["tube_time_s"])
+    assert run["saturated_fraction"] == pytest.approx(share, abs=1e-3), ("PID, Ki = 0, path II", run["saturated_fraction"])
+    with_integral = benchmark.cases_for(committed, "offset", "PIDController", "II")[0]["metrics"]["tube_time_s"]
+    assert with_integral > 2.5 * run["tube_time_s"], ("PID, path II", with_integral, run["tube_time_s"])
+
+
+def test_the_committed_clipped_loops_give_every_runs_tube_time_and_share(committed):
+    """Every clipping law on every path: the committed facts' clipped loop enters the 1 cm tube within AGREE = 5 % of
+    the run (seen 0.14 % at most) and is at the limit on the run's share of the steps within 0.1 percentage points
+    (seen 0.01); the PID's clipped loop enters sooner than its unclipped law and than with its integrators free on
+    paths II and III, and without integral action sooner still."""
+    facts = committed["mechanisms"]["offset_clipped"]
+    unclipped = committed["mechanisms"]["offset_start"]
+    for path, by in facts.items():
+        for controller, f in by.items():
+            m = benchmark.cases_for(committed, "offset", controller, path)[0]["metrics"]
+            assert f["tube_s"] == pytest.approx(m["tube_time_s"], rel=benchmark_report.AGREE), (controller, path)
+            assert f["saturated_fraction"] == pytest.approx(m["saturated_fraction"], abs=1e-3), (controller, path)
+    for path in ("II", "III"):
+        pid = facts[path]["PIDController"]
+        assert (pid["without_integral"]["tube_s"] < pid["tube_s"] < unclipped[path]["PIDController"]["tube_s"]
+                < pid["integrators_free"]["tube_s"]), path
+
+
+def test_the_committed_offset_sentences_state_the_clipped_loops_and_the_pids_integral_action(committed):
+    """The sentences name each law's clipped tube times from the facts, and the PID's worst path without integral
+    action ahead of the committed ranking's first, because it is (the ranking from results.json)."""
+    facts = committed["mechanisms"]["offset_clipped"]
+    short = benchmark.SHORT_NAMES
+    text = _section("offset")
+    for controller in facts["I"]:
+        times = " / ".join(f"{facts[p][controller]['tube_s']:.2f}" for p in ("I", "II", "III"))
+        assert f"{short[controller]} {times} s" in text, controller
+    without = {p: facts[p]["PIDController"]["without_integral"]["tube_s"] for p in facts}
+    worst = max(without, key=without.get)
+    ranking = committed["rankings"]["offset"]
+    first = ranking[0]
+    assert ranking[-1]["controller"] == "PIDController" and without[worst] < first["worst"]
+    assert (f"Why PID is last: its integral action. Without it (Ki_x = Ki_y = 0, the rest of its law kept) the same "
+            f"loop enters at {' / '.join(f'{without[p]:.2f}' for p in ('I', 'II', 'III'))} s, its worst path "
+            f"{without[worst]:.2f} s (path {worst}), which would rank it first, ahead of {short[first['controller']]} "
+            f"({first['worst']:.2f} s)") in text
+    assert "on path I the wheel limit reorders them" in text

@@ -192,4 +192,26 @@ def clipped_tube_times(path, time_scale, law, gains, b, v_max, offset_y, offset_
         if law == "sliding_mode":
             state = _reinitialised(state, clipped_for, at_limit, h, gains, command(t + h, state)[0])
     times = [None if j == steps else (0.0 if j < 0 else (j + 1) * h) for j in last_out]
-    return times, saturated / max(1, round((stop_time if lap_time is None else lap_time) / h))
+    return times, float(saturated / max(1, round((stop_time if lap_time is None else lap_time) / h)))
+
+
+def decay_tail(k_p, start_error, tube, tube_time, settle_time, stop_time):
+    """The integral controller's error after the tube, if it decays as exp(-k_p t) from the tube's edge (its
+    guidance's decay, :mod:`.offset`): e(t) = tube exp(-k_p (t - t_tube)) for t >= t_tube.
+
+    Over the settled window T_s <= t <= T its largest value is e(T_s) and its RMS::
+
+        e_rms = e(T_s) sqrt((1 - exp(-2 k_p W)) / (2 k_p W)),   W = T - T_s
+
+    (the integral of e^2 over the window over W).  The delay is how much later than its ideal decay from the start's
+    error it enters the tube: t_tube - ln(start_error / tube) / k_p (what the pivot turn and the clamp cost it).
+
+    Returns
+    -------
+    dict
+        ``max_m``, ``rms_m``, ``delay_s``.
+    """
+    top = tube * math.exp(-k_p * (settle_time - tube_time))
+    width = stop_time - settle_time
+    rms = top * math.sqrt(-math.expm1(-2.0 * k_p * width) / (2.0 * k_p * width)) if width > 0 else top
+    return {"max_m": top, "rms_m": rms, "delay_s": tube_time - math.log(start_error / tube) / k_p}
