@@ -12,7 +12,7 @@ from rover_models.kinematics import WHEEL_BASE
 from rover_models.trajectories import FEASIBILITY_MARGIN, PATHS, make_trajectory
 
 from . import mechanisms
-from .benchmark import COMMAND, MECHANISM_LAWS, NEAR_LIMIT_SIGMAS, RETUNED, ROUND_OFF_M, cases_for, scenario_entry, short_name
+from .benchmark import COMMAND, MECHANISM_LAWS, NEAR_LIMIT_SIGMAS, PID_INTEGRAL_GAINS, RETUNED, ROUND_OFF_M, cases_for, scenario_entry, short_name
 from .rover5 import PUBLISHED
 from .scenario import RunConfig
 from .templating import SMALLEST_SHARE_SHOWN, share, times_all
@@ -527,7 +527,8 @@ def _offset_clipped(results, scenario, facts):
                   "last": all(pid["worst"] >= r["worst"] for r in others),
                   "would_be_first": all(top[0] < r["worst"] for r in others),
                   "ahead_of": sorted((r for r in others if top[0] < r["worst"]), key=lambda r: r["worst"])[:1],
-                  "unclipped_s": unclipped, "free_s": x["integrators_free"]["tube_s"]}
+                  "unclipped_s": unclipped, "free_s": x["integrators_free"]["tube_s"],
+                  "zeroed": list(PID_INTEGRAL_GAINS), "zeroed_value": 0.0}
     return out
 
 
