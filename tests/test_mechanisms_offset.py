@@ -193,3 +193,39 @@ def test_the_committed_offset_sentences_state_the_clipped_loops_and_the_pids_int
             f"{without[worst]:.2f} s (path {worst}), which would rank it first, ahead of {short[first['controller']]} "
             f"({first['worst']:.2f} s)") in text
     assert "on path I the wheel limit reorders them" in text
+
+
+def test_decay_tail_is_the_sampled_exponential():
+    """decay_tail's max and RMS over the window are those of tube exp(-k_p (t - t_tube)) sampled every 1 ms (within
+    1e-3 relative: the sum against the integral), and its delay is t_tube - ln(start/tube)/k_p."""
+    import math
+
+    import numpy as np
+    from rover_cosim.mechanisms.offset_start import decay_tail
+
+    tail = decay_tail(1.0, 0.1, 0.01, 3.728, 20.0, 53.746)
+    t = np.arange(20000, 53747) * 1e-3
+    e = 0.01 * np.exp(-(t - 3.728))
+    assert tail["max_m"] == pytest.approx(e[0], rel=1e-12)
+    assert tail["rms_m"] == pytest.approx(math.sqrt(np.mean(e * e)), rel=1e-3)
+    assert tail["delay_s"] == pytest.approx(3.728 - math.log(10.0), rel=1e-12)
+
+
+def test_the_committed_integral_tail_is_its_decay_from_the_tube(committed):
+    """Path I, the integral controller: its settled max and RMS error are the exp(-k_p t) decay's tail from the tube's
+    edge at its run's tube time, within AGREE = 5 % (tolerance set after the audit's probe had seen 0.5 %; seen 0.59 %),
+    above its nominal run's round-off; the sentence says so and calls the delay measured, not predicted."""
+    from rover_cosim.mechanisms.offset_start import decay_tail
+
+    m = benchmark.cases_for(committed, "offset", "IntegralController", "I")[0]
+    nominal = benchmark.cases_for(committed, "nominal", "IntegralController", "I")[0]["metrics"]
+    k_p = committed["mechanisms"]["integral_offset"]["k_p"]
+    tail = decay_tail(k_p, 0.1, TUBE, m["metrics"]["tube_time_s"], 20.0, m["stop_time"])
+    assert m["metrics"]["settled_max_error_m"] == pytest.approx(tail["max_m"], rel=benchmark_report.AGREE)
+    assert m["metrics"]["settled_rms_error_m"] == pytest.approx(tail["rms_m"], rel=benchmark_report.AGREE)
+    assert nominal["settled_rms_error_m"] < 1e-3 * tail["rms_m"]
+    text = _section("offset")
+    assert (f"The integral controller enters the tube on path I at {m['metrics']['tube_time_s']:.2f} s, "
+            f"{tail['delay_s']:.2f} s after its ideal decay") in text
+    assert "that delay is measured, not predicted" in text
+    assert f"= {tail['max_m']:.2e} m at 20 s and an RMS of {tail['rms_m']:.2e} m" in text
