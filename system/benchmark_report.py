@@ -535,8 +535,8 @@ def _offset_clipped(results, scenario, facts):
 def _offset_tail(results, scenario, f):
     """The integral controller on its worst path after the offset start: its settled error against its decay's tail
     from the tube's edge at its run's tube time (rover_cosim.mechanisms.offset_start.decay_tail), with the delay
-    against its ideal decay; None unless the tail is above its nominal run's settled RMS error (else it is not
-    seen)."""
+    against its ideal decay and where its pivot turn ends (``mechanisms["efforts"]``, efforts.pivot_release); None
+    unless the tail is above its nominal run's settled RMS error (else it is not seen)."""
     from .mechanisms.offset_start import decay_tail
 
     path = _worst_path(results, scenario, "IntegralController")
@@ -551,15 +551,14 @@ def _offset_tail(results, scenario, f):
     nominal = _settled(results, "nominal", "IntegralController", path)
     if nominal is None or tail["rms_m"] <= nominal:
         return None
-    dev = _agreement([(tail["max_m"], m["settled_max_error_m"]), (tail["rms_m"], m["settled_rms_error_m"])])
-    if (((results["mechanisms"].get("efforts") or {}).get(scenario) or {}).get("IntegralController") or {}).get(
-            path, {}).get("release_s") is None:
+    release = ((((results["mechanisms"].get("efforts") or {}).get(scenario) or {}).get("IntegralController") or {})
+               .get(path) or {}).get("release_s")
+    if release is None:
         return None
+    dev = _agreement([(tail["max_m"], m["settled_max_error_m"]), (tail["rms_m"], m["settled_rms_error_m"])])
     return {"path": path, **tail, "tube_s": m["tube_time_s"], "measured_max_m": m["settled_max_error_m"],
             "measured_rms_m": m["settled_rms_error_m"], "deviation": dev, "agree": dev <= AGREE,
-            "decay_s": start["tube_s"], "nominal_m": nominal,
-            "release_s": (((results["mechanisms"].get("efforts") or {}).get(scenario) or {}).get("IntegralController")
-                          or {}).get(path, {}).get("release_s")}
+            "decay_s": start["tube_s"], "nominal_m": nominal, "release_s": release}
 
 
 def _offset_ranking(controllers, facts, times, path):
