@@ -151,7 +151,8 @@ def test_without_integral_action_the_pid_enters_the_tube_on_path_ii_when_the_cli
     _, metrics, _ = run_case(prepare(config))
     run = metrics.as_dict()
     assert run["tube_time_s"] == pytest.approx(predicted, rel=0.02), ("PID, Ki = 0, path II", run["tube_time_s"])
-    assert run["saturated_fraction"] == pytest.approx(share, abs=1e-3), ("PID, Ki = 0, path II", run["saturated_fraction"])
+    assert run["saturated_fraction"] == pytest.approx(share, abs=1e-3), ("PID, Ki = 0, path II",
+                                                                          run["saturated_fraction"])
     with_integral = benchmark.cases_for(committed, "offset", "PIDController", "II")[0]["metrics"]["tube_time_s"]
     assert with_integral > 2.5 * run["tube_time_s"], ("PID, path II", with_integral, run["tube_time_s"])
 
