@@ -12,7 +12,7 @@ from rover_models.kinematics import WHEEL_BASE
 from rover_models.trajectories import FEASIBILITY_MARGIN, PATHS, make_trajectory
 
 from . import mechanisms
-from .benchmark import COMMAND, MECHANISM_LAWS, NEAR_LIMIT_SIGMAS, RETUNED, ROUND_OFF_M, cases_for, scenario_entry, short_name
+from .benchmark import COMMAND, MECHANISM_LAWS, NEAR_LIMIT_SIGMAS, PID_INTEGRAL_GAINS, RETUNED, ROUND_OFF_M, cases_for, scenario_entry, short_name
 from .rover5 import PUBLISHED
 from .scenario import RunConfig
 from .templating import SMALLEST_SHARE_SHOWN, share, times_all
@@ -506,7 +506,8 @@ def _offset_decay(results, scenario, facts):
         return None
     dev = _agreement([(f["decay_time_s"], t[1]) for t in mine])
     out = {"wide_tube_m": wide, "decays_s": [t[1] for t in mine], "deviation": dev, "agree": dev <= AGREE,
-           "ratio": f["ratio"], "decay_time_s": f["decay_time_s"], "k_p": f["k_p"], "per_metre": [], "start": None}
+           "ratio": f["ratio"], "decay_time_s": f["decay_time_s"], "k_p": f["k_p"], "per_metre": [], "start": None,
+           "clipped": _offset_clipped(results, scenario, facts), "tail": _offset_tail(results, scenario, f)}
     if not out["agree"]:
         return out
     others = [c for c in results["controllers"] if c != "IntegralController"]
@@ -532,6 +533,82 @@ def _offset_decay(results, scenario, facts):
                             "ranking": _offset_ranking(results["controllers"],
                                                        (facts.get("offset_start") or {}).get(start), times, start)}
     return out
+
+
+def _offset_clipped(results, scenario, facts):
+    """The clipping laws' clipped continuous loops from the offset start (``mechanisms["offset_clipped"]``) against
+    the runs on every path: the times into the tube and the shares of the steps at the limit; and, when the loops
+    give the runs' times within AGREE, the PID's without its integral action and with its integrators left free
+    while clipped, on its worst path, beside its law unclipped (``mechanisms["offset_start"]``).  None without the
+    facts or a run."""
+    f = facts.get("offset_clipped")
+    laws = [c for c in results["controllers"] if c in MECHANISM_LAWS and MECHANISM_LAWS[c][0] != "integral"]
+    if not f or not laws:
+        return None
+    rows, pairs, shares = [], [], []
+    for c in laws:
+        paths = []
+        for p in results["paths"]:
+            m, x = _metrics_of(results, scenario, c, p), (f.get(p) or {}).get(c)
+            if m is None or x is None or m["tube_time_s"] is None or x["tube_s"] is None:
+                return None
+            paths.append({"path": p, "predicted_s": x["tube_s"], "measured_s": m["tube_time_s"],
+                          "predicted_share": x["saturated_fraction"], "measured_share": m["saturated_fraction"]})
+            pairs.append((x["tube_s"], m["tube_time_s"]))
+            shares.append(abs(x["saturated_fraction"] - m["saturated_fraction"]))
+        rows.append({"controller": c, "paths": paths})
+    dev = _agreement(pairs)
+    out = {"rows": rows, "deviation": dev, "agree": dev <= AGREE, "share_deviation": max(shares), "pid": None}
+    ranking = {r["controller"]: r for r in results["rankings"].get(scenario, [])}
+    pid = ranking.get("PIDController")
+    if not out["agree"] or pid is None or pid["worst"] is None:
+        return out
+    worst = pid["worst_path"]
+    x = f[worst]["PIDController"]
+    without = [f[p]["PIDController"]["without_integral"]["tube_s"] for p in results["paths"]]
+    if None in without:
+        return out
+    top = max(zip(without, results["paths"]))
+    others = [r for c, r in ranking.items() if c != "PIDController" and r["worst"] is not None]
+    unclipped = ((facts.get("offset_start") or {}).get(worst) or {}).get("PIDController", {}).get("tube_s")
+    out["pid"] = {"path": worst, "run_s": pid["worst"], "predicted_s": x["tube_s"],
+                  "without_s": x["without_integral"]["tube_s"], "without_paths": without,
+                  "without_worst_s": top[0], "without_worst_path": top[1],
+                  "last": all(pid["worst"] >= r["worst"] for r in others),
+                  "would_be_first": all(top[0] < r["worst"] for r in others),
+                  "ahead_of": sorted((r for r in others if top[0] < r["worst"]), key=lambda r: r["worst"])[:1],
+                  "unclipped_s": unclipped, "free_s": x["integrators_free"]["tube_s"],
+                  "zeroed": list(PID_INTEGRAL_GAINS), "zeroed_value": 0.0}
+    return out
+
+
+def _offset_tail(results, scenario, f):
+    """The integral controller on its worst path after the offset start: its settled error against its decay's tail
+    from the tube's edge at its run's tube time (rover_cosim.mechanisms.offset_start.decay_tail), with the delay
+    against its ideal decay and where its pivot turn ends (``mechanisms["efforts"]``, efforts.pivot_release); None
+    unless the tail is above its nominal run's settled RMS error (else it is not seen)."""
+    from .mechanisms.offset_start import decay_tail
+
+    path = _worst_path(results, scenario, "IntegralController")
+    case = next(iter(cases_for(results, scenario, "IntegralController", path)), None) if path else None
+    m = _metrics_of(results, scenario, "IntegralController", path) if path else None
+    start = ((results["mechanisms"].get("offset_start") or {}).get(path) or {}).get("IntegralController")
+    if not m or not start or m["tube_time_s"] is None or m["settled_rms_error_m"] is None:
+        return None
+    st = results["settings"]
+    tail = decay_tail(f["k_p"], start["start_error_m"], st["tube_m"], m["tube_time_s"], st["settle_time_s"],
+                      case["stop_time"])
+    nominal = _settled(results, "nominal", "IntegralController", path)
+    if nominal is None or tail["rms_m"] <= nominal:
+        return None
+    release = ((((results["mechanisms"].get("efforts") or {}).get(scenario) or {}).get("IntegralController") or {})
+               .get(path) or {}).get("release_s")
+    if release is None:
+        return None
+    dev = _agreement([(tail["max_m"], m["settled_max_error_m"]), (tail["rms_m"], m["settled_rms_error_m"])])
+    return {"path": path, **tail, "tube_s": m["tube_time_s"], "measured_max_m": m["settled_max_error_m"],
+            "measured_rms_m": m["settled_rms_error_m"], "deviation": dev, "agree": dev <= AGREE,
+            "decay_s": start["tube_s"], "nominal_m": nominal, "release_s": release}
 
 
 def _offset_ranking(controllers, facts, times, path):
