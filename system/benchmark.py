@@ -564,6 +564,7 @@ def mechanism_facts(plan_, monitor=MONITOR):
     out.update(_odometry_holds_facts(plan_, gains, settle))
     out.update(_retune_holds_facts(plan_, gains, settle))
     out.update(_tube_current_facts(plan_, gains, monitor))
+    out.update(_odometry_currents_facts(plan_, gains, settle))
     return out
 
 
@@ -1069,6 +1070,54 @@ def _odometry_voltage_facts(plan_, gains, settle):
             run = ov.start_run(*args, span=START_SPAN)
             entry.update(start_peak_V=run["peak_V"], start_peak_A=run["peak_A"], start_limited_steps=run["limited_steps"])
     return {"odometry_voltage": out} if out else {}
+
+
+#: The runs of :data:`ODOMETRY_MOTORS` whose peak currents rover_cosim.mechanisms.odometry_currents predicts.
+CURRENT_LOOP_LABELS = ("PIDController" + RETUNED, "SlidingModeController" + RETUNED)
+#: The lap's start (s) for odometry_currents: the steps up to it are the start's, the rest the lap's after it.
+CURRENT_START_S = 0.5
+#: The odometry's counts this many times finer in odometry_currents' loop without the counts' steps.
+CURRENT_FINE_COUNTS = 100
+
+
+def _odometry_currents_facts(plan_, gains, settle):
+    """What :mod:`rover_cosim.mechanisms.odometry_currents` predicts for the runs of :data:`ODOMETRY_MOTORS` of
+    :data:`CURRENT_LOOP_LABELS`: ``{"odometry_currents": {"start_s", "fine_counts", "by": {label: {path: {"loop":
+    loop_currents (the lap's peak current, its step, the voltage, track speed and path's speed there; "spans": the
+    start's and the rest's peaks), "fine": the same with counts CURRENT_FINE_COUNTS times finer, "lead_start_A": the
+    start's peak with the odometry started M1's lag L behind the robot, "lead_m": L, "reversals_s": the path's
+    track reversals}}}}}``, each from the case's own parameters; {} without the scenario.  ``gains`` and ``settle``
+    are :func:`mechanism_facts`'s (unused: the cases carry their gains)."""
+    from rover_models import dynamics
+
+    from .mechanisms.odometry_currents import loop_currents
+    from .mechanisms.odometry_motors import odometry_lag
+    from .rover5 import track_reversals
+
+    by = {}
+    for point in _cases_of(plan_, ODOMETRY_MOTORS):
+        case, label, path = point.case, point.coords["controller"], point.coords["path"]
+        base = next((c for c in MECHANISM_LAWS if Path(case.config.controller).stem == c), None)
+        if base is None or label not in CURRENT_LOOP_LABELS:
+            continue
+        plant, sensor = case.parameters["plant"], case.parameters.get("sensor", {})
+        p = {k: plant.get(k, v) for k, v in dynamics.DEFAULTS.items()}
+        start = tuple(plant[k] for k in ("x0", "y0", "theta0", "v_L0", "v_R0"))
+        spans = ((0.0, CURRENT_START_S), (CURRENT_START_S, case.stop_time))
+        loop = (p, case.trajectory, MECHANISM_LAWS[base][0], case.parameters["controller"], sensor["T_s"],
+                case.config.step)
+        odo = (sensor["counts_per_rev"], sensor["r"], sensor["b"], start)
+        count_m = sensor["r"] * 2.0 * math.pi / sensor["counts_per_rev"]
+        lead = odometry_lag(case.trajectory.body_velocity(0.0)[0], sensor["T_s"], case.config.step, count_m)
+        fine = (CURRENT_FINE_COUNTS * sensor["counts_per_rev"],) + odo[1:]
+        by.setdefault(label, {})[path] = {
+            "loop": loop_currents(*loop, *odo, case.stop_time, spans),
+            "fine": loop_currents(*loop, *fine, case.stop_time, spans),
+            "lead_m": lead,
+            "lead_start_A": loop_currents(*loop, *odo, CURRENT_START_S, seen_lead=lead)["peak_A"],
+            "reversals_s": [t for t, _, _ in track_reversals(case.trajectory, plant["b"])]}
+    return {"odometry_currents": {"start_s": CURRENT_START_S, "fine_counts": CURRENT_FINE_COUNTS, "by": by}} \
+        if by else {}
 
 
 def _odometry_count_noise_facts(plan_, gains, settle):

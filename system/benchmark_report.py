@@ -1194,6 +1194,7 @@ def rover5_findings(results, scenario):
     f["odometry_motors"] = _odometry_motors(results, scenario, done) if motors and odometry and done and \
         chi == 1.0 else None
     f["odometry_voltage"] = _odometry_voltage(results, done) if motors and odometry and done and chi == 1.0 else None
+    f["odometry_currents"] = _odometry_currents(results, done, f["odometry_voltage"])
     if chi != 1.0 and done:
         f["slip"] = _slip(facts, paths, done, chi)
     retuned = [c for c in results.get("retuned", {}) if cases_for(results, scenario, c)]
@@ -1970,6 +1971,56 @@ def _count_noise(results, done, V):
     return {"rows": rows, "sigmas": sigmas, "within_share": COUNT_NOISE_SHARE_AGREE, "within_V": VOLTAGE_PEAK_AGREE,
             "agree": [r for r in rows if r["share_agrees"] and r["peak_agrees"]],
             "disagree": [r for r in rows if not (r["share_agrees"] and r["peak_agrees"])]}
+
+
+#: A peak current odometry_currents' closed loop predicts "agrees" with a run's within this, A (the open-loop
+#: model's tolerance); and the loop without the counts' steps with the open-loop model's, within the same.
+ODOMETRY_CURRENT_AGREE = VOLTAGE_CURRENT_AGREE
+
+
+def _odometry_currents(results, done, voltage):
+    """What the dynamic-odometry paragraph states from :mod:`rover_cosim.mechanisms.odometry_currents` (via
+    ``results["mechanisms"]["odometry_currents"]``, :func:`rover_cosim.benchmark._odometry_currents_facts`): per
+    run of the retuned PID and sliding mode, the closed loop's peak current against the measured, where it comes
+    (the start or not, the nearest reversal, the voltage and the track's and path's speeds there), the start's peak
+    with the start's lead removed, and the loop's peak without the counts' steps against the open-loop model's
+    (``voltage``: :func:`_odometry_voltage`'s); and the open-loop model's misses it leaves.  None without the facts."""
+    m = (results.get("mechanisms") or {}).get("odometry_currents")
+    if not m or not voltage:
+        return None
+    start_s = m["start_s"]
+    opened = {(r["controller"], r["path"]): r for r in voltage["rows"]}
+    rows = []
+    for c in done:
+        pred = m["by"].get(c["controller"], {}).get(c["path"])
+        if pred is None or "motors" not in c or (c["controller"], c["path"]) not in opened:
+            continue
+        loop, fine, got = pred["loop"], pred["fine"], c["motors"]["max_current_A"]
+        at_start = loop["t_s"] <= start_s
+        gaps = [abs(loop["t_s"] - t) for t in pred["reversals_s"]]
+        open_A = opened[(c["controller"], c["path"])]["predicted_A"]
+        rows.append({"controller": c["controller"], "path": c["path"], "predicted_A": loop["peak_A"],
+                     "measured_A": got, "agrees": abs(loop["peak_A"] - got) <= ODOMETRY_CURRENT_AGREE,
+                     "t_s": loop["t_s"], "side": loop["side"], "voltage_V": loop["voltage_V"],
+                     "speed_m_s": loop["speed_m_s"], "need_m_s": loop["need_m_s"], "i1_A": loop["i1_A"],
+                     "at_start": at_start, "start_A": loop["spans"][0], "rest_A": loop["spans"][1],
+                     "lead_m": pred["lead_m"], "lead_start_A": pred["lead_start_A"],
+                     "reversal_gap_s": min(gaps) if gaps else None, "fine_A": fine["peak_A"], "open_A": open_A,
+                     "open_agreed": opened[(c["controller"], c["path"])]["current_agrees"],
+                     "fine_agrees": abs(fine["peak_A"] - open_A) <= ODOMETRY_CURRENT_AGREE})
+    if not rows:
+        return None
+    explained = {(r["controller"], r["path"]) for r in rows if r["agrees"]}
+    missed = [r for r in rows if not r["open_agreed"]]
+    return {"rows": rows, "within_A": ODOMETRY_CURRENT_AGREE, "start_s": start_s, "fine_counts": m["fine_counts"],
+            "deviation_A": max(abs(r["predicted_A"] - r["measured_A"]) for r in rows),
+            "agree": [r for r in rows if r["agrees"]], "disagree": [r for r in rows if not r["agrees"]],
+            "missed": missed, "missed_fine_agree": all(r["fine_agrees"] for r in missed),
+            "controllers": [k for k in results["controllers"] if any(r["controller"] == k for r in rows)],
+            "paths": [p for p in results["paths"] if any(r["path"] == p for r in rows)],
+            "left_disagree": [r for r in voltage["currents_disagree"] if (r["controller"], r["path"]) not in explained],
+            "left_reversing": [r for r in voltage["currents_reversing"]
+                               if (r["controller"], r["path"]) not in explained]}
 
 
 def _slip(facts, paths, done, chi):
