@@ -1990,6 +1990,7 @@ def _odometry_currents(results, done, voltage):
         return None
     start_s = m["start_s"]
     opened = {(r["controller"], r["path"]): r for r in voltage["rows"]}
+    sampling = ((results.get("mechanisms") or {}).get("odometry_motors") or {}).get("paths", {})
     rows = []
     for c in done:
         pred = m["by"].get(c["controller"], {}).get(c["path"])
@@ -2004,6 +2005,9 @@ def _odometry_currents(results, done, voltage):
                      "t_s": loop["t_s"], "side": loop["side"], "voltage_V": loop["voltage_V"],
                      "speed_m_s": loop["speed_m_s"], "need_m_s": loop["need_m_s"], "i1_A": loop["i1_A"],
                      "at_start": at_start, "start_A": loop["spans"][0], "rest_A": loop["spans"][1],
+                     # the sawtooth's top step: the step that ends at a sample (a multiple of T_s)
+                     "at_top": c["path"] in sampling and abs(loop["t_s"] / sampling[c["path"]]["T_s"] -
+                                                            round(loop["t_s"] / sampling[c["path"]]["T_s"])) < 1e-6,
                      "lead_m": pred["lead_m"], "lead_start_A": pred["lead_start_A"],
                      "reversal_gap_s": min(gaps) if gaps else None, "fine_A": fine["peak_A"], "open_A": open_A,
                      "open_agreed": opened[(c["controller"], c["path"])]["current_agrees"],
@@ -2016,6 +2020,8 @@ def _odometry_currents(results, done, voltage):
             "deviation_A": max(abs(r["predicted_A"] - r["measured_A"]) for r in rows),
             "agree": [r for r in rows if r["agrees"]], "disagree": [r for r in rows if not r["agrees"]],
             "missed": missed, "missed_fine_agree": all(r["fine_agrees"] for r in missed),
+            "explained": [r for r in missed if r["agrees"]],
+            "missed_at_top": bool(missed) and all(r["at_top"] for r in missed),
             "controllers": [k for k in results["controllers"] if any(r["controller"] == k for r in rows)],
             "paths": [p for p in results["paths"] if any(r["path"] == p for r in rows)],
             "left_disagree": [r for r in voltage["currents_disagree"] if (r["controller"], r["path"]) not in explained],

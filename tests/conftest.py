@@ -21,6 +21,7 @@ from rover_cosim_build import build_fmus
 #: it.  ``pytest -m slow`` runs them (and the docs' slow commands); ``pytest -m "slow or not slow"`` runs all.
 SLOW = (
     "tests/test_mechanisms_dynodo_volts.py::test_on_path_ii_the_peak_current_comes_at_the_start_not_at_a_reversal",
+    "tests/test_mechanisms_dynodo_currents.py::test_the_retuned_pids_peak_on_path_ii_comes_mid_lap_not_at_the_start_nor_a_reversal",
     "tests/test_benchmark.py::test_benchmark_command_on_dask_writes_the_same_bytes_as_the_local_pool",
     "tests/test_closed_loop.py::test_cosimulation_converges_to_reference_at_first_order[II-reference-None]",
     "tests/test_contract.py::test_export_refuses_feed_through_on_the_commands_declared_or_not",
