@@ -26,8 +26,8 @@ and the open loop has not:
   count on each track, new at every sample (V2).  Open loop that is a step of the law's command on a robot that
   stays on the path; closed, the robot answers it, the law answers the robot, and the retuned gains (the PID's
   Kp_x = 81.5 1/s, Kp_y = 1.3e4 1/m^2; the sliding mode's layers) make the commands swing further than the open
-  loop's (path II, 58.5 s: the retuned PID's left command spans 0.03 to 0.22 m/s within 0.5 s, the open loop's
-  0.13 m/s less).  A larger swing reaches the battery at a lower track speed, and (I1) gives a larger current.
+  loop's (path II, about 58.5 s: the retuned PID's left command spans 0.03 to 0.22 m/s within 0.5 s, the open
+  loop's 0.13 m/s).  A larger swing reaches the battery at a lower track speed, and (I1) gives a larger current.
   With counts 100 times finer the closed loop's peak falls to the open-loop model's;
 * where on the lap: the current's peak comes where the sawtooth's top reaches the battery with the track slow, not
   where the voltage is highest.  The retuned PID's on path II comes 58.5 s into the lap, where the path's left
@@ -35,8 +35,9 @@ and the open loop has not:
   61.1 and 63.6 s); the retuned sliding mode's on path I at the start, 80 ms in: the robot starts on the path,
   not the odometry's lag L ahead of it (V4), the law first pushes the commands up, the robot gains L within about
   50 ms, the commands fall below the path's, the inner track slows (0.218 to 0.19 m/s), and the next step at the
-  battery finds it slow.  Started with the odometry L behind the robot (nothing to gain) the start's peak is the
-  rest of the lap's.
+  battery finds it slow.  Started with the odometry L behind the robot (nothing to gain) the start's peak falls
+  below the rest of the lap's (1.39 A against 1.42 A).  The retuned PID's peak on path III comes at the start too
+  (0.1 s), but not for that reason: the start's lead removed, its start peaks as high.
 
 The model (:func:`loop_currents`)
 ---------------------------------
