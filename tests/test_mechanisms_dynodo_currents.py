@@ -176,13 +176,13 @@ def test_the_committed_sentence_states_the_loops_numbers(committed):
     assert missed[(SLIDING, "I")]["at_start"] and missed[(PID, "III")]["at_start"]
     assert not missed[(PID, "II")]["at_start"] and missed[(PID, "II")]["reversal_gap_s"] > 2.0
     assert missed[(SLIDING, "I")]["lead_start_A"] < missed[(SLIDING, "I")]["predicted_A"] - AGREE
-    assert c["missed_fine_agree"]
+    assert c["missed_fine_agree"] and c["missed_at_top"], "each at the step that ends at a sample"
     left = {(r["controller"], r["path"]) for r in c["left_disagree"] + c["left_reversing"]}
     assert not left & set(missed) and left == {(r["controller"], r["path"]) for r in
                                                o["currents_disagree"] + o["currents_reversing"]} - set(missed)
     text = _section((COMMITTED / benchmark.REPORT_NAME).read_text(), "dynamic-odometry")
     r = missed[(PID, "II")]
-    assert (f"PID (retuned)'s on path II comes at {r['t_s']:.2f} s, not at the start ({r['start_A']:.2f} A there) nor "
+    assert (f"PID (retuned)'s peak on path II comes at {r['t_s']:.2f} s, not at the start ({r['start_A']:.2f} A there) nor "
             f"where a track reverses ({r['reversal_gap_s']:.1f} s away)") in text
     assert f"each of their 6 runs' within {AGREE:.2f} A" in text
     assert "PID (retuned) on path II, 1.66 A against 1.74 A" not in text
