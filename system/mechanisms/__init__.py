@@ -17,6 +17,7 @@ One module per mechanism, each deriving it in its docstring:
 module                     mechanism                                                      scenario
 =========================  =============================================================  ================
 :mod:`.steering`           the integral controller's discrete steering loop               h5, h20
+:mod:`.step_loss`          beyond the bound: the robot parked, the effort's swap bound    h20
 :mod:`.integral_sampling`  its wheel states stepped once, then held: the sampling error   nominal, h5
 :mod:`.hold_delay`         the sample-and-hold: the command h/2 late                      nominal
 :mod:`.noise`              pose noise through the integral controller's loop: the jitter  noise
@@ -39,9 +40,12 @@ module                     mechanism                                            
 :mod:`.motors`             the tracks' holds as a disturbance: what retuning does         dynamic
 :mod:`.retune_holds`       the holds freed by the loop: retuned errors, holds a lap       dynamic
 :mod:`.currents`           the motor current: running, at breakaway, each law's peak      dynamic
+:mod:`.stick_slip`         the law's loop with the tracks' stick-slip, for the two above  dynamic
 :mod:`.odometry_motors`    the odometry on the motors: lag, voltage, holds                dynamic-odometry
 :mod:`.odometry_holds`     one reversal closed loop with the odometry: holds a lap        dynamic-odometry
 :mod:`.odometry_voltage`   the voltage's peak: the sawtooth's top, the counts, the start  dynamic-odometry
+:mod:`.odometry_currents`  the retuned laws' peak currents: the loop with the counts      dynamic-odometry
+:mod:`.slip`               skid-steer slip: the loop through the sprockets alone          slip
 =========================  =============================================================  ================
 
 :mod:`.laws` holds what they share: the path's reference and the laws'
