@@ -564,6 +564,7 @@ def mechanism_facts(plan_, monitor=MONITOR):
     out.update(_odometry_holds_facts(plan_, gains, settle))
     out.update(_retune_holds_facts(plan_, gains, settle))
     out.update(_tube_current_facts(plan_, gains, monitor))
+    out.update(_noise_drift_facts(plan_, gains, settle))
     return out
 
 
@@ -1290,6 +1291,54 @@ def _noise_paths_facts(plan_, gains, settle):
         if found is not None:
             out["sliding_without_integrals"] = {"path": circle.coords["path"], **found}
     return {"noise_paths": out}
+
+
+def _noise_drift_facts(plan_, gains, settle):
+    """The integral controller under the noise scenario's pose noise: the mean-field model of its clamped wheel
+    states (``rover_cosim.mechanisms.noise_drift``) on each path, reduced as the monitor reduces a run, and on the
+    circle with half the noise over NOISE_DRIFT_HALF_S (the cause made smaller). A path that is an earlier one
+    reflected in y = x, under a noise whose law is symmetric under it, takes that path's prediction."""
+    from .mechanisms.noise_drift import drift_run, drift_summary
+    from .mechanisms.noise_paths import reflection_deviation, reflection_symmetric_noise
+    from .results import SATURATION_TOL
+
+    integral = gains.get("IntegralController")
+    points = [p for p in _cases_of(plan_, "noise") if p.coords["controller"] == "IntegralController"]
+    if integral is None or not points:
+        return {}
+
+    def model(case, scale, stop_time):
+        sensor, plant = case.parameters.get("sensor", {}), case.parameters["plant"]
+        v_max = min(plant["v_max"], case.parameters["controller"].get("v_max", plant["v_max"]))
+        sigma_xy = math.hypot(sensor.get("sigma_x", 0.0), sensor.get("sigma_y", 0.0)) / math.sqrt(2.0)
+        run = drift_run(case.trajectory, stop_time, integral["omega_n"], integral["zeta"], integral["tau"],
+                        integral["k_p"], integral["b"], v_max, case.config.step, scale * sigma_xy,
+                        scale * sensor.get("sigma_theta", 0.0), saturation_tol=SATURATION_TOL)
+        return drift_summary(run, settle)
+
+    paths, done = {}, []
+    for point in points:
+        case = point.case
+        twin = next((q for q in done if reflection_symmetric_noise(case.parameters.get("sensor", {}))
+                     and reflection_deviation(q.case.trajectory, case.trajectory) < REFLECTION_M), None)
+        if twin is not None:
+            first = paths[twin.coords["path"]]     # reflected: the wheels swap and the turns reverse
+            paths[point.coords["path"]] = {**first, "settled_mean_v_L_m_s": first["settled_mean_v_R_m_s"],
+                                           "settled_mean_v_R_m_s": first["settled_mean_v_L_m_s"],
+                                           "turned_rad": -first["turned_rad"], "reflection_of": twin.coords["path"]}
+            continue
+        paths[point.coords["path"]] = model(case, 1.0, case.stop_time)
+        done.append(point)
+    out = {"paths": paths}
+    circle = next((p for p in points if _is_circle(p.case.trajectory)), None)
+    if circle is not None and circle.case.stop_time >= NOISE_DRIFT_HALF_S > settle:
+        out["half_noise"] = {"path": circle.coords["path"], "scale": 0.5, "stop_time_s": NOISE_DRIFT_HALF_S,
+                             **model(circle.case, 0.5, NOISE_DRIFT_HALF_S)}
+    return {"noise_drift": out}
+
+
+#: The model's run with half the noise (on the circle) lasts this long, s: long enough to settle.
+NOISE_DRIFT_HALF_S = 30.0
 
 
 #: Two paths are one reflected in y = x when their references, positions and velocities, are this close, m.

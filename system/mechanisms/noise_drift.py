@@ -114,28 +114,35 @@ def drift_run(trajectory, stop_time, omega_n, zeta, tau, k_p, b, v_max, h, sigma
     out["error"][0], out["v_L"][0], out["v_R"][0] = 0.0, z5.mean(), z4.mean()
     out["at_limit"][0], out["theta"][0] = 0.0, theta
     damping, stiffness = zeta * omega_n, 0.5 * omega_n * omega_n * b
+    add, count, inv = np.add.reduce, np.count_nonzero, 1.0 / chains
+
+    def clamp(z):
+        return np.maximum(np.minimum(z, v_max, out=z), -v_max, out=z)
+
+    sums = [float(add(z4)), float(add(z5))]
     for k in range(n):
         if k % BLOCK == 0:
             draws = rng.standard_normal((BLOCK, 2, chains))
         noise_across, noise_along = draws[k % BLOCK]
         ref = trajectory.evaluate(k * h)
-        speed = 0.5 * float(z4.mean() + z5.mean())
+        speed = 0.5 * (sums[0] + sums[1]) * inv
         theta_des, _, theta_des_dot, _ = control_law.guidance_tracking(x, y, theta, speed, *ref, k_p, v_max)
         c = math.hypot(ref[2] + k_p * (ref[0] - x), ref[3] + k_p * (ref[1] - y))
         eps = math.hypot(sigma_theta, k_p * sigma_xy / max(c, 1e-12)) * noise_across
         v_des = np.minimum(c + k_p * sigma_xy * noise_along, v_max)
         total = (v_des - 0.5 * (z4 + z5)) / tau
         diff = -damping * (z4 - z5 - b * theta_des_dot) + stiffness * (control_law.wrap(theta_des - theta) - phi + eps)
-        z4 = np.clip(z4 + h * (total + diff), -v_max, v_max)                       # (D1)
-        z5 = np.clip(z5 + h * (total - diff), -v_max, v_max)
+        z4 = clamp(z4 + h * (total + diff))                                       # (D1)
+        z5 = clamp(z5 + h * (total - diff))
         rate = (z4 - z5) / b
-        mean_rate = float(rate.mean())
+        sums = [float(add(z4)), float(add(z5))]
+        mean_rate = (sums[0] - sums[1]) * inv / b
         phi += h * (rate - mean_rate)
-        x, y, theta = arc_step(x, y, theta, 0.5 * float(z4.mean() + z5.mean()), mean_rate, h)
+        x, y, theta = arc_step(x, y, theta, 0.5 * (sums[0] + sums[1]) * inv, mean_rate, h)
         x_d, y_d = trajectory.evaluate((k + 1) * h)[:2]
         out["error"][k + 1] = math.hypot(x - x_d, y - y_d)
-        out["v_L"][k + 1], out["v_R"][k + 1] = z5.mean(), z4.mean()
-        out["at_limit"][k + 1] = float(((np.abs(z4) >= limit) | (np.abs(z5) >= limit)).mean())
+        out["v_L"][k + 1], out["v_R"][k + 1] = sums[1] * inv, sums[0] * inv
+        out["at_limit"][k + 1] = count((np.abs(z4) >= limit) | (np.abs(z5) >= limit)) * inv
         out["theta"][k + 1] = theta
     out["time"] = np.arange(n + 1) * h
     return out
