@@ -1298,7 +1298,7 @@ def _noise_drift_facts(plan_, gains, settle):
     states (``rover_cosim.mechanisms.noise_drift``) on each path, reduced as the monitor reduces a run, and on the
     circle with half the noise over NOISE_DRIFT_HALF_S (the cause made smaller). A path that is an earlier one
     reflected in y = x, under a noise whose law is symmetric under it, takes that path's prediction."""
-    from .mechanisms.noise_drift import drift_run, drift_summary
+    from .mechanisms.noise_drift import CHAINS, drift_run, drift_summary
     from .mechanisms.noise_paths import reflection_deviation, reflection_symmetric_noise
     from .results import SATURATION_TOL
 
@@ -1329,7 +1329,7 @@ def _noise_drift_facts(plan_, gains, settle):
             continue
         paths[point.coords["path"]] = model(case, 1.0, case.stop_time)
         done.append(point)
-    out = {"paths": paths}
+    out = {"paths": paths, "chains": CHAINS}
     circle = next((p for p in points if _is_circle(p.case.trajectory)), None)
     if circle is not None and circle.case.stop_time >= NOISE_DRIFT_HALF_S > settle:
         out["half_noise"] = {"path": circle.coords["path"], "scale": 0.5, "stop_time_s": NOISE_DRIFT_HALF_S,

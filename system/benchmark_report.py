@@ -535,6 +535,7 @@ def _noise(results, scenario, facts):
                      "rest": [{"path": q, "near_limit_fraction": f["paths"][q]["near_limit_fraction"],
                                "settled_rms_error_m": mq["settled_rms_error_m"]}
                               for q, mq in rest if mq is not None and q in f["paths"]]}
+            drift["model"] = _noise_drift(results, scenario, facts, path, p["outer_wheel"])
     s = facts.get("sliding_mode_hold")
     if s and "SlidingModeController" in results["controllers"] and s["time_constant_s"]:
         sat = {c: max((_metrics_of(results, scenario, c, q) or {}).get("saturated_fraction") or 0.0
@@ -555,6 +556,70 @@ def _noise(results, scenario, facts):
         drift["tube_end"] = tube_end
     return None if drift is None and sliding is None and laws is None else {"drift": drift, "sliding": sliding,
                                                                              "laws": laws}
+
+
+def _noise_drift(results, scenario, facts, path, outer):
+    """The mean-field model of the integral controller's clamped wheel states (``rover_cosim.mechanisms.noise_drift``)
+    against the runs: on the drifting path ``path`` its outer wheel ``outer`` (v_L or v_R), heading turned, growth,
+    final error and share at the limit; on the others the settled RMS and largest errors and the shares; and the
+    model's run with half the noise. ``agree`` when every comparison is within its DRIFT_* tolerance."""
+    f = facts.get("noise_drift") or {}
+    model, m = (f.get("paths") or {}).get(path), _metrics_of(results, scenario, "IntegralController", path)
+    if not model or not m or not m["settled_growth_m_s"] or not m["path_turned_rad"]:
+        return None
+    key = f"settled_mean_{outer}_m_s"
+    row = {"path": path, "outer_predicted_m_s": model[key], "outer_measured_m_s": m[key],
+           "turned_predicted": model["turned_rad"] / m["path_turned_rad"],
+           "turned_measured": m["turned_rad"] / m["path_turned_rad"],
+           "growth_predicted_m_s": model["growth_m_s"], "growth_measured_m_s": m["settled_growth_m_s"],
+           "final_predicted_m": model["final_error_m"], "final_measured_m": m["final_error_m"]}
+    pairs = [(row["growth_predicted_m_s"], row["growth_measured_m_s"]), (row["final_predicted_m"], row["final_measured_m"])]
+    shares = [{"path": q, "predicted": f["paths"][q]["saturated_fraction"],
+               "measured": _metrics_of(results, scenario, "IntegralController", q)["saturated_fraction"]}
+              for q in results["paths"] if q in f["paths"] and _metrics_of(results, scenario, "IntegralController", q)]
+    rest = []
+    for q in results["paths"]:
+        mq = _metrics_of(results, scenario, "IntegralController", q)
+        if q == path or q not in f["paths"] or not mq:
+            continue
+        rest.append({"path": q, "rms_predicted_m": f["paths"][q]["settled_rms_error_m"],
+                     "rms_measured_m": mq["settled_rms_error_m"],
+                     "max_predicted_m": f["paths"][q]["settled_max_error_m"],
+                     "max_measured_m": mq["settled_max_error_m"], "reflection_of": f["paths"][q].get("reflection_of")})
+        pairs += [(rest[-1]["rms_predicted_m"], rest[-1]["rms_measured_m"]),
+                  (rest[-1]["max_predicted_m"], rest[-1]["max_measured_m"])]
+    deviation = _agreement(pairs)
+    groups = []          # a reflected path shares its twin's prediction: one entry for both
+    for r in rest:
+        twin = next((g for g in groups if r["reflection_of"] in g["paths"]), None)
+        if twin is None:
+            groups.append({"paths": [r["path"]], "rms_predicted_m": r["rms_predicted_m"],
+                           "max_predicted_m": r["max_predicted_m"], "max_measured_m": [r["max_measured_m"]]})
+        else:
+            twin["paths"].append(r["path"])
+            twin["max_measured_m"].append(r["max_measured_m"])
+    wheel_off = abs(row["outer_predicted_m_s"] - row["outer_measured_m_s"])
+    turned_off = abs(row["turned_predicted"] - row["turned_measured"])
+    share_off = max(abs(r["predicted"] - r["measured"]) for r in shares)
+    half = f.get("half_noise")
+    if half is not None and half.get("path") == path:
+        half = {**half, "outer_m_s": half[key]}
+    else:
+        half = None
+    return {**row, "paths": shares, "rest": rest, "rest_groups": groups, "chains": f.get("chains"), "half": half, "deviation": deviation, "wheel_off_m_s": wheel_off,
+            "share_off": share_off, "turned_off": turned_off,
+            "agree": deviation is not None and deviation <= DRIFT_AGREE and wheel_off <= DRIFT_WHEEL_AGREE and turned_off <= DRIFT_TURN_AGREE
+            and share_off <= SHARE_AGREE,
+            "tolerance": DRIFT_AGREE, "wheel_tolerance_m_s": DRIFT_WHEEL_AGREE, "turned_tolerance": DRIFT_TURN_AGREE,
+            "share_tolerance": SHARE_AGREE}
+
+
+#: The noise_drift model against the runs, stated before the comparison: growth, final, settled RMS and largest
+#: errors within this fraction; the outer wheel's settled mean within DRIFT_WHEEL_AGREE m/s; the heading's turning
+#: within DRIFT_TURN_AGREE of the path's; the shares of the steps at the limit within SHARE_AGREE (absolute).
+DRIFT_AGREE = 0.2
+DRIFT_WHEEL_AGREE = 1.5e-3
+DRIFT_TURN_AGREE = 0.005
 
 
 #: A lap that ends with the error outside the tube by at most this fraction of the tube is a near tie with one that ends
