@@ -20,6 +20,7 @@ from rover_cosim_build import build_fmus
 #: the same parametrization, the same command on a shorter run).  A test id here, or a prefix of one, names
 #: it.  ``pytest -m slow`` runs them (and the docs' slow commands); ``pytest -m "slow or not slow"`` runs all.
 SLOW = (
+    "tests/test_mechanisms_noise_drift.py::test_half_the_noise_takes_the_drift_away_as_the_model_says",
     "tests/test_mechanisms_dynodo_volts.py::test_on_path_ii_the_peak_current_comes_at_the_start_not_at_a_reversal",
     "tests/test_benchmark.py::test_benchmark_command_on_dask_writes_the_same_bytes_as_the_local_pool",
     "tests/test_closed_loop.py::test_cosimulation_converges_to_reference_at_first_order[II-reference-None]",
