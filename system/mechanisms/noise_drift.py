@@ -17,7 +17,7 @@ sigma_eps^2 = sigma_theta^2 + (k_p sigma_xy/|c|)^2 (:mod:`.noise`): the
 guidance turns theta_des by k_p n_perp/|c| for a position noise n_perp across
 c = p_d' + k_p (p_d - p), and changes |c| by k_p n_par along it, which reaches
 v_des while |c| < v_max.  Its effect on theta_des' (a term zeta omega_n b k_p
-v sigma_theta/|c|, some 0.5 % of the (omega_n^2 b/2) eps term) is left out.
+v sigma_theta/|c|, under 1 % of the (omega_n^2 b/2) eps term) is left out.
 
 **Why the clamp makes a lag.**  Without noise, on a turn of rate Omega the
 outer state sits at the clamp and the speed loop holds S = v_max -
@@ -33,7 +33,7 @@ and z5 clamped::
     E[u1] = (v_max - S)/tau + d = 0,    E[u2] = (v_max - S)/tau - d = L     (D3)
 
 so the speed loop pushes both wheels up at L/2 and the steering loop (d =
--L/2, a heading offset L/(omega_n^2 b), 0.4 mrad) moves the rest of the push
+-L/2, a heading offset L/(omega_n^2 b), about 0.4 mrad on path I) moves the rest of the push
 to the outer wheel, where the clamp takes it off.  The robot's speed is then
 S = v_max - H - b |Omega|/2, short of the path's v_r whenever H exceeds the
 path's headroom v_max - v_r - b |Omega|/2 (0.0278 m/s on path I): the outer
