@@ -598,6 +598,8 @@ def _noise_drift(results, scenario, facts, path, outer):
         else:
             twin["paths"].append(r["path"])
             twin["max_measured_m"].append(r["max_measured_m"])
+    for g in groups:
+        g["reflected"] = len(g["paths"]) > 1
     wheel_off = abs(row["outer_predicted_m_s"] - row["outer_measured_m_s"])
     turned_off = abs(row["turned_predicted"] - row["turned_measured"])
     share_off = max(abs(r["predicted"] - r["measured"]) for r in shares)
