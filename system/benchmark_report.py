@@ -573,7 +573,8 @@ def _noise_drift(results, scenario, facts, path, outer):
            "turned_measured": m["turned_rad"] / m["path_turned_rad"],
            "growth_predicted_m_s": model["growth_m_s"], "growth_measured_m_s": m["settled_growth_m_s"],
            "final_predicted_m": model["final_error_m"], "final_measured_m": m["final_error_m"]}
-    pairs = [(row["growth_predicted_m_s"], row["growth_measured_m_s"]), (row["final_predicted_m"], row["final_measured_m"])]
+    pairs = [(row["growth_predicted_m_s"], row["growth_measured_m_s"]),
+             (row["final_predicted_m"], row["final_measured_m"])]
     shares = [{"path": q, "predicted": f["paths"][q]["saturated_fraction"],
                "measured": _metrics_of(results, scenario, "IntegralController", q)["saturated_fraction"]}
               for q in results["paths"] if q in f["paths"] and _metrics_of(results, scenario, "IntegralController", q)]
@@ -608,10 +609,11 @@ def _noise_drift(results, scenario, facts, path, outer):
         half = {**half, "outer_m_s": half[key]}
     else:
         half = None
-    return {**row, "paths": shares, "rest": rest, "rest_groups": groups, "chains": f.get("chains"), "half": half, "deviation": deviation, "wheel_off_m_s": wheel_off,
+    return {**row, "paths": shares, "rest": rest, "rest_groups": groups, "chains": f.get("chains"),
+            "half": half, "deviation": deviation, "wheel_off_m_s": wheel_off,
             "share_off": share_off, "turned_off": turned_off,
-            "agree": deviation is not None and deviation <= DRIFT_AGREE and wheel_off <= DRIFT_WHEEL_AGREE and turned_off <= DRIFT_TURN_AGREE
-            and share_off <= SHARE_AGREE,
+            "agree": deviation is not None and deviation <= DRIFT_AGREE and wheel_off <= DRIFT_WHEEL_AGREE
+            and turned_off <= DRIFT_TURN_AGREE and share_off <= SHARE_AGREE,
             "tolerance": DRIFT_AGREE, "wheel_tolerance_m_s": DRIFT_WHEEL_AGREE, "turned_tolerance": DRIFT_TURN_AGREE,
             "share_tolerance": SHARE_AGREE}
 

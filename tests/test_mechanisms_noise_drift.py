@@ -1,4 +1,4 @@
-"""The integral controller's drift under pose noise (scenario noise): rover_cosim.mechanisms.noise_drift against the runs.
+"""The integral controller's drift under pose noise (scenario noise): mechanisms.noise_drift against the runs.
 
 The model steps the integral controller's loop with its clamped wheel states, linearised in the noise, over many
 noise sequences that share one pose.  The committed report's sentences are checked against the committed numbers
@@ -107,10 +107,10 @@ def test_half_the_noise_takes_the_drift_away_as_the_model_says(fmus, committed):
     half = committed["mechanisms"]["noise_drift"]["half_noise"]
     full = metrics_of(committed, "noise", "IntegralController", "I")
     need = committed["mechanisms"]["integral_noise"]["paths"]["I"]["outer_wheel_need_m_s"]
-    config = apply_scenario("noise", RunConfig(path="I", plant=fmus["RoverPlant"], controller=fmus["IntegralController"],
-                                               sensor_fmu=fmus["PoseSensor"], stop_time=half["stop_time_s"],
-                                               output_interval=0.01,
-                                               monitor=BenchmarkMonitor(settle_time=20.0, tube=0.01, bins=10)))
+    base = RunConfig(path="I", plant=fmus["RoverPlant"], controller=fmus["IntegralController"],
+                     sensor_fmu=fmus["PoseSensor"], stop_time=half["stop_time_s"], output_interval=0.01,
+                     monitor=BenchmarkMonitor(settle_time=20.0, tube=0.01, bins=10))
+    config = apply_scenario("noise", base)
     config.sensor.update({"sigma_x": 0.5 * SIGMA_XY, "sigma_y": 0.5 * SIGMA_XY, "sigma_theta": 0.5 * SIGMA_THETA})
     _, metrics, meta = run_case(prepare(config))
     assert meta["parameters"]["sensor"]["sigma_theta"] == 0.5 * SIGMA_THETA
