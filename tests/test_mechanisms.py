@@ -206,7 +206,7 @@ def test_the_committed_noise_sentence_states_the_measured_drift(committed):
     assert f"the lap's final error, {m['final_error_m']:.3f} m, is that lag" in text
     assert f"still grows at {1e3 * m['settled_growth_m_s']:.2f} mm/s" in text
     assert f"jitter (v_R − v_L)/2 of {f['wheel_jitter_m_s']:.4f} m/s" in text
-    assert f"the outer wheel runs at {m['settled_mean_v_L_m_s']:.4f} m/s on average" in text
+    assert f"on average against {m['settled_mean_v_L_m_s']:.4f} m/s measured" in text   # noise_drift's sentence
     for p in ("II", "III"):
         other = _metrics(committed, "noise", "IntegralController", p)
         assert other["settled_growth_m_s"] < 0.2 * m["settled_growth_m_s"], f"path {p} does not drift like path I"
