@@ -21,6 +21,7 @@ from rover_cosim_build import build_fmus
 #: it.  ``pytest -m slow`` runs them (and the docs' slow commands); ``pytest -m "slow or not slow"`` runs all.
 SLOW = (
     "tests/test_mechanisms_slip.py::test_a_lap_with_the_inertia_put_back_has_dynamic_odometrys_voltage_table",
+    "tests/test_mechanisms_noise_drift.py::test_half_the_noise_takes_the_drift_away_as_the_model_says",
     "tests/test_mechanisms_dynodo_volts.py::test_on_path_ii_the_peak_current_comes_at_the_start_not_at_a_reversal",
     "tests/test_mechanisms_dynodo_volts.py::test_at_path_iis_top_speed_the_counts_order_sets_the_swing_as_the_loop_with_the_counts_predicts",
     "tests/test_mechanisms_dynodo_currents.py::test_the_retuned_pids_peak_on_path_ii_comes_mid_lap_not_at_the_start_nor_a_reversal",
