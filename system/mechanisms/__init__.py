@@ -21,6 +21,7 @@ module                     mechanism                                            
 :mod:`.integral_sampling`  its wheel states stepped once, then held: the sampling error   nominal, h5
 :mod:`.hold_delay`         the sample-and-hold: the command h/2 late                      nominal
 :mod:`.noise`              pose noise through the integral controller's loop: the jitter  noise
+:mod:`.noise_drift`        the clamped wheel states under the noise: the lag's growth     noise
 :mod:`.noise_laws`         pose noise through the other laws, with the clipped wheels     noise
 :mod:`.noise_paths`        paths II and III as one reflected; sliding mode's integrals    noise
 :mod:`.anti_windup`        the sliding mode's earlier anti-windup, stuck off its layer    noise
