@@ -555,6 +555,7 @@ def mechanism_facts(plan_, monitor=MONITOR):
                                     "time_constant_s": sliding["phi_x"] / sliding["k_x"] if sliding["k_x"] else None}
     out.update(_clip_bias_start_facts(plan_, gains, monitor))
     out.update(_tight_paths_facts(plan_, gains, monitor))
+    out.update(_tight_integral_facts(plan_, gains, monitor))
     out.update(_nominal_mismatch_facts(plan_, gains, settle))
     out.update(_motor_speedup_facts(plan_, gains, settle))
     out.update(_noise_laws_facts(plan_, gains, settle))
@@ -830,6 +831,41 @@ def _tight_paths_facts(plan_, gains, monitor):
                 trace, v_max, monitor.settle_time, monitor.tube, stretches[:1])["stretches"][0]}
         path["by_controller"][controller] = entry
     return {"tight_paths": found} if found else {}
+
+
+def _tight_integral_facts(plan_, gains, monitor):
+    """Scenario tight: on the circle paths the integral controller's lap with its outer wheel state clamped (K1,
+    its steady state K2, its start's effort K3); on the other paths each law's effort, the path's own (E1) and its
+    continuous command's with the wheels clipped (K4) (rover_cosim.mechanisms.tight_integral)."""
+    from .mechanisms.efforts import path_effort
+    from .mechanisms.tight_integral import circle_lag, clamped_lap, reduced_lap, trace_effort
+    from .mechanisms.tight_paths import clipped_trace
+
+    circles, efforts = {}, {}
+    for point in _cases_of(plan_, "tight"):
+        controller, case = point.coords["controller"], point.case
+        if controller not in gains:
+            continue
+        law, params = MECHANISM_LAWS[controller][0], case.parameters["controller"]
+        b = params.get("b", case.parameters["plant"]["b"])
+        v_max = min(params["v_max"], case.parameters["plant"]["v_max"])
+        if _is_circle(case.trajectory):
+            if law == "integral":
+                g = gains[controller]
+                circles[point.coords["path"]] = {
+                    "v_max_m_s": v_max, "k_p": g["k_p"],
+                    "model": clamped_lap(case.trajectory, case.time_scale, g, b, v_max, monitor.settle_time,
+                                         case.config.step, stop_time=case.stop_time),
+                    "reduced": reduced_lap(case.trajectory, case.time_scale, b, v_max, g["k_p"], monitor.settle_time,
+                                           stop_time=case.stop_time),
+                    "circle": circle_lag(case.trajectory, case.time_scale, b, v_max, g["k_p"])}
+            continue
+        path = efforts.setdefault(point.coords["path"], {
+            "path_m2_s3": path_effort(case.trajectory, case.time_scale, b, 0.0, case.stop_time), "by_controller": {}})
+        path["by_controller"][controller] = trace_effort(clipped_trace(
+            case.trajectory, case.time_scale, law, gains[controller], b, v_max, dt=0.01, stop_time=case.stop_time))
+    found = {k: v for k, v in (("circles", circles), ("efforts", efforts)) if v}
+    return {"tight_integral": found} if found else {}
 
 def _bias_start_facts(plan_, gains, monitor):
     """Scenario bias, per path: the step the bias makes at t0 in the integral controller's steering loop and the

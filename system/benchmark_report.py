@@ -1013,9 +1013,59 @@ def _tight(results, scenario, facts):
         out.append({"path": path, "speed_m_s": m["settled_mean_speed_m_s"], "predicted_m_s": t["speed_m_s"],
                     "deviation": dev, "integral_turned": turned["IntegralController"],
                     "others_turned": [{"controller": c, "fraction": turned[c]} for c in others],
-                    "clipping": _tight_clipping(results, scenario, (facts.get("tight_laws") or {}).get(path), path)})
+                    "clipping": _tight_clipping(results, scenario, (facts.get("tight_laws") or {}).get(path), path),
+                    "clamped": _tight_clamped(m, ((facts.get("tight_integral") or {}).get("circles") or {}).get(path))})
     stretched = _tight_stretches(results, scenario, facts.get("tight_paths") or {})
+    if stretched:
+        stretched["efforts"] = _tight_efforts(results, scenario, (facts.get("tight_integral") or {}).get("efforts"))
     return {"paths": out, "stretched": stretched} if out or stretched else None
+
+
+def _tight_clamped(m, f):
+    """The integral controller's lap with its outer wheel state clamped (``mechanisms["tight_integral"]``, K1-K3)
+    against its run ``m`` on a circle path: the settled RMS and largest error, the share of the path's turning, the
+    effort (``agree``, ``effort_agree`` within AGREE); the reduced model (K1) and the steady state (K2).  None without
+    facts."""
+    if not f or not m["path_turned_rad"]:
+        return None
+    model = f["model"]
+    pairs = [(model["settled_rms_error_m"], m["settled_rms_error_m"]),
+             (model["settled_max_error_m"], m["settled_max_error_m"]),
+             (model["turned_fraction"], m["turned_rad"] / m["path_turned_rad"])]
+    dev = _agreement(pairs)
+    if dev is None or not m["effort_m2_s3"]:
+        return None
+    reduced = _agreement([(f["reduced"]["settled_rms_error_m"], m["settled_rms_error_m"]),
+                          (f["reduced"]["settled_max_error_m"], m["settled_max_error_m"])])
+    return {**model, "measured_rms_m": m["settled_rms_error_m"], "measured_max_m": m["settled_max_error_m"],
+            "measured_turned": m["turned_rad"] / m["path_turned_rad"], "measured_effort_m2_s3": m["effort_m2_s3"],
+            "deviation": dev, "agree": dev <= AGREE and model["outer_clamped"], "circle": f["circle"],
+            "reduced": f["reduced"], "reduced_deviation": reduced,
+            "reduced_agree": reduced is not None and reduced <= AGREE, "k_p": f["k_p"],
+            "missed": 1.0 - model["turned_fraction"],
+            "growing": model["final_error_m"] >= model["settled_max_error_m"] and m["settled_growth_m_s"] > 0,
+            "effort_deviation": abs(m["effort_m2_s3"] / model["effort_m2_s3"] - 1.0),
+            "effort_agree": abs(m["effort_m2_s3"] / model["effort_m2_s3"] - 1.0) <= AGREE and model["outer_clamped"],
+            "continuous_deviation": abs(m["effort_m2_s3"] / model["continuous_start_effort_m2_s3"] - 1.0)}
+
+
+def _tight_efforts(results, scenario, facts):
+    """The efforts on the stretched paths (``mechanisms["tight_integral"]["efforts"]``, first such path): the path's
+    own (E1) and each law's continuous command with the wheels clipped (K4) against the runs, least first (``agree``
+    within AGREE).  None without facts."""
+    paths = [p for p in results["paths"] if facts and p in facts]
+    if not paths:
+        return None
+    f = facts[paths[0]]
+    rows = [{"controller": c, "predicted_m2_s3": e, "measured_m2_s3": m["effort_m2_s3"]}
+            for c in results["controllers"] if (e := f["by_controller"].get(c)) is not None
+            and (m := _metrics_of(results, scenario, c, paths[0])) is not None]
+    dev = _agreement([(r["predicted_m2_s3"], r["measured_m2_s3"]) for r in rows])
+    if dev is None:
+        return None
+    rows.sort(key=lambda r: r["measured_m2_s3"])
+    return {"path": paths[0], "path_m2_s3": f["path_m2_s3"], "rows": rows, "deviation": dev, "agree": dev <= AGREE,
+            "above_path": all(r["predicted_m2_s3"] > f["path_m2_s3"] for r in rows)}
 
 
 #: Two paths' numbers are "the same" (a path and its mirror image) within this relative difference.
