@@ -112,7 +112,6 @@ SLOW = (
     "tests/test_mechanisms_odometry_rms.py::test_q4_with_the_runs_fractions[odometry-P",
     "tests/test_mechanisms_odometry_rms.py::test_q4_with_the_runs_fractions[odometry-S",
     "tests/test_mechanisms_odometry_rms.py::test_q4_misses_pid_retuned_where_fine_counts_give_the_lead",
-    "tests/test_mechanisms_tight_integral.py::test_the_clamped_loop_makes_the_runs_lap",
     "tests/test_mechanisms_tight_integral.py::test_the_stretched_paths_effort_is_the_paths_plus_the_catch_up[IntegralController]",
     "tests/test_mechanisms_tight_integral.py::test_the_stretched_paths_effort_is_the_paths_plus_the_catch_up[KanayamaController]",
     "tests/test_mechanisms_tight_integral.py::test_the_stretched_paths_effort_is_the_paths_plus_the_catch_up[PIDController]",

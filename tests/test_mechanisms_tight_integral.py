@@ -86,7 +86,7 @@ def test_the_start_effort_is_the_clamped_inner_wheel(fmus):
 
 
 def test_the_clamped_loop_makes_the_runs_lap(fmus):
-    """Path I, a lap: the continuous loop with the outer wheel state clamped (K1-K3, dt = 10 ms) and the guidance
+    """Path I, a lap (about 2.5 s of CPU): the continuous loop with the outer wheel state clamped (K1-K3, dt = 10 ms) and the guidance
     alone (K1) against the run: settled RMS and largest error, the share of the path's turning, the mean speed
     after 20 s and the effort, each within 0.5 % (seen: 0.01 % for the loop, 0.05 % for K1, 0.2 % for the effort);
     its error is below the steady state's (K2) and still growing."""
