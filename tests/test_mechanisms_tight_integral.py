@@ -72,6 +72,15 @@ def test_the_steady_circle_is_inside_the_path():
     assert stiff["lag_rad"] == pytest.approx(math.acos(c["radius_m"] / c["path_radius_m"]), abs=1e-5)
 
 
+def test_the_guidance_alone_settles_on_the_steady_circle():
+    """(K1) run for four laps of path I ends at the steady state's error (K2) within 0.5 % (seen 0.03 %); after one
+    lap, the benchmark's, it is still short of it by more than 15 %."""
+    e_inf = circle_lag("I", SCALE["I"], WHEEL_BASE, TIGHT, 1.0)["error_m"]
+    long = reduced_lap("I", SCALE["I"], WHEEL_BASE, TIGHT, 1.0, 0.0, stop_time=4 * SCALE["I"])
+    assert long["final_error_m"] == pytest.approx(e_inf, rel=0.005)
+    assert reduced_lap("I", SCALE["I"], WHEEL_BASE, TIGHT, 1.0, 0.0)["final_error_m"] < 0.85 * e_inf
+
+
 # -- against runs of the built FMUs -----------------------------------------------------------------------------
 
 def test_the_start_effort_is_the_clamped_inner_wheel(fmus):
