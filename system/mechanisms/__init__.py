@@ -33,6 +33,7 @@ module                     mechanism                                            
 :mod:`.tight`              a wheel limit below the path's need                            tight
 :mod:`.tight_laws`         the laws that clip each wheel: where the turn goes             tight
 :mod:`.tight_paths`        the limit on a stretch only: the lost distance, the catch-up   tight
+:mod:`.tight_integral`     the integral controller, its outer wheel clamped, on path I    tight
 :mod:`.offset`             a start off the path: exp(-k_p t)                              offset
 :mod:`.offset_start`       the start with the wheel limit out of reach                    offset
 :mod:`.efforts`            the wheel effort of the offset start and of the pose noise     offset, noise
