@@ -564,6 +564,8 @@ def mechanism_facts(plan_, monitor=MONITOR):
     out.update(_odometry_holds_facts(plan_, gains, settle))
     out.update(_retune_holds_facts(plan_, gains, settle))
     out.update(_tube_current_facts(plan_, gains, monitor))
+    out.update(_longest_hold_facts(plan_, gains, settle))
+    out.update(_hold_effort_facts(plan_, gains, settle))
     return out
 
 
@@ -1013,6 +1015,35 @@ def _odometry_holds_facts(plan_, gains, settle):
 HOLD_DRIFT_LEAD = 2.0
 
 
+def _longest_hold_facts(plan_, gains, settle):
+    """``{"longest_holds": {label: {path: rover_cosim.mechanisms.odometry_holds.longest_hold}}}``: for every run of
+    :data:`ODOMETRY_MOTORS` on a path where a track reverses, the longest hold of the lap's loop from its start
+    (``odometry_holds.start_holds``, to its default end, :data:`~rover_cosim.mechanisms.odometry_holds.TAIL` s past
+    the last reversal: no track is held after it), with its place and each reversal's longest; {} without the
+    scenario.  ``gains`` and ``settle`` are :func:`mechanism_facts`'s (unused: the cases carry their gains)."""
+    from rover_models import dynamics
+
+    from .mechanisms.odometry_holds import longest_hold, start_holds
+    from .rover5 import track_reversals
+
+    out = {}
+    for point in _cases_of(plan_, ODOMETRY_MOTORS):
+        case, label = point.case, point.coords["controller"]
+        base = next((c for c in MECHANISM_LAWS if Path(case.config.controller).stem == c), None)
+        plant, sensor = case.parameters["plant"], case.parameters.get("sensor", {})
+        reversals = track_reversals(case.trajectory, plant["b"])
+        if base is None or not reversals:
+            continue
+        p = {k: plant.get(k, v) for k, v in dynamics.DEFAULTS.items()}
+        per, every = start_holds(p, case.trajectory, reversals, MECHANISM_LAWS[base][0], case.parameters["controller"],
+                                 sensor["T_s"], case.config.step, sensor["counts_per_rev"], sensor["r"], sensor["b"],
+                                 tuple(plant[k] for k in ("x0", "y0", "theta0", "v_L0", "v_R0")))
+        found = longest_hold(per, every, case.config.step)
+        found["reversals"] = [{"t_s": t, "side": side} for t, side, _ in reversals]
+        out.setdefault(label, {})[point.coords["path"]] = found
+    return {"longest_holds": out} if out else {}
+
+
 #: The half-width (s) of the window about a path's peak wheel demand over which odometry_voltage's model runs.
 VOLTAGE_WINDOW = 1.5
 #: The span (s) at the lap's start over which odometry_voltage.start_offset and the start's peak are computed.
@@ -1183,6 +1214,47 @@ def _retune_holds_facts(plan_, gains, settle):
         found["hold_list"] = [list(h) for h in found["hold_list"]]
         out.setdefault(label, {})[point.coords["path"]] = found
     return {"retune_holds": out} if out else {}
+
+
+def _hold_effort_facts(plan_, gains, settle):
+    """{"hold_efforts": {controller label: {path: ...}}}: on the motors (the scenario dynamic, no slip), for every
+    controller the laws model, published and retuned, with the case's own gains, on the paths where a track
+    reverses: the effort (E2) of the tracks' speeds at the steps in the loop with their stick-slip
+    (``rover_cosim.mechanisms.hold_efforts.lap_effort``, ``effort_m2_s3``) and the path's own (E1,
+    ``path_m2_s3``); on the first such path also the same loop's without the friction (``free_effort_m2_s3``,
+    ``free_holds``); {} without the scenario."""
+    from rover_models import dynamics
+
+    from .mechanisms.efforts import path_effort
+    from .mechanisms.hold_efforts import lap_effort, speeds_effort, track_speeds
+    from .rover5 import track_reversals
+
+    out = {}
+    first = None
+    for point in _cases_of(plan_, "dynamic"):
+        label = point.coords["controller"]
+        base = label[:-len(RETUNED)] if label.endswith(RETUNED) else label
+        if base not in gains:
+            continue
+        law, names = MECHANISM_LAWS[base]
+        case, path = point.case, point.coords["path"]
+        plant = case.parameters["plant"]
+        p = {k: plant.get(k, v) for k, v in dynamics.DEFAULTS.items()}
+        if p["chi"] != 1.0 or not track_reversals(case.trajectory, p["b"]):
+            continue
+        first = first or path
+        params = case.parameters["controller"]
+        own = {**gains[base], **{n: params[n] for n in names if n in params}}
+        h = case.config.step
+        loop = (case.trajectory, case.time_scale, law, own, p, settle, h, case.stop_time)
+        if path == first:
+            found = lap_effort(*loop)
+        else:
+            _, v_L, v_R, held = track_speeds(*loop)
+            found = {"effort_m2_s3": speeds_effort(v_L, v_R, h), "holds": held["holds"], "steps": len(v_L) - 1}
+        found["path_m2_s3"] = path_effort(case.trajectory, case.time_scale, p["b"], 0.0, case.stop_time)
+        out.setdefault(label, {})[path] = found
+    return {"hold_efforts": out} if out else {}
 
 
 #: The path's own wheel is "within the jitter" of v_max when within this many of its standard deviations (the clip

@@ -1211,7 +1211,117 @@ def rover5_findings(results, scenario):
     f["odometry_rule"] = rule if retuned and odometry and rule.get("omega_star_with_odometry_rad_s") is not None \
         else None
     f["odometry_rms"] = _odometry_rms(results, scenario, f) if odometry and chi == 1.0 and done else None
+    f["longest_holds"] = _longest_holds(results, scenario) if motors and odometry and chi == 1.0 and done else None
+    f["hold_efforts"] = _hold_efforts(results, scenario) if motors and not odometry and chi == 1.0 and done else None
     return f
+
+
+#: The from-start loop's longest hold (rover_cosim.mechanisms.odometry_holds.longest_hold) "is" the run's within this,
+#: s: two of the runs' 1 ms steps (a hold is counted in whole steps).
+LONGEST_HOLD_TOL_S = 0.002
+
+
+def _longest_holds(results, scenario):
+    """The lap's longest hold with the odometry, from the loop run from the lap's start
+    (``results["mechanisms"]["longest_holds"]``, :func:`rover_cosim.benchmark._longest_hold_facts`), against the runs'
+    (the table's longest-hold column); None without those facts.
+
+    * ``rows``: per controller label and modelled path, ``predicted_s``, ``measured_s``, ``agree`` (within
+      :data:`LONGEST_HOLD_TOL_S`); ``agree``: all of them; ``shortest``, ``longest``: the rows with the shortest
+      and the longest measured;
+    * ``mirrors``: per controller whose runs' longest holds differ between paths (beyond the tolerance), the two
+      paths' rows with the reversal (1-based, its time and track) that holds each's longest, ``alike``: how many
+      reversals from the first hold the tracks as long on both, and ``other_s``: the other path's longest at the
+      reversal that holds this path's longest.
+    """
+    facts = (results.get("mechanisms") or {}).get("longest_holds")
+    if not facts:
+        return None
+    rows = []
+    for label in results["controllers"]:
+        for path, f in sorted(facts.get(label, {}).items()):
+            measured = _motor(results, scenario, label, path, "longest_hold_s")
+            if measured is None:
+                continue
+            where = f["reversal"]
+            rows.append({"controller": label, "path": path, "predicted_s": f["longest_s"], "measured_s": measured,
+                         "agree": abs(f["longest_s"] - measured) <= LONGEST_HOLD_TOL_S,
+                         "reversal": None if where is None else where + 1,
+                         "at_s": None if where is None else f["reversals"][where]["t_s"],
+                         "side": None if where is None else f["reversals"][where]["side"],
+                         "per_reversal_s": f["per_reversal_s"]})
+    if not rows:
+        return None
+    mirrors = []
+    for label in results["controllers"]:
+        mine = [r for r in rows if r["controller"] == label]
+        if len(mine) < 2 or max(r["measured_s"] for r in mine) - min(r["measured_s"] for r in mine) <= \
+                LONGEST_HOLD_TOL_S:
+            continue
+        a, b = mine[0], mine[1]
+        alike = 0
+        for x, y in zip(a["per_reversal_s"], b["per_reversal_s"]):
+            if abs(x - y) > LONGEST_HOLD_TOL_S:
+                break
+            alike += 1
+        pair = []
+        for r, other in ((a, b), (b, a)):
+            i = r["reversal"]
+            pair.append({**r, "other_path": other["path"],
+                         "other_s": None if i is None else other["per_reversal_s"][i - 1]})
+        mirrors.append({"controller": label, "rows": pair, "alike": alike,
+                        "alike_s": max(a["per_reversal_s"][:alike], default=None)})
+    return {"rows": rows, "agree": all(r["agree"] for r in rows), "within_s": LONGEST_HOLD_TOL_S,
+            "disagree": [r for r in rows if not r["agree"]],
+            "exact": sum(1 for r in rows if abs(r["predicted_s"] - r["measured_s"]) < 1e-9),
+            "shortest": min(rows, key=lambda r: r["measured_s"]), "longest": max(rows, key=lambda r: r["measured_s"]),
+            "paths": sorted({r["path"] for r in rows}), "mirrors": mirrors}
+
+
+#: The effort of the tracks in the loop with their stick-slip (rover_cosim.mechanisms.hold_efforts) "is" the run's
+#: within this relative difference (the runs hold each command for a step; the loop's is continuous); and the same
+#: loop without the friction has the path's own effort (E1) within it.
+HOLD_EFFORT_AGREE = 0.1
+
+
+def _hold_efforts(results, scenario):
+    """The efforts on the motors against the loop with the tracks' stick-slip (``results["mechanisms"]
+    ["hold_efforts"]``, :func:`rover_cosim.benchmark._hold_effort_facts`); None without those facts.
+
+    * ``rows``: per controller label and modelled path, ``predicted`` and ``measured`` (m^2/s^3), ``off``
+      (|measured / predicted - 1|), ``agree`` (within :data:`HOLD_EFFORT_AGREE`); ``agree``: all of them;
+    * ``path_m2_s3``: the path's own (E1), the same on the modelled paths (the largest); ``least``, ``most``: the rows
+      with the least and most measured, and their multiples of it;
+    * ``free``: the rows of the loop without the friction (its effort, ``free_off`` against E1, its holds).
+    """
+    facts = (results.get("mechanisms") or {}).get("hold_efforts")
+    if not facts:
+        return None
+    rows, free = [], []
+    for label in results["controllers"]:
+        for path, f in sorted(facts.get(label, {}).items()):
+            case = next(iter(cases_for(results, scenario, label, path)), None)
+            if case is None or case["status"] != "complete":
+                continue
+            measured = case["metrics"]["effort_m2_s3"]
+            off = abs(measured / f["effort_m2_s3"] - 1.0)
+            rows.append({"controller": label, "path": path, "predicted": f["effort_m2_s3"], "measured": measured,
+                         "off": off, "agree": off <= HOLD_EFFORT_AGREE, "path_m2_s3": f["path_m2_s3"],
+                         "over_path": measured / f["path_m2_s3"]})
+            if "free_effort_m2_s3" in f:
+                free.append({"controller": label, "path": path, "free": f["free_effort_m2_s3"],
+                             "free_holds": f["free_holds"], "path_m2_s3": f["path_m2_s3"],
+                             "free_off": abs(f["free_effort_m2_s3"] / f["path_m2_s3"] - 1.0)})
+    if not rows:
+        return None
+    return {"rows": rows, "agree": all(r["agree"] for r in rows), "within": HOLD_EFFORT_AGREE,
+            "disagree": [r for r in rows if not r["agree"]], "off": max(r["off"] for r in rows),
+            "paths": sorted({r["path"] for r in rows}), "path_m2_s3": max(r["path_m2_s3"] for r in rows),
+            "least": min(rows, key=lambda r: r["measured"]), "most": max(rows, key=lambda r: r["measured"]),
+            "free": free, "free_agree": bool(free) and all(r["free_off"] <= HOLD_EFFORT_AGREE and not r["free_holds"]
+                                                           for r in free),
+            "free_off": max((r["free_off"] for r in free), default=None),
+            "free_paths": sorted({r["path"] for r in free})}
 
 
 #: The retuned-over-published ratio the holds as a disturbance predict (rover_cosim.mechanisms.motors) "agrees" with

@@ -334,3 +334,76 @@ def test_the_lag_is_the_integral_laws_only():
     meaning and is refused, naming the law."""
     with pytest.raises(ValueError, match="'kanayama'"):
         oh.law_stepper("kanayama", {"b": 0.2, "v_max": 0.3}, lag=1)
+
+
+# -- the longest hold of the lap (odometry_holds.longest_hold) ---------------------------------------------------
+
+
+def test_the_longest_hold_is_the_lists_longest_and_where_it_is():
+    """longest_hold names the longest of a lap's holds (the first of equals), in steps times h, the reversal whose
+    window holds it and each reversal's longest; a lap without holds has none."""
+    per = [[(5.1, 3, "L"), (5.3, 170, "L")], [(7.9, 170, "L")], []]
+    every = [(5.1, 3, "L"), (5.3, 170, "L"), (7.9, 170, "L")]
+    found = oh.longest_hold(per, every, H)
+    assert found == {"longest_s": pytest.approx(0.170), "t_s": 5.3, "side": "L", "reversal": 0,
+                     "per_reversal_s": [pytest.approx(0.170), pytest.approx(0.170), 0.0]}, found
+    assert oh.longest_hold([[]], [], H)["longest_s"] == 0.0
+
+
+def test_the_committed_longest_holds_are_the_models(committed, fmu_dir):
+    """The committed from-start longest holds of PID (retuned) on paths II and III (0.220 s and 0.177 s in the runs)
+    are what start_holds and longest_hold compute now, reversal by reversal (slow: two laps of the loop)."""
+    label = "PIDController (retuned)"
+    for path in ("II", "III"):
+        base, case = _case(fmu_dir, label, path, stop_time=None)
+        facts = committed["mechanisms"]["longest_holds"][label][path]
+        found = oh.longest_hold(*_start(case, base), H)
+        assert found["longest_s"] == pytest.approx(facts["longest_s"], abs=1e-12), (path, found, facts)
+        assert found["per_reversal_s"] == pytest.approx(facts["per_reversal_s"], abs=1e-12), (path, found, facts)
+        assert (found["reversal"], found["side"]) == (facts["reversal"], facts["side"]), (path, found, facts)
+
+
+def test_a_start_moved_far_less_than_a_micrometre_changes_the_late_holds(fmu_dir):
+    """PID (retuned), path II, the loop from the start with the start pose's x moved by 1e-12 m (a thousand times
+    the rounding of x0 = 2 m, far below anything a run resolves): the lap's holds change (seen: 44 to 31, the
+    longest 0.220 s to 0.246 s): why the mirror paths II and III, equal but for rounding, part at their late
+    reversals (slow: two laps of the loop)."""
+    base, case = _case(fmu_dir, "PIDController (retuned)", stop_time=None)
+    _, every = _start(case, base)
+    plant, sensor = case.parameters["plant"], case.parameters["sensor"]
+    p = {k: plant.get(k, v) for k, v in dynamics.DEFAULTS.items()}
+    start = tuple(plant[k] for k in ("x0", "y0", "theta0", "v_L0", "v_R0"))
+    _, moved = oh.start_holds(p, case.trajectory, rover5.track_reversals(case.trajectory, plant["b"]),
+                              benchmark.MECHANISM_LAWS[base][0], case.parameters["controller"], sensor["T_s"],
+                              case.config.step, sensor["counts_per_rev"], sensor["r"], sensor["b"],
+                              (start[0] + 1e-12,) + start[1:])
+    assert sorted(moved) != sorted(every), len(every)
+    assert len(moved) != len(every), (len(moved), len(every))
+
+
+def test_the_committed_longest_holds_sentence_says_what_the_loop_gives(committed):
+    """Every committed run's longest hold with the odometry is the loop's from the start within LONGEST_HOLD_TOL_S
+    (seen: to the step in all 16); PID (retuned)'s, 0.220 s on path II and 0.177 s on path III, are the only ones
+    that differ between the mirror paths, in the runs and in the model, and the report names the reversal and the
+    track of each."""
+    lh = benchmark_report.rover5_findings(committed, "dynamic-odometry")["longest_holds"]
+    assert lh["agree"] and len(lh["rows"]) == 2 * len(committed["controllers"]), lh["disagree"]
+    assert [m["controller"] for m in lh["mirrors"]] == ["PIDController (retuned)"], lh["mirrors"]
+    (m,) = lh["mirrors"]
+    assert {r["path"]: r["measured_s"] for r in m["rows"]} == pytest.approx({"II": 0.220, "III": 0.177}), m
+    text = _section((COMMITTED / benchmark.REPORT_NAME).read_text(), "dynamic-odometry")
+    said = text.split("The same loop from the start gives each run's longest hold", 1)[1].split("\n", 1)[0]
+    for r in m["rows"]:
+        assert f"{r['predicted_s']:.3f} s on path {r['path']}, the {'left' if r['side'] == 'L' else 'right'} track's" \
+            in said, r
+    assert f"{lh['shortest']['predicted_s']:.3f} s ({benchmark.short_name(lh['shortest']['controller'])}" in said
+
+
+def test_the_longest_holds_sentence_follows_the_numbers(committed):
+    """Were the loop's longest hold 5 ms off a run's, the report would say it does not give every run's."""
+    results = copy.deepcopy(committed)
+    f = results["mechanisms"]["longest_holds"]["KanayamaController"]["II"]
+    f["longest_s"] += 0.005
+    text = _section(benchmark.render_markdown(results), "dynamic-odometry")
+    said = text.split("The same loop from the start does not give every run's longest hold", 1)[1].split("\n", 1)[0]
+    assert "(Kanayama, path II)" in said, said

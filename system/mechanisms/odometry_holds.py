@@ -101,6 +101,16 @@ What it finds (tests/test_mechanisms_dynodo_holds.py)
   third of a count's fraction at the lap's start moves Kanayama (retuned)'s
   lap between 42 and 50 (9 fractions, mean 46), and its second reversal
   between 8 and 17.
+* The same run's longest hold (:func:`longest_hold`) is the run's, to the step, for the 8 controllers on paths
+  II and III.  Paths II and III are each other's reflection in y = x, and for most controllers the two runs hold
+  the tracks alike; for PID (retuned) the longest is 0.220 s on II and 0.177 s on III in the runs and in the loop
+  alike: the first two reversals' holds are the same on both, the last two (after some 53 s of dead reckoning)
+  are not.  The reflection is exact in real arithmetic but not in floating point (theta0 = pi/2 against
+  4.3e-17 rad, x and y swapped through cos and sin), and a hold's length depends on where the counts' steps fall
+  against the stop (above), so a difference of rounding size, carried round the lap, parts the mirrored runs'
+  late holds: the loop is that sensitive (PID (retuned), path II: the start's x moved by 1e-12 m makes the lap's
+  44 holds 31 and its longest 0.220 s 0.246 s).  On II the longest is the right track's at the third reversal
+  (61.07 s), where III's left track is held 0.129 s at most; on III the left track's at the fourth (63.59 s).
 """
 import math
 
@@ -331,3 +341,29 @@ def start_holds(p, trajectory, reversals, law, params, T_s, h, counts_per_rev, o
         _count_holds(model, t + h, holds, current)
     return [[tuple(x) for x in holds if x[2] == side and t - before <= x[0] <= t + tail]
             for t, side, _ in reversals], [tuple(x) for x in holds]
+
+
+def longest_hold(per, every, h):
+    """The longest hold of :func:`start_holds`'s lap, in steps times ``h`` as the benchmark measures it.
+
+    Parameters
+    ----------
+    per, every
+        :func:`start_holds`'s two lists: each reversal's holds of its side, and every hold of the run.
+    h : float
+        The communication step, s.
+
+    Returns
+    -------
+    dict
+        ``longest_s`` (0 without holds), ``t_s`` (its first held step's end, s) and ``side`` ("L"/"R") of the
+        longest hold (the first of equals), ``reversal`` (the index in ``per`` of the reversal whose window holds
+        it, or None), ``per_reversal_s`` (each reversal's longest, s; 0 for a reversal without holds).
+    """
+    if not every:
+        return {"longest_s": 0.0, "t_s": None, "side": None, "reversal": None,
+                "per_reversal_s": [0.0 for _ in per]}
+    t, steps, side = max(every, key=lambda x: (x[1], -x[0]))
+    where = next((i for i, x in enumerate(per) if (t, steps, side) in x), None)
+    return {"longest_s": steps * h, "t_s": t, "side": side, "reversal": where,
+            "per_reversal_s": [max((s for _, s, _ in x), default=0) * h for x in per]}

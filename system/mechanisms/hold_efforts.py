@@ -1,0 +1,119 @@
+"""The wheel effort on the motors (scenario dynamic): what the holds add to the path's own.
+
+The benchmark's effort (``rover_cosim.monitors``) is, over the steps j of a run, with the plant's applied wheel
+speeds v_L, v_R at the samples t_j = j h::
+
+    E = sum_{j=2..n} ((v_L,j - v_L,j-1)^2 + (v_R,j - v_R,j-1)^2) / h  ~  integral (a_L^2 + a_R^2) dt      (E2)
+
+the integral of the tracks' squared accelerations.  A robot on the path needs the path's own wheel speeds
+v_r -/+ b omega_r / 2, whose (E2) is the path's effort (E1 of :mod:`.efforts`, :func:`.efforts.path_effort`:
+5.56e-02 m^2/s^3 a lap on paths II and III).  On the motors every controller's runs spend more there, 2 to 9
+times that: where a track reverses, static friction holds it at rest while its command runs on, and the loop
+frees it (eq. H3 of :mod:`.retune_holds`) toward a command already 1.7 to 10.5 times the path's demand then; the
+freed track accelerates from rest to catch it within its speed loop's time, far faster than the path's own
+rate, and a fast law (the retuned sliding mode) brings the command back through zero and the track to rest once
+more.  Each such catch is a large a^2 over a short time, and it is those, not the path, that set the effort.
+
+:func:`lap_effort` takes the tracks' speeds r w_L, r w_R at the steps from the solution of the loop with the
+tracks' motors, PI drivers and stick-slip (:func:`.retune_holds.hold_lap`, eqs. H1 and H2, which gives the runs'
+holds and RMS errors) and sums (E2) over them.  With the friction removed (tau_c = tau_s = 0: no hold) the same
+loop's (E2) is the path's own (E1): the holds are what the efforts add (tests/test_mechanisms_hold_efforts.py).
+
+``hold_lap`` returns its findings, not its solution; :func:`lap_effort` records what its ODE solver returns
+(``scipy.integrate.solve_ivp``, observed for the call and restored after it, the solution unchanged) and reads
+the tracks' speeds from its states (:data:`W_L`, :data:`W_R`), checked at t = 0 against the path's own speeds,
+where ``hold_lap`` starts the tracks.  What it leaves out against the runs is ``hold_lap``'s: the controller's
+and the plant's sampling (the command is held for h in the runs, continuous here).
+"""
+import contextlib
+
+import numpy as np
+
+from .laws import reference, trajectory_of
+from .retune_holds import hold_lap
+
+#: The tracks' sprocket speeds w_L, w_R in the state of hold_lap's ODE (the law's 5 states, then i, w, xi per track).
+W_L, W_R = 6, 9
+#: A track's speed at t = 0 from the solution "is" the path's own within this (m/s): the check of W_L, W_R.
+START_TOL = 1e-9
+
+
+@contextlib.contextmanager
+def _recorded_solutions():
+    """While inside, every ``scipy.integrate.solve_ivp`` call's result is appended to the yielded list (the call and
+    its result unchanged); the solver is restored on leaving."""
+    import scipy.integrate
+
+    solve = scipy.integrate.solve_ivp
+    found = []
+
+    def recording(*args, **kwargs):
+        sol = solve(*args, **kwargs)
+        found.append(sol)
+        return sol
+
+    scipy.integrate.solve_ivp = recording
+    try:
+        yield found
+    finally:
+        scipy.integrate.solve_ivp = solve
+
+
+def track_speeds(path, time_scale, law, gains, p, settle_time, step=1e-3, stop_time=None):
+    """The tracks' speeds at the steps t_j = j ``step`` of :func:`.retune_holds.hold_lap`'s loop (its parameters).
+
+    Returns
+    -------
+    (numpy.ndarray, numpy.ndarray, numpy.ndarray, dict)
+        t_j (s), v_L,j and v_R,j (m/s: r w at the steps), and ``hold_lap``'s own findings.
+
+    Raises
+    ------
+    RuntimeError
+        When the solution's samples are not the step grid, or its tracks at t = 0 are not the path's own speeds
+        (``hold_lap``'s state has changed its layout).
+    """
+    with _recorded_solutions() as sols:
+        found = hold_lap(path, time_scale, law, gains, p, settle_time, step, stop_time)
+    t = np.concatenate([s.t for s in sols])
+    y = np.concatenate([s.y for s in sols], axis=1)
+    stop = trajectory_of(path, time_scale).period if stop_time is None else stop_time
+    grid = np.arange(0, round(stop / step) + 1) * step
+    if t.shape != grid.shape or np.abs(t - grid).max() > 1e-9 * max(1.0, stop):
+        raise RuntimeError(f"path {getattr(path, 'name', path)}, {law}: hold_lap's solution is not sampled at the "
+                           f"{len(grid)} steps of {step} s (got {len(t)} samples)")
+    r, b = p["r"], p["b"]
+    v_L, v_R = r * y[W_L], r * y[W_R]
+    v0, w0 = reference(trajectory_of(path, time_scale), 0.0)
+    if abs(v_L[0] - (v0 - 0.5 * b * w0)) > START_TOL or abs(v_R[0] - (v0 + 0.5 * b * w0)) > START_TOL:
+        raise RuntimeError(f"path {getattr(path, 'name', path)}, {law}: hold_lap's states {W_L}, {W_R} at t = 0 are "
+                           f"not the tracks at the path's speeds ({v_L[0]:.6g}, {v_R[0]:.6g} m/s)")
+    return t, v_L, v_R, found
+
+
+def speeds_effort(v_L, v_R, step):
+    """(E2) of the wheel speeds at the samples j = 0 .. n, from j = 1 on, as ``monitors.BenchmarkMetrics`` sums
+    it (the first sample, t0, has no applied speed in a run), m^2/s^3."""
+    v_L, v_R = np.asarray(v_L, dtype=float), np.asarray(v_R, dtype=float)
+    return float((np.diff(v_L[1:]) ** 2 + np.diff(v_R[1:]) ** 2).sum() / step)
+
+
+def lap_effort(path, time_scale, law, gains, p, settle_time, step=1e-3, stop_time=None):
+    """(E2) of the tracks' speeds in :func:`.retune_holds.hold_lap`'s loop over the lap, and with the friction removed.
+
+    Parameters
+    ----------
+    path, time_scale, law, gains, p, settle_time, step, stop_time
+        :func:`.retune_holds.hold_lap`'s.
+
+    Returns
+    -------
+    dict
+        ``effort_m2_s3`` (with the stick-slip), ``free_effort_m2_s3`` (the same loop with tau_c = tau_s = 0: no
+        hold), ``holds`` and ``free_holds`` (hold_lap's counts), ``steps`` (n).
+    """
+    t, v_L, v_R, found = track_speeds(path, time_scale, law, gains, p, settle_time, step, stop_time)
+    free = dict(p, tau_c=0.0, tau_s=0.0)
+    _, f_L, f_R, free_found = track_speeds(path, time_scale, law, gains, free, settle_time, step, stop_time)
+    return {"effort_m2_s3": speeds_effort(v_L, v_R, step), "free_effort_m2_s3": speeds_effort(f_L, f_R, step),
+            "holds": found["holds"], "free_holds": free_found["holds"], "steps": len(t) - 1}
