@@ -1246,7 +1246,7 @@ def _longest_holds(results, scenario):
             where = f["reversal"]
             rows.append({"controller": label, "path": path, "predicted_s": f["longest_s"], "measured_s": measured,
                          "agree": abs(f["longest_s"] - measured) <= LONGEST_HOLD_TOL_S,
-                         "reversal": None if where is None else where + 1,
+                         "reversal": None if where is None else where + 1, "reversal_index": where,
                          "at_s": None if where is None else f["reversals"][where]["t_s"],
                          "side": None if where is None else f["reversals"][where]["side"],
                          "per_reversal_s": f["per_reversal_s"]})

@@ -393,10 +393,12 @@ def test_the_committed_longest_holds_sentence_says_what_the_loop_gives(committed
     assert {r["path"]: r["measured_s"] for r in m["rows"]} == pytest.approx({"II": 0.220, "III": 0.177}), m
     text = _section((COMMITTED / benchmark.REPORT_NAME).read_text(), "dynamic-odometry")
     said = text.split("The same loop from the start gives each run's longest hold", 1)[1].split("\n", 1)[0]
+    nth = ("first", "second", "third", "fourth")
     for r in m["rows"]:
-        assert f"{r['predicted_s']:.3f} s on path {r['path']}, the {'left' if r['side'] == 'L' else 'right'} track's" \
-            in said, r
-    assert f"{lh['shortest']['predicted_s']:.3f} s ({benchmark.short_name(lh['shortest']['controller'])}" in said
+        side = "left" if r["side"] == "L" else "right"
+        assert f"on path {r['path']} the {side} track's at the {nth[r['reversal'] - 1]} reversal " \
+               f"({r['predicted_s']:.3f} s" in said, r
+    assert f"{lh['shortest']['predicted_s']:.3f} s for {benchmark.short_name(lh['shortest']['controller'])}" in said
 
 
 def test_the_longest_holds_sentence_follows_the_numbers(committed):
