@@ -1218,15 +1218,15 @@ def _retune_holds_facts(plan_, gains, settle):
 
 def _hold_effort_facts(plan_, gains, settle):
     """{"hold_efforts": {controller label: {path: ...}}}: on the motors (the scenario dynamic, no slip), for every
-    controller the laws model, published and retuned, with the case's own gains, on the paths where a track
-    reverses: the effort (E2) of the tracks' speeds at the steps in the loop with their stick-slip
-    (``rover_cosim.mechanisms.hold_efforts.lap_effort``, ``effort_m2_s3``) and the path's own (E1,
-    ``path_m2_s3``); on the first such path also the same loop's without the friction (``free_effort_m2_s3``,
-    ``free_holds``); {} without the scenario."""
+    controller the laws model, published and retuned, with the case's own gains, on the first path where a track
+    reverses (the continuous loop gives its reflection alike): the effort (E2) of the tracks' speeds at the steps in
+    the loop with their stick-slip (``rover_cosim.mechanisms.hold_efforts.lap_effort``'s ``effort_m2_s3``, about
+    2 to 4 s of CPU a lap; its loop without the friction is left to tests/test_mechanisms_hold_efforts.py) and the
+    path's own (E1, ``path_m2_s3``); {} without the scenario."""
     from rover_models import dynamics
 
     from .mechanisms.efforts import path_effort
-    from .mechanisms.hold_efforts import lap_effort, speeds_effort, track_speeds
+    from .mechanisms.hold_efforts import lap_effort
     from .rover5 import track_reversals
 
     out = {}
@@ -1240,18 +1240,12 @@ def _hold_effort_facts(plan_, gains, settle):
         case, path = point.case, point.coords["path"]
         plant = case.parameters["plant"]
         p = {k: plant.get(k, v) for k, v in dynamics.DEFAULTS.items()}
-        if p["chi"] != 1.0 or not track_reversals(case.trajectory, p["b"]):
+        if p["chi"] != 1.0 or not track_reversals(case.trajectory, p["b"]) or (first or path) != path:
             continue
-        first = first or path
+        first = path
         params = case.parameters["controller"]
         own = {**gains[base], **{n: params[n] for n in names if n in params}}
-        h = case.config.step
-        loop = (case.trajectory, case.time_scale, law, own, p, settle, h, case.stop_time)
-        if path == first:
-            found = lap_effort(*loop)
-        else:
-            _, v_L, v_R, held = track_speeds(*loop)
-            found = {"effort_m2_s3": speeds_effort(v_L, v_R, h), "holds": held["holds"], "steps": len(v_L) - 1}
+        found = lap_effort(case.trajectory, case.time_scale, law, own, p, settle, case.config.step, case.stop_time)
         found["path_m2_s3"] = path_effort(case.trajectory, case.time_scale, p["b"], 0.0, case.stop_time)
         out.setdefault(label, {})[path] = found
     return {"hold_efforts": out} if out else {}

@@ -1279,8 +1279,7 @@ def _longest_holds(results, scenario):
 
 
 #: The effort of the tracks in the loop with their stick-slip (rover_cosim.mechanisms.hold_efforts) "is" the run's
-#: within this relative difference (the runs hold each command for a step; the loop's is continuous); and the same
-#: loop without the friction has the path's own effort (E1) within it.
+#: within this relative difference (the runs hold each command for a step; the loop's is continuous).
 HOLD_EFFORT_AGREE = 0.1
 
 
@@ -1288,16 +1287,18 @@ def _hold_efforts(results, scenario):
     """The efforts on the motors against the loop with the tracks' stick-slip (``results["mechanisms"]
     ["hold_efforts"]``, :func:`rover_cosim.benchmark._hold_effort_facts`); None without those facts.
 
-    * ``rows``: per controller label and modelled path, ``predicted`` and ``measured`` (m^2/s^3), ``off``
+    * ``rows``: per controller label on the modelled path, ``predicted`` and ``measured`` (m^2/s^3), ``off``
       (|measured / predicted - 1|), ``agree`` (within :data:`HOLD_EFFORT_AGREE`); ``agree``: all of them;
-    * ``path_m2_s3``: the path's own (E1), the same on the modelled paths (the largest); ``least``, ``most``: the rows
-      with the least and most measured, and their multiples of it;
-    * ``free``: the rows of the loop without the friction (its effort, ``free_off`` against E1, its holds).
+    * ``path_m2_s3``: the path's own (E1, the largest over the rows); ``least``, ``most``: the rows with the least
+      and the most measured, and (``over_path``) their multiples of it;
+    * ``mirrors``: the other paths where a track reverses (``rover5.paths``), whose runs the model leaves to the
+      modelled path's, and ``mirror_off``: the largest |their run's effort / the modelled path's run's - 1|
+      (``mirror_same``: within :data:`MIRRORED`).
     """
     facts = (results.get("mechanisms") or {}).get("hold_efforts")
     if not facts:
         return None
-    rows, free = [], []
+    rows = []
     for label in results["controllers"]:
         for path, f in sorted(facts.get(label, {}).items()):
             case = next(iter(cases_for(results, scenario, label, path)), None)
@@ -1308,20 +1309,23 @@ def _hold_efforts(results, scenario):
             rows.append({"controller": label, "path": path, "predicted": f["effort_m2_s3"], "measured": measured,
                          "off": off, "agree": off <= HOLD_EFFORT_AGREE, "path_m2_s3": f["path_m2_s3"],
                          "over_path": measured / f["path_m2_s3"]})
-            if "free_effort_m2_s3" in f:
-                free.append({"controller": label, "path": path, "free": f["free_effort_m2_s3"],
-                             "free_holds": f["free_holds"], "path_m2_s3": f["path_m2_s3"],
-                             "free_off": abs(f["free_effort_m2_s3"] / f["path_m2_s3"] - 1.0)})
     if not rows:
         return None
+    modelled = sorted({r["path"] for r in rows})
+    reversing = [p for p, f in results.get("rover5", {}).get("paths", {}).items() if f.get("reversals")]
+    mirrors = [p for p in results["paths"] if p in reversing and p not in modelled]
+    mirror_off = []
+    for r in rows:
+        for q in mirrors:
+            case = next(iter(cases_for(results, scenario, r["controller"], q)), None)
+            if case is not None and case["status"] == "complete":
+                mirror_off.append(abs(case["metrics"]["effort_m2_s3"] / r["measured"] - 1.0))
     return {"rows": rows, "agree": all(r["agree"] for r in rows), "within": HOLD_EFFORT_AGREE,
             "disagree": [r for r in rows if not r["agree"]], "off": max(r["off"] for r in rows),
-            "paths": sorted({r["path"] for r in rows}), "path_m2_s3": max(r["path_m2_s3"] for r in rows),
+            "paths": modelled, "path_m2_s3": max(r["path_m2_s3"] for r in rows),
             "least": min(rows, key=lambda r: r["measured"]), "most": max(rows, key=lambda r: r["measured"]),
-            "free": free, "free_agree": bool(free) and all(r["free_off"] <= HOLD_EFFORT_AGREE and not r["free_holds"]
-                                                           for r in free),
-            "free_off": max((r["free_off"] for r in free), default=None),
-            "free_paths": sorted({r["path"] for r in free})}
+            "mirrors": mirrors, "mirror_off": max(mirror_off) if mirror_off else None,
+            "mirror_same": bool(mirror_off) and max(mirror_off) <= MIRRORED}
 
 
 #: The retuned-over-published ratio the holds as a disturbance predict (rover_cosim.mechanisms.motors) "agrees" with

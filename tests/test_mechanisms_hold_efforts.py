@@ -6,6 +6,7 @@
 * the tracks the module reads from hold_lap's solution are hold_lap's (held where hold_lap holds them);
 * the committed report's sentence against the committed facts.
 """
+import copy
 import dataclasses
 
 import numpy as np
@@ -65,8 +66,9 @@ def test_without_the_friction_the_loop_spends_the_paths_own_effort():
     for label in ("KanayamaController", "SlidingModeController (retuned)"):
         _, v_L, v_R, _ = _loop(label)
         held = he.speeds_effort(v_L, v_R, H)
-        _, f_L, f_R, _ = _loop(label, **FREE)
-        free = he.speeds_effort(f_L, f_R, H)
+        base, gains = _gains(label)
+        free = he.lap_effort(PATH, SCALE, benchmark.MECHANISM_LAWS[base][0], gains, P, 0.0, H, WINDOW,
+                             friction=False)["effort_m2_s3"]
         assert held > 2.0 * own, (label, held, own)
         assert free == pytest.approx(own, rel=benchmark_report.HOLD_EFFORT_AGREE), (label, free, own)
 
@@ -108,19 +110,28 @@ def test_a_runs_effort_is_the_loops_and_goes_with_the_friction(fmu_dir, label):
 
 
 def test_the_committed_efforts_sentence_says_what_the_loop_gives(committed):
-    """Every committed run's effort on paths II and III is the loop's within HOLD_EFFORT_AGREE (seen: within 5.1 %,
-    Sliding mode (retuned)), the loop without the friction the path's own, and the dynamic section says so with
-    the least and the most."""
+    """Every committed run's effort on path II is the loop's within HOLD_EFFORT_AGREE (seen: within 5.4 %, Sliding
+    mode (retuned); the tolerance was set after seeing two of them, 0.2 % and 5 %), path III's runs spend path II's
+    (its reflection), and the dynamic section says so with the least and the most and the path's own E1."""
     e = benchmark_report.rover5_findings(committed, "dynamic")["hold_efforts"]
-    assert e["agree"] and e["free_agree"], (e["disagree"], e["free"])
-    assert len(e["rows"]) == 2 * len(committed["controllers"]), len(e["rows"])
-    assert len(e["free"]) == len(committed["controllers"]), e["free"]
+    assert e["agree"], e["disagree"]
+    assert len(e["rows"]) == len(committed["controllers"]), len(e["rows"])
+    assert e["mirrors"] == ["III"] and e["mirror_same"], (e["mirrors"], e["mirror_off"])
     text = section("dynamic")
     said = text.split("The tracks' speeds at the steps in the loop with their stick-slip", 1)[1].split("\n", 1)[0]
     for r in (e["least"], e["most"]):
         assert f"{benchmark.short_name(r['controller'])} {r['predicted']:.3g} against {r['measured']:.3g} m²/s³" \
             in said, r
     assert f"{e['path_m2_s3']:.3g} m²/s³ (eq. E1" in text
+
+
+def test_the_efforts_sentence_follows_the_numbers(committed):
+    """Were the loop's effort 20 % below a run's, the report would say it does not give every run's."""
+    results = copy.deepcopy(committed)
+    results["mechanisms"]["hold_efforts"]["KanayamaController"]["II"]["effort_m2_s3"] *= 0.8
+    text = benchmark.render_markdown(results).split("\n## dynamic\n", 1)[1].split("\n## ", 1)[0]
+    said = text.split("do not give every run's effort within", 1)[1].split("\n", 1)[0]
+    assert "Kanayama " in said, said
 
 
 def test_the_committed_efforts_facts_are_the_loops(committed):
@@ -133,4 +144,4 @@ def test_the_committed_efforts_facts_are_the_loops(committed):
     found = he.lap_effort(PATH, case["time_scale"], benchmark.MECHANISM_LAWS[base][0], gains, P,
                           committed["settings"]["settle_time_s"], case["step"], case["stop_time"])
     assert found["effort_m2_s3"] == pytest.approx(facts["effort_m2_s3"], rel=1e-6)
-    assert found["free_effort_m2_s3"] == pytest.approx(facts["free_effort_m2_s3"], rel=1e-6)
+    assert found["holds"] == facts["holds"]

@@ -16,8 +16,10 @@ more.  Each such catch is a large a^2 over a short time, and it is those, not th
 
 :func:`lap_effort` takes the tracks' speeds r w_L, r w_R at the steps from the solution of the loop with the
 tracks' motors, PI drivers and stick-slip (:func:`.retune_holds.hold_lap`, eqs. H1 and H2, which gives the runs'
-holds and RMS errors) and sums (E2) over them.  With the friction removed (tau_c = tau_s = 0: no hold) the same
-loop's (E2) is the path's own (E1): the holds are what the efforts add (tests/test_mechanisms_hold_efforts.py).
+holds and RMS errors) and sums (E2) over them: every run's effort on paths II and III within 6 % (the retuned
+sliding mode's is the farthest: its command, held for a step in the runs, moves a freed track by steps).  With the
+friction removed (tau_c = tau_s = 0: no hold) the same loop's (E2), and a run's, is the path's own (E1) within 1 %:
+the holds are what the efforts add (tests/test_mechanisms_hold_efforts.py).
 
 ``hold_lap`` returns its findings, not its solution; :func:`lap_effort` records what its ODE solver returns
 (``scipy.integrate.solve_ivp``, observed for the call and restored after it, the solution unchanged) and reads
@@ -98,22 +100,17 @@ def speeds_effort(v_L, v_R, step):
     return float((np.diff(v_L[1:]) ** 2 + np.diff(v_R[1:]) ** 2).sum() / step)
 
 
-def lap_effort(path, time_scale, law, gains, p, settle_time, step=1e-3, stop_time=None):
-    """(E2) of the tracks' speeds in :func:`.retune_holds.hold_lap`'s loop over the lap, and with the friction removed.
+def lap_effort(path, time_scale, law, gains, p, settle_time, step=1e-3, stop_time=None, friction=True):
+    """(E2) of the tracks' speeds in :func:`.retune_holds.hold_lap`'s loop over the lap (its parameters).
 
-    Parameters
-    ----------
-    path, time_scale, law, gains, p, settle_time, step, stop_time
-        :func:`.retune_holds.hold_lap`'s.
+    ``friction=False`` removes the tracks' friction (tau_c = tau_s = 0: no hold), which leaves the path's own
+    effort (E1) and the laws' own answers to the tracks' lag.
 
     Returns
     -------
     dict
-        ``effort_m2_s3`` (with the stick-slip), ``free_effort_m2_s3`` (the same loop with tau_c = tau_s = 0: no
-        hold), ``holds`` and ``free_holds`` (hold_lap's counts), ``steps`` (n).
+        ``effort_m2_s3``, ``holds`` (hold_lap's count), ``steps`` (n).
     """
-    t, v_L, v_R, found = track_speeds(path, time_scale, law, gains, p, settle_time, step, stop_time)
-    free = dict(p, tau_c=0.0, tau_s=0.0)
-    _, f_L, f_R, free_found = track_speeds(path, time_scale, law, gains, free, settle_time, step, stop_time)
-    return {"effort_m2_s3": speeds_effort(v_L, v_R, step), "free_effort_m2_s3": speeds_effort(f_L, f_R, step),
-            "holds": found["holds"], "free_holds": free_found["holds"], "steps": len(t) - 1}
+    plant = p if friction else dict(p, tau_c=0.0, tau_s=0.0)
+    t, v_L, v_R, found = track_speeds(path, time_scale, law, gains, plant, settle_time, step, stop_time)
+    return {"effort_m2_s3": speeds_effort(v_L, v_R, step), "holds": found["holds"], "steps": len(t) - 1}
