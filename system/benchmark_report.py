@@ -1167,7 +1167,11 @@ def rover5_findings(results, scenario):
     error, its sawtooth on the motors' voltage and the holds it makes (``odometry_motors``,
     :mod:`rover_cosim.mechanisms.odometry_motors`) by tests/test_mechanisms_dynodo.py; on the motors, the retuned
     errors, the holds a lap and the longest holds from the loop with the tracks' stick-slip (``loop_holds``,
-    :mod:`rover_cosim.mechanisms.retune_holds`) by tests/test_mechanisms_retune.py.
+    :mod:`rover_cosim.mechanisms.retune_holds`) by tests/test_mechanisms_retune.py, and the efforts from the same
+    loop's tracks (``hold_efforts``, :mod:`rover_cosim.mechanisms.hold_efforts`) by
+    tests/test_mechanisms_hold_efforts.py; with motors and odometry, the longest holds of the loop from the lap's
+    start (``longest_holds``, ``rover_cosim.mechanisms.odometry_holds.longest_hold``) by
+    tests/test_mechanisms_dynodo_holds.py.
     """
     s = scenario_entry(results, scenario)
     if not _is_rover5(s):
