@@ -67,6 +67,7 @@ SLOW = (
     "tests/test_mechanisms_dynodo_holds.py::test_the_committed_longest_holds_are_the_models",
     "tests/test_mechanisms_dynodo_holds.py::test_a_start_moved_far_less_than_a_micrometre_changes_the_late_holds",
     "tests/test_mechanisms_hold_efforts.py::test_a_runs_effort_is_the_loops_and_goes_with_the_friction",
+    "tests/test_mechanisms_hold_efforts.py::test_the_tracks_read_from_the_solution_are_hold_laps",
     "tests/test_mechanisms_retune.py::test_the_holds_length_alone_does_not_give_the_ratios",
     "tests/test_mechanisms.py::test_the_noise_lag_is_a_drift_the_same_for_another_seed",
     "tests/test_mechanisms.py::test_the_old_sliding_mode_anti_windup_holds_e_x_at_k_x_over_lambda_x",

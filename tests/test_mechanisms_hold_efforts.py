@@ -59,11 +59,11 @@ def test_the_tracks_read_from_the_solution_are_hold_laps():
 
 
 def test_without_the_friction_the_loop_spends_the_paths_own_effort():
-    """Kanayama and Sliding mode (retuned), the window: with the stick-slip the loop's effort is more than twice
-    the path's own over the window (seen: 2.8x and 15.8x), without the friction (no hold) it is the path's own E1
-    within HOLD_EFFORT_AGREE (seen: within 0.8 % and 0.06 %)."""
+    """Sliding mode (retuned), the window: with the stick-slip the loop's effort is more than twice the path's own
+    over the window (seen: 15.8x; Kanayama's 2.8x, in the slow test's runs), without the friction (no hold) it is the
+    path's own E1 within HOLD_EFFORT_AGREE (seen: within 0.06 %)."""
     own = path_effort(PATH, SCALE, P["b"], 0.0, WINDOW)
-    for label in ("KanayamaController", "SlidingModeController (retuned)"):
+    for label in ("SlidingModeController (retuned)",):
         _, v_L, v_R, _ = _loop(label)
         held = he.speeds_effort(v_L, v_R, H)
         base, gains = _gains(label)
