@@ -20,7 +20,7 @@ from rover_cosim.scenario import RunConfig, apply_scenario, prepare, run_case
 from rover_models import dynamics
 from rover_models.trajectories import auto_time_scale
 
-from mechanism_support import COMMITTED, GAINS, committed, retuned, section   # noqa: F401 (fixtures)
+from mechanism_support import GAINS, committed, retuned, section   # noqa: F401 (fixtures)
 
 P = dynamics.DEFAULTS
 PATH = "II"
@@ -43,8 +43,8 @@ def _loop(label, **plant):
 
 def test_the_tracks_read_from_the_solution_are_hold_laps():
     """Sliding mode (retuned), the window: the tracks' speeds read from hold_lap's solution are 0 at exactly the
-    steps hold_lap counts as held (seen: 4 holds, 349 steps at rest in all), and start at the path's speeds (the module's
-    own check); with the friction removed no step is held."""
+    steps hold_lap counts as held (seen: 4 holds, 349 steps at rest in all), and start at the path's speeds (the
+    module's own check); with the friction removed no step is held."""
     t, v_L, v_R, found = _loop("SlidingModeController (retuned)")
     held = 0
     for t0, side, d, _, _ in found["hold_list"]:
@@ -92,8 +92,8 @@ def _run(fmu_dir, label, **plant):
 @pytest.mark.parametrize("label", ["SlidingModeController (retuned)", "KanayamaController"])
 def test_a_runs_effort_is_the_loops_and_goes_with_the_friction(fmu_dir, label):
     """The window through the FMUs: the run's effort (the monitor's) is the loop's within HOLD_EFFORT_AGREE (seen:
-    Sliding mode (retuned) 0.228 against 0.216 m^2/s^3, 5.7 % off; Kanayama 0.0385 against 0.0384); with the plant's friction removed (plant.tau_c = plant.tau_s = 0) the run holds no
-    track and its effort falls to the path's own E1 within HOLD_EFFORT_AGREE, by more than half (seen: 0.01363 and
+    Sliding mode (retuned) 0.228 against 0.216 m^2/s^3, 5.7 % off; Kanayama 0.0385 against 0.0384); with the
+    plant's friction removed (plant.tau_c = plant.tau_s = 0) the run holds no track and its effort falls to the path's own E1 within HOLD_EFFORT_AGREE, by more than half (seen: 0.01363 and
     0.01373 against E1's 0.01363 m^2/s^3): the holds are the cause (slow: two 10 s runs of the FMUs each)."""
     metrics, rows = _run(fmu_dir, label)
     _, v_L, v_R, found = _loop(label)
