@@ -93,8 +93,9 @@ def _run(fmu_dir, label, **plant):
 def test_a_runs_effort_is_the_loops_and_goes_with_the_friction(fmu_dir, label):
     """The window through the FMUs: the run's effort (the monitor's) is the loop's within HOLD_EFFORT_AGREE (seen:
     Sliding mode (retuned) 0.228 against 0.216 m^2/s^3, 5.7 % off; Kanayama 0.0385 against 0.0384); with the
-    plant's friction removed (plant.tau_c = plant.tau_s = 0) the run holds no track and its effort falls to the path's own E1 within HOLD_EFFORT_AGREE, by more than half (seen: 0.01363 and
-    0.01373 against E1's 0.01363 m^2/s^3): the holds are the cause (slow: two 10 s runs of the FMUs each)."""
+    plant's friction removed (plant.tau_c = plant.tau_s = 0) the run holds no track and its effort falls to the
+    path's own E1 within HOLD_EFFORT_AGREE, by more than half (seen: 0.01363 and 0.01373 against E1's 0.01363
+    m^2/s^3): the holds are the cause (slow: two 10 s runs of the FMUs each)."""
     metrics, rows = _run(fmu_dir, label)
     _, v_L, v_R, found = _loop(label)
     model = he.speeds_effort(v_L, v_R, H)
