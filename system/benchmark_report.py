@@ -1431,7 +1431,11 @@ def rover5_findings(results, scenario):
     error, its sawtooth on the motors' voltage and the holds it makes (``odometry_motors``,
     :mod:`rover_cosim.mechanisms.odometry_motors`) by tests/test_mechanisms_dynodo.py; on the motors, the retuned
     errors, the holds a lap and the longest holds from the loop with the tracks' stick-slip (``loop_holds``,
-    :mod:`rover_cosim.mechanisms.retune_holds`) by tests/test_mechanisms_retune.py.
+    :mod:`rover_cosim.mechanisms.retune_holds`) by tests/test_mechanisms_retune.py, and the efforts from the same
+    loop's tracks (``hold_efforts``, :mod:`rover_cosim.mechanisms.hold_efforts`) by
+    tests/test_mechanisms_hold_efforts.py; with motors and odometry, the longest holds of the loop from the lap's
+    start (``longest_holds``, ``rover_cosim.mechanisms.odometry_holds.longest_hold``) by
+    tests/test_mechanisms_dynodo_holds.py.
     """
     s = scenario_entry(results, scenario)
     if not _is_rover5(s):
@@ -1477,7 +1481,121 @@ def rover5_findings(results, scenario):
     f["odometry_rule"] = rule if retuned and odometry and rule.get("omega_star_with_odometry_rad_s") is not None \
         else None
     f["odometry_rms"] = _odometry_rms(results, scenario, f) if odometry and chi == 1.0 and done else None
+    f["longest_holds"] = _longest_holds(results, scenario) if motors and odometry and chi == 1.0 and done else None
+    f["hold_efforts"] = _hold_efforts(results, scenario) if motors and not odometry and chi == 1.0 and done else None
     return f
+
+
+#: The from-start loop's longest hold (rover_cosim.mechanisms.odometry_holds.longest_hold) "is" the run's within this,
+#: s: two of the runs' 1 ms steps (a hold is counted in whole steps).
+LONGEST_HOLD_TOL_S = 0.002
+
+
+def _longest_holds(results, scenario):
+    """The lap's longest hold with the odometry, from the loop run from the lap's start
+    (``results["mechanisms"]["longest_holds"]``, :func:`rover_cosim.benchmark._longest_hold_facts`), against the runs'
+    (the table's longest-hold column); None without those facts.
+
+    * ``rows``: per controller label and modelled path, ``predicted_s``, ``measured_s``, ``agree`` (within
+      :data:`LONGEST_HOLD_TOL_S`); ``agree``: all of them; ``shortest``, ``longest``: the rows with the shortest
+      and the longest measured;
+    * ``mirrors``: per controller whose runs' longest holds differ between paths (beyond the tolerance), the two
+      paths' rows with the reversal (1-based, its time and track) that holds each's longest, ``alike``: how many
+      reversals from the first hold the tracks as long on both, and ``other_s``: the other path's longest at the
+      reversal that holds this path's longest.
+    """
+    facts = (results.get("mechanisms") or {}).get("longest_holds")
+    if not facts:
+        return None
+    rows = []
+    for label in results["controllers"]:
+        for path, f in sorted(facts.get(label, {}).items()):
+            measured = _motor(results, scenario, label, path, "longest_hold_s")
+            if measured is None:
+                continue
+            where = f["reversal"]
+            rows.append({"controller": label, "path": path, "predicted_s": f["longest_s"], "measured_s": measured,
+                         "agree": abs(f["longest_s"] - measured) <= LONGEST_HOLD_TOL_S,
+                         "reversal": None if where is None else where + 1, "reversal_index": where,
+                         "at_s": None if where is None else f["reversals"][where]["t_s"],
+                         "side": None if where is None else f["reversals"][where]["side"],
+                         "per_reversal_s": f["per_reversal_s"]})
+    if not rows:
+        return None
+    mirrors = []
+    for label in results["controllers"]:
+        mine = [r for r in rows if r["controller"] == label]
+        if len(mine) < 2 or max(r["measured_s"] for r in mine) - min(r["measured_s"] for r in mine) <= \
+                LONGEST_HOLD_TOL_S:
+            continue
+        a, b = mine[0], mine[1]
+        alike = 0
+        for x, y in zip(a["per_reversal_s"], b["per_reversal_s"]):
+            if abs(x - y) > LONGEST_HOLD_TOL_S:
+                break
+            alike += 1
+        pair = []
+        for r, other in ((a, b), (b, a)):
+            i = r["reversal"]
+            pair.append({**r, "other_path": other["path"],
+                         "other_s": None if i is None else other["per_reversal_s"][i - 1]})
+        mirrors.append({"controller": label, "rows": pair, "alike": alike,
+                        "alike_s": max(a["per_reversal_s"][:alike], default=None)})
+    return {"rows": rows, "agree": all(r["agree"] for r in rows), "within_s": LONGEST_HOLD_TOL_S,
+            "disagree": [r for r in rows if not r["agree"]],
+            "exact": sum(1 for r in rows if abs(r["predicted_s"] - r["measured_s"]) < 1e-9),
+            "shortest": min(rows, key=lambda r: r["measured_s"]), "longest": max(rows, key=lambda r: r["measured_s"]),
+            "paths": sorted({r["path"] for r in rows}), "mirrors": mirrors}
+
+
+#: The effort of the tracks in the loop with their stick-slip (rover_cosim.mechanisms.hold_efforts) "is" the run's
+#: within this relative difference (the runs hold each command for a step; the loop's is continuous).
+HOLD_EFFORT_AGREE = 0.1
+
+
+def _hold_efforts(results, scenario):
+    """The efforts on the motors against the loop with the tracks' stick-slip (``results["mechanisms"]
+    ["hold_efforts"]``, :func:`rover_cosim.benchmark._hold_effort_facts`); None without those facts.
+
+    * ``rows``: per controller label on the modelled path, ``predicted`` and ``measured`` (m^2/s^3), ``off``
+      (|measured / predicted - 1|), ``agree`` (within :data:`HOLD_EFFORT_AGREE`); ``agree``: all of them;
+    * ``path_m2_s3``: the path's own (E1, the largest over the rows); ``least``, ``most``: the rows with the least
+      and the most measured, and (``over_path``) their multiples of it;
+    * ``mirrors``: the other paths where a track reverses (``rover5.paths``), whose runs the model leaves to the
+      modelled path's, and ``mirror_off``: the largest |their run's effort / the modelled path's run's - 1|
+      (``mirror_same``: within :data:`MIRRORED`).
+    """
+    facts = (results.get("mechanisms") or {}).get("hold_efforts")
+    if not facts:
+        return None
+    rows = []
+    for label in results["controllers"]:
+        for path, f in sorted(facts.get(label, {}).items()):
+            case = next(iter(cases_for(results, scenario, label, path)), None)
+            if case is None or case["status"] != "complete":
+                continue
+            measured = case["metrics"]["effort_m2_s3"]
+            off = abs(measured / f["effort_m2_s3"] - 1.0)
+            rows.append({"controller": label, "path": path, "predicted": f["effort_m2_s3"], "measured": measured,
+                         "off": off, "agree": off <= HOLD_EFFORT_AGREE, "path_m2_s3": f["path_m2_s3"],
+                         "over_path": measured / f["path_m2_s3"]})
+    if not rows:
+        return None
+    modelled = sorted({r["path"] for r in rows})
+    reversing = [p for p, f in results.get("rover5", {}).get("paths", {}).items() if f.get("reversals")]
+    mirrors = [p for p in results["paths"] if p in reversing and p not in modelled]
+    mirror_off = []
+    for r in rows:
+        for q in mirrors:
+            case = next(iter(cases_for(results, scenario, r["controller"], q)), None)
+            if case is not None and case["status"] == "complete":
+                mirror_off.append(abs(case["metrics"]["effort_m2_s3"] / r["measured"] - 1.0))
+    return {"rows": rows, "agree": all(r["agree"] for r in rows), "within": HOLD_EFFORT_AGREE,
+            "disagree": [r for r in rows if not r["agree"]], "off": max(r["off"] for r in rows),
+            "paths": modelled, "path_m2_s3": max(r["path_m2_s3"] for r in rows),
+            "least": min(rows, key=lambda r: r["measured"]), "most": max(rows, key=lambda r: r["measured"]),
+            "mirrors": mirrors, "mirror_off": max(mirror_off) if mirror_off else None,
+            "mirror_same": bool(mirror_off) and max(mirror_off) <= MIRRORED}
 
 
 #: The retuned-over-published ratio the holds as a disturbance predict (rover_cosim.mechanisms.motors) "agrees" with
