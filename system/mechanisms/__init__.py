@@ -41,6 +41,7 @@ module                     mechanism                                            
 :mod:`.odometry_rms`       the odometry's lead and counts: the RMS errors and ratios      odometry
 :mod:`.motors`             the tracks' holds as a disturbance: what retuning does         dynamic
 :mod:`.retune_holds`       the holds freed by the loop: retuned errors, holds a lap       dynamic
+:mod:`.hold_efforts`       the holds' efforts: the freed tracks catching their commands   dynamic
 :mod:`.currents`           the motor current: running, at breakaway, each law's peak      dynamic
 :mod:`.stick_slip`         the law's loop with the tracks' stick-slip, for the two above  dynamic
 :mod:`.odometry_motors`    the odometry on the motors: lag, voltage, holds                dynamic-odometry

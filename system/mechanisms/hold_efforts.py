@@ -21,44 +21,18 @@ sliding mode's is the farthest: its command, held for a step in the runs, moves 
 friction removed (tau_c = tau_s = 0: no hold) the same loop's (E2), and a run's, is the path's own (E1) within 1 %:
 the holds are what the efforts add (tests/test_mechanisms_hold_efforts.py).
 
-``hold_lap`` returns its findings, not its solution; :func:`lap_effort` records what its ODE solver returns
-(``scipy.integrate.solve_ivp``, observed for the call and restored after it, the solution unchanged) and reads
-the tracks' speeds from its states (:data:`W_L`, :data:`W_R`), checked at t = 0 against the path's own speeds,
-where ``hold_lap`` starts the tracks.  What it leaves out against the runs is ``hold_lap``'s: the controller's
-and the plant's sampling (the command is held for h in the runs, continuous here).
+:func:`track_speeds` asks ``hold_lap`` for the tracks' speeds at the steps (``tracks=True``) and checks them at
+t = 0 against the path's own speeds, where ``hold_lap`` starts the tracks.  What it leaves out against the runs
+is ``hold_lap``'s: the controller's and the plant's sampling (the command is held for h in the runs, continuous
+here).
 """
-import contextlib
-
 import numpy as np
 
 from .laws import reference, trajectory_of
 from .retune_holds import hold_lap
 
-#: The tracks' sprocket speeds w_L, w_R in the state of hold_lap's ODE (the law's 5 states, then i, w, xi per track).
-W_L, W_R = 6, 9
-#: A track's speed at t = 0 from the solution "is" the path's own within this (m/s): the check of W_L, W_R.
+#: A track's speed at t = 0 from the loop "is" the path's own within this (m/s).
 START_TOL = 1e-9
-
-
-@contextlib.contextmanager
-def _recorded_solutions():
-    """While inside, every ``scipy.integrate.solve_ivp`` call's result is appended to the yielded list (the call and
-    its result unchanged); the solver is restored on leaving."""
-    import scipy.integrate
-
-    solve = scipy.integrate.solve_ivp
-    found = []
-
-    def recording(*args, **kwargs):
-        sol = solve(*args, **kwargs)
-        found.append(sol)
-        return sol
-
-    scipy.integrate.solve_ivp = recording
-    try:
-        yield found
-    finally:
-        scipy.integrate.solve_ivp = solve
 
 
 def track_speeds(path, time_scale, law, gains, p, settle_time, step=1e-3, stop_time=None):
@@ -73,23 +47,20 @@ def track_speeds(path, time_scale, law, gains, p, settle_time, step=1e-3, stop_t
     ------
     RuntimeError
         When the solution's samples are not the step grid, or its tracks at t = 0 are not the path's own speeds
-        (``hold_lap``'s state has changed its layout).
+        (``hold_lap`` has changed).
     """
-    with _recorded_solutions() as sols:
-        found = hold_lap(path, time_scale, law, gains, p, settle_time, step, stop_time)
-    t = np.concatenate([s.t for s in sols])
-    y = np.concatenate([s.y for s in sols], axis=1)
+    found = hold_lap(path, time_scale, law, gains, p, settle_time, step, stop_time, tracks=True)
+    t, v_L, v_R = found.pop("tracks")
     stop = trajectory_of(path, time_scale).period if stop_time is None else stop_time
     grid = np.arange(0, round(stop / step) + 1) * step
     if t.shape != grid.shape or np.abs(t - grid).max() > 1e-9 * max(1.0, stop):
-        raise RuntimeError(f"path {getattr(path, 'name', path)}, {law}: hold_lap's solution is not sampled at the "
+        raise RuntimeError(f"path {getattr(path, 'name', path)}, {law}: hold_lap's tracks are not sampled at the "
                            f"{len(grid)} steps of {step} s (got {len(t)} samples)")
-    r, b = p["r"], p["b"]
-    v_L, v_R = r * y[W_L], r * y[W_R]
+    b = p["b"]
     v0, w0 = reference(trajectory_of(path, time_scale), 0.0)
     if abs(v_L[0] - (v0 - 0.5 * b * w0)) > START_TOL or abs(v_R[0] - (v0 + 0.5 * b * w0)) > START_TOL:
-        raise RuntimeError(f"path {getattr(path, 'name', path)}, {law}: hold_lap's states {W_L}, {W_R} at t = 0 are "
-                           f"not the tracks at the path's speeds ({v_L[0]:.6g}, {v_R[0]:.6g} m/s)")
+        raise RuntimeError(f"path {getattr(path, 'name', path)}, {law}: hold_lap's tracks at t = 0 are not at the "
+                           f"path's speeds ({v_L[0]:.6g}, {v_R[0]:.6g} m/s)")
     return t, v_L, v_R, found
 
 

@@ -62,7 +62,7 @@ from .stick_slip import Loop, sgn as _sgn
 MAX_STEP = 0.02
 
 
-def hold_lap(path, time_scale, law, gains, p, settle_time, step=1e-3, stop_time=None):
+def hold_lap(path, time_scale, law, gains, p, settle_time, step=1e-3, stop_time=None, tracks=False):
     """The loop of ``law`` with the tracks' motors, drivers and stick-slip (H1, H2), over a lap from the path's
     start (errors zero, each track in steady state at the path's first speed, as the runs start).
 
@@ -83,6 +83,8 @@ def hold_lap(path, time_scale, law, gains, p, settle_time, step=1e-3, stop_time=
         The communication step the holds are counted at and the RMS is sampled at, s.
     stop_time : float, optional
         Default: one lap.
+    tracks : bool
+        Also return the tracks' speeds at the steps (``"tracks"``).
 
     Returns
     -------
@@ -90,7 +92,8 @@ def hold_lap(path, time_scale, law, gains, p, settle_time, step=1e-3, stop_time=
         {"settled_rms_error_m", "max_error_m", "holds": holds a lap seen at the steps, "longest_hold_s": the
         longest, in steps times ``step``, "hold_list": [(t_start s, side "L"/"R", duration s, the track's command
         at the release m/s, the path's own demand of the track then m/s)] every hold (also those too short to be seen
-        at a step; a hold the lap ends in has None for the last two)}.
+        at a step; a hold the lap ends in has None for the last two)}; with ``tracks``, also "tracks": (t_j s,
+        v_L,j, v_R,j m/s: r w of each track at the steps t_j = j ``step``).
 
     Raises
     ------
@@ -214,8 +217,11 @@ def hold_lap(path, time_scale, law, gains, p, settle_time, step=1e-3, stop_time=
         first, last = math.ceil(t0 / step - 1e-9), math.floor((t0 + d) / step + 1e-9)
         if last >= first and last >= 1:
             seen.append(last - max(first, 1) + 1)
-    return {"settled_rms_error_m": float(np.sqrt(np.mean(e[keep] ** 2))) if keep.any() else None,
-            "max_error_m": float(e.max()), "holds": len(seen), "longest_hold_s": max(seen, default=0) * step,
-            "hold_list": [(float(a), s_, float(d), None if c is None else float(c), None if q is None else float(q))
-                          for a, s_, d, c, q in sorted(holds)]}
+    found = {"settled_rms_error_m": float(np.sqrt(np.mean(e[keep] ** 2))) if keep.any() else None,
+             "max_error_m": float(e.max()), "holds": len(seen), "longest_hold_s": max(seen, default=0) * step,
+             "hold_list": [(float(a), s_, float(d), None if c is None else float(c), None if q is None else float(q))
+                           for a, s_, d, c, q in sorted(holds)]}
+    if tracks:
+        found["tracks"] = (t_all, r * y[6], r * y[9])
+    return found
 
