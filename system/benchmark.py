@@ -615,7 +615,7 @@ def _step_loss_facts(plan_, gains, monitor):
             continue
         v_max = min(case.parameters["plant"]["v_max"], case.parameters["controller"]["v_max"])
         found.setdefault(point.coords["scenario"], {})[point.coords["path"]] = {
-            **parked_error(point.coords["path"], case.time_scale, monitor.settle_time, case.stop_time, h),
+            **parked_error(case.trajectory, case.time_scale, monitor.settle_time, case.stop_time, h),
             "effort_bound_m2_s3": swap_effort_bound(v_max, h, case.stop_time)}
     return {"step_loss": found} if found else {}
 
@@ -630,7 +630,8 @@ def _path_effort_facts(plan_):
     for point in _cases_of(plan_, "nominal"):
         path, case = point.coords["path"], point.case
         if path not in out:
-            out[path] = path_effort(path, case.time_scale, case.parameters["plant"]["b"], 0.0, case.stop_time)
+            out[path] = path_effort(case.trajectory, case.time_scale, case.parameters["plant"]["b"], 0.0,
+                                    case.stop_time)
     return {"path_effort": out} if out else {}
 
 

@@ -425,7 +425,8 @@ def _step_hold_delay(results, scenario, facts):
         rows.append({"controller": c, "path": path, "predicted_m": p, "measured_m": m,
                      "predicted_ratio": p / nominal if nominal else None,
                      "measured_ratio": m / base["settled_rms_error_m"] if base else None})
-    return {"deviation": dev, "agree": dev <= AGREE, "worst": rows}
+    step = scenario_entry(results, scenario)["step"]
+    return {"deviation": dev, "agree": dev <= AGREE, "worst": rows, "half_step_s": step / 2.0 if step else None}
 
 
 def _integral_action(facts, worst):
