@@ -56,7 +56,7 @@ import math
 
 from rover_models import dynamics, odometry
 
-from .odometry_holds import law_stepper
+from .odometry_holds import law_stepper, odometry_sample
 
 
 def steady_voltage(p, speed):
@@ -118,10 +118,7 @@ def loop_currents(p, trajectory, law, params, T_s, h, counts_per_rev, odometry_r
         index = odometry.sample_index(t, T_s)
         if index > sample:                                     # OdometrySensor.step at t_k: counts of t_k
             sample = index
-            now = [odometry.count(model.x[dynamics.P_ + j], counts_per_rev) for j in (0, 1)]
-            pose_seen = odometry.dead_reckon(pose_seen, now[0] - counts[0], now[1] - counts[1], odometry_r,
-                                             odometry_b, counts_per_rev)
-            counts = now
+            pose_seen, counts = odometry_sample(model, pose_seen, counts, counts_per_rev, odometry_r, odometry_b)
         commands = step(pose_seen, trajectory.evaluate(t), h)
         model.step(commands, h)
         x = model.x

@@ -257,14 +257,19 @@ def window_holds(p, trajectory, t_cross, law, params, T_s, h, counts_per_rev, od
         index = odometry.sample_index(t, T_s) if sampled else k
         if index > sample:                                     # OdometrySensor.step at t_k: counts of t_k
             sample = index
-            now = [odometry.count(model.x[dynamics.P_ + j], counts_per_rev) for j in (0, 1)]
-            pose_seen = odometry.dead_reckon(pose_seen, now[0] - counts[0], now[1] - counts[1], odometry_r,
-                                             odometry_b, counts_per_rev)
-            counts = now
+            pose_seen, counts = odometry_sample(model, pose_seen, counts, counts_per_rev, odometry_r, odometry_b)
         commands = step(pose_seen, trajectory.evaluate(t), h)
         model.step(commands, h)
         _count_holds(model, t + h, holds, current)
     return [tuple(x) for x in holds if x[0] >= t_cross - before and (side is None or x[2] == side)]
+
+
+def odometry_sample(model, pose_seen, counts, counts_per_rev, odometry_r, odometry_b):
+    """OdometrySensor.step at a sample, on the plant model ``model``: (the pose dead-reckoned on from ``pose_seen``
+    by each track's counts since ``counts``, the counts now)."""
+    now = [odometry.count(model.x[dynamics.P_ + j], counts_per_rev) for j in (0, 1)]
+    return odometry.dead_reckon(pose_seen, now[0] - counts[0], now[1] - counts[1], odometry_r, odometry_b,
+                                counts_per_rev), now
 
 
 def lap_holds(p, trajectory, reversals, law, params, T_s, h, counts_per_rev, odometry_r, odometry_b, phases=3,
@@ -330,10 +335,7 @@ def start_holds(p, trajectory, reversals, law, params, T_s, h, counts_per_rev, o
         index = odometry.sample_index(t, T_s)
         if index > sample:
             sample = index
-            now = [odometry.count(model.x[dynamics.P_ + j], counts_per_rev) for j in (0, 1)]
-            pose_seen = odometry.dead_reckon(pose_seen, now[0] - counts[0], now[1] - counts[1], odometry_r,
-                                             odometry_b, counts_per_rev)
-            counts = now
+            pose_seen, counts = odometry_sample(model, pose_seen, counts, counts_per_rev, odometry_r, odometry_b)
             if resets and t >= resets[0]:
                 resets.pop(0)
                 pose_seen = tuple(model.pose[i] if i in parts else pose_seen[i] for i in range(3))
